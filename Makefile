@@ -1,0 +1,40 @@
+# rsmp-jax. `make demo` sets everything up and runs the main job on a small default; `make test` runs the tests.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+RSMP   := $(VENV)/bin/rsmp
+OUT    ?= data/demo
+CONFIG ?= experiments/cpu.py:m5
+RUN    ?= runs/cpu-m5
+SPLIT  ?= test
+
+.PHONY: setup demo test train eval nav bench clean-demo
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $@
+
+demo: setup
+	$(RSMP) simulate --split train --episodes 4 --out $(OUT)/episodes --preview $(OUT)/preview.png
+
+test: setup
+	$(PY) -m pytest
+
+train: setup
+	$(RSMP) train --config $(CONFIG) --run-dir $(RUN)
+
+eval: setup
+	$(RSMP) eval --run-dir $(RUN) --split $(SPLIT)
+
+nav: setup
+	$(RSMP) nav all
+
+bench: setup
+	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean-demo:
+	rm -rf $(OUT)

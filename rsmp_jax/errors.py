@@ -1,0 +1,9 @@
+"""User-facing errors: raised for bad input, printed by the CLI as one line, exit code 2."""
+
+
+class UserError(Exception):
+    """A problem with the user's input (file, config, argument); the message names it."""
+
+
+def fail(message: str) -> "NoReturn":  # noqa: F821 - typing only
+    raise UserError(message)

@@ -1,0 +1,1 @@
+"""rsmp_jax.train"""
