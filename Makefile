@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 RSMP   := $(VENV)/bin/rsmp
 OUT    ?= data/demo
 CONFIG ?= experiments/cpu.py:m5
-RUN    ?= runs/cpu-m5
+RUN    ?= runs/$(PROTOCOL)-$(word 2,$(subst :, ,$(CONFIG)))
 SPLIT  ?= test
 
 .PHONY: setup demo test train eval nav bench clean-demo
@@ -24,11 +24,24 @@ demo: setup
 test: setup
 	$(PY) -m pytest
 
+# train/eval/ablation/tables (docs/training.md): PROTOCOL is the config file's name (cpu, smoke, paper)
+PROTOCOL ?= $(basename $(notdir $(firstword $(subst :, ,$(CONFIG)))))
+RUNS     ?= runs
+.PHONY: ablation tables
+
 train: setup
+	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
 	$(RSMP) train --config $(CONFIG) --run-dir $(RUN)
 
 eval: setup
 	$(RSMP) eval --run-dir $(RUN) --split $(SPLIT)
+
+ablation: setup
+	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
+	$(RSMP) ablation --protocol $(PROTOCOL) --runs $(RUNS)
+
+tables: setup
+	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RUNS)
 
 nav: setup
 	$(RSMP) nav all

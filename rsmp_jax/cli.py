@@ -13,6 +13,9 @@ from rsmp_jax.errors import UserError
 
 COMMAND_MODULES = (
     "rsmp_jax.sim.commands",
+    "rsmp_jax.train.commands",
+    "rsmp_jax.mapping.commands",
+    "rsmp_jax.nav.commands",
 )
 
 

@@ -1,0 +1,178 @@
+"""Graph layers: fast paths against the dense N x N formulas, side by side in one run.
+
+    .venv/bin/python benchmarks/bench_graph.py [--sizes 32 64 128] [--out experiments/results/bench/graph.md]
+
+B = 8 maps, D = 64 channels, C = 27 classes, h = w = size (N = size^2 nodes). For every op and
+path: wall time (best of a few runs after compilation), XLA's memory estimate of the compiled
+program (arguments + outputs + temporaries, from `memory_analysis`), its FLOP count and the
+achieved fraction of a ~135 GFLOP/s float32 matmul peak (MATMUL_PEAK_GFLOPS, this 2-core CPU).
+XLA's cost_analysis counts a loop body once, so blocked (scanned) paths are credited with the
+FLOPs of the dense formula for the same op, the same matrix products they perform block by block.
+A dense formula is skipped (not run, not compiled for memory) where its N x N matrices would not
+fit DENSE_LIMIT_BYTES. "fwd+bwd" rows take the gradient with respect to a_obj and v.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
+from rsmp_jax.graph.propagate import fused_attention, semantic_propagate, spatial_propagate
+from rsmp_jax.graph.relation import relation_bce
+
+B, D, C = 8, 64, 27
+MATMUL_PEAK_GFLOPS = 135.0
+DENSE_LIMIT_BYTES = 6 * 2 ** 30
+BLOCK = 256
+
+
+def make_inputs(size, seed=0):
+    rng = np.random.default_rng(seed)
+    logits = rng.normal(size=(B, size, size, C)) * 2
+    soft = np.exp(logits) / np.exp(logits).sum(-1, keepdims=True)
+    labels = rng.integers(0, C, (B, size, size))
+    hard = np.eye(C)[labels] * (rng.uniform(size=(B, size, size, 1)) < 0.6)
+    a_obj = rng.normal(size=(B, C, C))
+    v = rng.normal(size=(B, size, size, D))
+    f = lambda a: jnp.asarray(a, jnp.float32)
+    return {"soft": f(soft), "hard": f(hard), "a_obj": f(a_obj), "v": f(v),
+            "labels": jnp.asarray(labels, jnp.int32)}
+
+
+def sum_grad(fn):
+    """fn(m, a, v_or_labels) -> gradient of sum(fn) w.r.t. a (and v where it is an array of floats)."""
+    return jax.grad(lambda m, a, x: jnp.sum(fn(m, a, x)), argnums=(1, 2))
+
+
+def dot_product(m, a, v):
+    """semantic propagation through jax.nn.dot_product_attention (the fused path of GPU/TPU)."""
+    b, h, w, c = m.shape
+    keys = m.reshape(b, h * w, c)
+    return fused_attention(keys @ a, keys, v.reshape(b, h * w, -1)).reshape(v.shape)
+
+
+def cases(x):
+    """(op, path, fn, args, loop?) ; fn is jitted here."""
+    sp, se, rb = spatial_propagate, semantic_propagate, relation_bce
+    soft, hard, a, v, lab = x["soft"], x["hard"], x["a_obj"], x["v"], x["labels"]
+    rbce_grad = lambda fn: jax.grad(fn, argnums=1)
+    return [
+        ("spatial_propagate", "separable", lambda v: sp(v), (v,), False),
+        ("spatial_propagate", "dense", lambda v: spatial_propagate_dense(v), (v,), False),
+        ("semantic_propagate (soft M_p)", f"blocked {BLOCK}", lambda m, a, v: se(m, a, v, block=BLOCK), (soft, a, v), True),
+        ("semantic_propagate (soft M_p)", "auto", lambda m, a, v: se(m, a, v), (soft, a, v), None),
+        ("semantic_propagate (soft M_p)", "dot_product_attention", dot_product, (soft, a, v), False),
+        ("semantic_propagate (soft M_p)", "dense", semantic_propagate_dense, (soft, a, v), False),
+        ("semantic_propagate (hard M_p)", "class-pooled", lambda m, a, v: se(m, a, v, one_hot=True), (hard, a, v), False),
+        ("semantic_propagate (hard M_p)", "dense", semantic_propagate_dense, (hard, a, v), False),
+        ("semantic_propagate fwd+bwd (soft)", f"blocked {BLOCK}", sum_grad(lambda m, a, v: se(m, a, v, block=BLOCK)), (soft, a, v), True),
+        ("semantic_propagate fwd+bwd (soft)", "dense", sum_grad(semantic_propagate_dense), (soft, a, v), False),
+        ("relation_bce (soft M_p)", f"blocked {BLOCK}", lambda m, a, l: rb(m, a, l, block=BLOCK), (soft, a, lab), True),
+        ("relation_bce (soft M_p)", "dense", relation_bce_dense, (soft, a, lab), False),
+        ("relation_bce (hard M_p)", "class counts", lambda m, a, l: rb(m, a, l, one_hot=True), (hard, a, lab), False),
+        ("relation_bce (hard M_p)", "dense", relation_bce_dense, (hard, a, lab), False),
+        ("relation_bce fwd+bwd (soft)", f"blocked {BLOCK}", rbce_grad(lambda m, a, l: rb(m, a, l, block=BLOCK)), (soft, a, lab), True),
+        ("relation_bce fwd+bwd (soft)", "dense", rbce_grad(relation_bce_dense), (soft, a, lab), False),
+    ]
+
+
+def dense_bytes(size):
+    n = size * size
+    return 3 * B * n * n * 4  # logits, probabilities and one more N x N temporary
+
+
+def measure(fn, args, repeats):
+    compiled = jax.jit(fn).lower(*args).compile()
+    mem = compiled.memory_analysis()
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+    jax.block_until_ready(compiled(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - start)
+    peak = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes
+    return best, peak, float(cost.get("flops", 0.0))
+
+
+def dense_flops(fn, args):
+    """cost_analysis FLOPs of a dense formula, compiled but never run (so also where it cannot fit)."""
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    return float((cost[0] if isinstance(cost, (list, tuple)) else cost).get("flops", 0.0))
+
+
+def run(sizes):
+    rows = []
+    total = sum(len(cases(make_inputs(4))) for _ in sizes)
+    with tqdm(total=total, desc="bench_graph", file=sys.stderr) as bar:
+        for size in sizes:
+            x = make_inputs(size)
+            table = cases(x)
+            dense_of = {op: (fn, args) for op, path, fn, args, _ in table if path == "dense"}
+            dense_time = {}
+            for op, path, fn, args, loop in table:
+                bar.set_postfix_str(f"{size}x{size} {op} {path}")
+                row = {"size": size, "op": op, "path": path}
+                if path == "dense" and dense_bytes(size) > DENSE_LIMIT_BYTES:
+                    row["note"] = f"skipped: N x N needs ~{dense_bytes(size) / 2 ** 30:.0f} GB"
+                    rows.append(row)
+                    bar.update()
+                    continue
+                repeats = 3 if size <= 64 else 1
+                seconds, peak, flops = measure(fn, args, repeats)
+                if loop or (loop is None and size * size > 1024):  # scanned: credit the dense formula's FLOPs
+                    flops = dense_flops(*dense_of[op])
+                row.update(ms=1e3 * seconds, peak_mb=peak / 2 ** 20, gflop=flops / 1e9,
+                           peak_frac=flops / seconds / 1e9 / MATMUL_PEAK_GFLOPS)
+                if path == "dense":
+                    dense_time[op] = seconds
+                rows.append(row)
+                bar.update()
+            for row in rows:
+                if row["size"] == size and "ms" in row and row["op"] in dense_time:
+                    row["speedup"] = dense_time[row["op"]] / (row["ms"] / 1e3)
+    return rows
+
+
+def format_table(rows):
+    lines = ["| map | op | path | time (ms) | peak mem (MB) | GFLOP | % of 135 GFLOP/s | x vs dense |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if "ms" not in r:
+            lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['note']} | | | | |")
+            continue
+        speed = f"{r['speedup']:.1f}" if "speedup" in r else "-"
+        lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['ms']:.2f} | {r['peak_mb']:.1f} | "
+                     f"{r['gflop']:.3f} | {100 * r['peak_frac']:.1f} | {speed} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[32, 64, 128])
+    parser.add_argument("--out", default="experiments/results/bench/graph.md")
+    args = parser.parse_args(argv)
+    rows = run(args.sizes)
+    header = (f"# bench_graph: B={B}, D={D}, C={C}, float32, {jax.devices()[0].platform} "
+              f"({os.cpu_count()} cores); `.venv/bin/python benchmarks/bench_graph.py`\n\n"
+              "Peak memory is XLA's estimate for the compiled program (arguments + outputs + temporaries).\n"
+              "auto = semantic_propagate with block=None (on CPU: the dense formula up to 1024 nodes, else blocked 256).\n\n")
+    text = header + format_table(rows) + "\n"
+    print(text)
+    if args.out:
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        tmp = args.out + ".tmp"
+        with open(tmp, "w") as f:
+            f.write(text)
+        os.replace(tmp, args.out)
+
+
+if __name__ == "__main__":
+    main()

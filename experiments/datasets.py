@@ -1,0 +1,39 @@
+"""Map-dataset protocols (plain data) for `rsmp build-dataset` (rsmp_jax/data/build.py).
+
+    rsmp build-dataset --protocol smoke --out data/maps/smoke          # seconds
+    rsmp build-dataset --protocol cpu --out data/maps/cpu --workers 2  # minutes on 2 cores
+    rsmp build-dataset --protocol paper --out data/maps/paper --workers 16
+
+A protocol: `maps` per split (exact counts), how episodes are made (`sim`: SimConfig fields;
+`episodes_per_scene`: episodes sharing one generated scene), which steps become samples
+(`sampling`: "end" = the last step of each episode, "step" = every step, so an episode of T
+steps gives T maps; the last episode of a split is cut to hit the count), `mapping`
+(MapConfig fields, rsmp_jax/mapping/config.py), and `episodes_per_shard` (what a kill can lose).
+The paper's counts are its section 4.1: 39,256 / 5,100 / 5,404 accumulated maps.
+"""
+
+BASE = {
+    "sim": {"steps": 10},             # Fig. 4 of the paper shows 10-step episodes
+    "mapping": {},                    # MapConfig defaults
+    "sampling": "step",
+    "episodes_per_scene": 8,
+    "episodes_per_shard": 16,
+}
+
+PROTOCOLS = {
+    "paper": {"maps": {"train": 39256, "val": 5100, "test": 5404}, "episodes_per_scene": 16,
+              "episodes_per_shard": 32},
+    # Sized so that building it takes a few minutes on 2 cores and training on it about an hour.
+    "cpu": {"maps": {"train": 2000, "val": 300, "test": 300}},
+    "smoke": {"maps": {"train": 24, "val": 8, "test": 8}, "sim": {"steps": 4}, "episodes_per_scene": 2,
+              "episodes_per_shard": 2},
+}
+
+
+def get_config(name):
+    if name not in PROTOCOLS:
+        raise KeyError(f"unknown dataset protocol {name!r} (known: {', '.join(PROTOCOLS)})")
+    protocol = {**BASE, **PROTOCOLS[name], "name": name}
+    protocol["sim"] = {**BASE["sim"], **PROTOCOLS[name].get("sim", {})}
+    protocol["mapping"] = {**BASE["mapping"], **PROTOCOLS[name].get("mapping", {})}
+    return protocol

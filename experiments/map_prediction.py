@@ -1,0 +1,99 @@
+"""Map-prediction experiments of the RSMPNet paper (Tables 1-3), shared by paper.py, cpu.py, smoke.py.
+
+A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[variant] (which model).
+Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `sscnav` and
+`no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
+numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
+
+Protocols:
+- paper: the paper's section 4.2: Adam lr 2e-4, batch 8, 50 epochs, full ResNet-18 widths (a GPU).
+- cpu:   the whole ablation on a 2-core CPU in about an hour: the "cpu" dataset of
+         experiments/datasets.py, channel widths x 0.25, 3 epochs, lr 2e-3 (~4-5 minutes a run).
+- smoke: seconds, for tests and for trying the commands.
+"""
+
+LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
+
+PROTOCOLS = {
+    "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
+              "checkpoint_every": 1000, "log_every": 50},
+    # 750 steps instead of the paper's ~245,000, so a 10x larger step size (the paper's batch kept).
+    # Measured on m0 (val mIoU, all cells): 4.04 with lr 2e-4 for 3 epochs; 4.39 with 1e-3 and
+    # 5.29 with 3e-3 for 1 epoch; 2e-3 stays clear of the instability of the largest.
+    "cpu": {"width": 0.25, "data": "data/maps/cpu", "epochs": 3, "batch_size": 8, "learning_rate": 2e-3,
+            "checkpoint_every": 100, "log_every": 10},
+    "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
+              "checkpoint_every": 20, "log_every": 5},
+}
+
+# variant -> model config without the protocol's width (the model registry checks the keys)
+VARIANTS = {
+    "no_prediction": {"name": "no_prediction"},
+    "sscnav": {"name": "sscnav"},
+    "m0": {"name": "l2m_unet"},
+    "m1": {"name": "m1"},
+    "m2": {"name": "m2"},
+    "m3": {"name": "m3", "lambda": 0.3},
+    "m4": {"name": "m4", "lambda": 0.3},
+    "m5": {"name": "m5", "lambda": 0.3},
+    **{f"m5_lambda{lam}": {"name": "m5", "lambda": lam} for lam in LAMBDAS if lam != 0.3},
+}
+
+
+def make_config(protocol: str, variant: str) -> dict:
+    if protocol not in PROTOCOLS:
+        raise KeyError(f"unknown protocol {protocol!r} (known: {', '.join(PROTOCOLS)})")
+    if variant not in VARIANTS:
+        raise KeyError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)})")
+    p = PROTOCOLS[protocol]
+    model = {**VARIANTS[variant], "num_classes": 27}
+    if model["name"] != "no_prediction":
+        model["width"] = p["width"]
+    return {
+        "name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant,
+        "model": model,
+        "data": {"root": p["data"], "map_shape": [64, 64, 27], "train_split": "train", "eval_split": "test"},
+        "train": {"batch_size": p["batch_size"], "epochs": p["epochs"], "learning_rate": p["learning_rate"], "seed": 0,
+                  "checkpoint_every": p["checkpoint_every"], "log_every": p["log_every"],
+                  "eval_batch_size": 32},
+    }
+
+
+# The paper's numbers (mIoU %, mF1, mAcc %), from ../shared/seeds/rsmpnet-paper.txt Tables 1-3.
+TABLES = {
+    "ablation": {
+        "title": "Ablation (paper Table 1)",
+        "rows": [
+            ("M0", "m0", "UNet-ResNet18 (L2M)", (24.87, 0.3845, 33.18)),
+            ("M1", "m1", "+ SeGRM", (25.79, 0.3959, 33.83)),
+            ("M2", "m2", "+ SpGRM", (25.97, 0.3987, 34.20)),
+            ("M3", "m3", "+ SeGRM + sem. loss", (26.23, 0.4025, 34.66)),
+            ("M4", "m4", "+ SeGRM, SpGRM sequential + sem. loss", (26.11, 0.4008, 34.52)),
+            ("M5", "m5", "+ SeGRM, SpGRM parallel + sem. loss", (26.33, 0.4048, 35.21)),
+        ],
+    },
+    "lambda": {
+        "title": "Loss weight lambda_M on M5 (paper Table 2)",
+        "rows": [
+            ("0.1", "m5_lambda0.1", "", (25.95, 0.3988, 34.45)),
+            ("0.3", "m5", "", (26.33, 0.4048, 35.21)),
+            ("0.5", "m5_lambda0.5", "", (26.13, 0.4005, 34.87)),
+            ("0.7", "m5_lambda0.7", "", (26.24, 0.4028, 34.92)),
+            ("0.9", "m5_lambda0.9", "", (25.87, 0.3983, 34.64)),
+        ],
+    },
+    "comparison": {
+        "title": "Comparison (paper Table 3)",
+        "figures": ("iou", "acc"),  # per-class bars, the paper's Figs. 6-7
+        "rows": [
+            ("No Prediction", "no_prediction", "argmax of the input map", (16.69, 0.2777, 21.48)),
+            ("SSCNav", "sscnav", "ResNet encoder-decoder, no skips", (23.35, 0.3621, 31.37)),
+            ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
+            ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
+        ],
+    },
+}
+
+# Every variant the tables need, in the order `rsmp ablation` runs them (the lambda sweep last).
+ABLATION = tuple(dict.fromkeys(variant for name in ("ablation", "comparison", "lambda")
+                               for _, variant, _, _ in TABLES[name]["rows"]))

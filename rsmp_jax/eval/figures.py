@@ -1,0 +1,98 @@
+"""`rsmp predict`: PNG panels of input map, prediction and ground truth, in rsmp_jax.classes.COLORS.
+
+    maps = read_maps("shard.npz")    # {"map": (N, H, W, C) float32, "labels"?: (N, H, W), "observed"?: (N, H, W)}
+    save_panels(path, maps["map"], pred, labels=..., observed=...)
+
+One row per map; columns: the input (argmax of the partial map, unobserved cells black), the
+prediction (argmax of the logits), the ground truth when known; a legend of the classes shown.
+"""
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from rsmp_jax.classes import COLORS, NAMES, colorize
+from rsmp_jax.errors import UserError
+
+UNOBSERVED = np.array([0, 0, 0], np.uint8)  # no class is black
+
+
+def read_maps(path) -> dict:
+    """An .npz with "map" (N, H, W, C) and optionally "labels" (N, H, W), "observed" (N, H, W)."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in ("map", "labels", "observed") if k in npz.files}
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such file") from None
+    except (OSError, ValueError) as err:
+        raise UserError(f"{path}: not a readable .npz ({err})") from None
+    if "map" not in data:
+        raise UserError(f"{path}: no array named 'map' (N, H, W, {len(NAMES)})")
+    maps = data["map"]
+    if maps.ndim == 3:
+        data = {k: v[None] for k, v in data.items()}
+        maps = data["map"]
+    if maps.ndim != 4 or maps.shape[-1] != len(NAMES):
+        raise UserError(f"{path}: 'map' has shape {maps.shape}, expected (N, H, W, {len(NAMES)})")
+    return data
+
+
+def save_panels(path, maps, pred, *, labels=None, observed=None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    if observed is None:  # a never-observed cell is uniform
+        observed = maps.max(axis=-1) > 1.0 / maps.shape[-1] + 1e-6
+    shown = np.where(observed[..., None], colorize(maps.argmax(axis=-1)), UNOBSERVED)
+    columns = [("input (unobserved black)", shown), ("prediction", colorize(pred))]
+    if labels is not None:
+        columns.append(("ground truth", colorize(labels)))
+    n = len(maps)
+    fig, axes = plt.subplots(n, len(columns), figsize=(2.6 * len(columns) + 2.2, 2.6 * n), squeeze=False)
+    for row in range(n):
+        for col, (title, images) in enumerate(columns):
+            ax = axes[row, col]
+            ax.imshow(images[row], interpolation="nearest")
+            ax.set_xticks([]), ax.set_yticks([])
+            if row == 0:
+                ax.set_title(title, fontsize=9)
+    classes = np.unique(np.concatenate([pred.ravel()] + ([labels.ravel()] if labels is not None else [])))
+    fig.legend(handles=[Patch(facecolor=COLORS[c] / 255.0, edgecolor="0.6", linewidth=0.5, label=NAMES[c])
+                        for c in classes], loc="center right", fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1 - 1.6 / fig.get_figwidth(), 1))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def save_per_class_bars(path, series: dict, metric: str, title: str) -> None:
+    """Grouped bars, one group per class: series = {method: per-class values in [0, 1] or None}
+    (like the paper's Figs. 6-7), values drawn in %."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.arange(len(NAMES))
+    width = 0.8 / max(len(series), 1)
+    fig, ax = plt.subplots(figsize=(14, 4))
+    for i, (label, values) in enumerate(series.items()):
+        heights = [100 * v if v is not None else 0.0 for v in values]
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, heights, width, label=label)
+    ax.set_xticks(x, NAMES, rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel(f"{metric} (%)")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, path)

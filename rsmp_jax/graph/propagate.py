@@ -1,0 +1,164 @@
+"""Graph propagation over the h x w pixel nodes of a feature map, without N x N matrices (N = h w).
+
+Both functions compute softmax_rows(A) . V for one adjacency A (N x N) over the nodes of a map,
+batched over the leading axis; layouts are NHWC, v is (B, h, w, D) and the result has v's shape.
+
+spatial_propagate(v, temperature=1.0)
+    A_sp(i, j) = -manhattan(i, j) / temperature (SpGRM, Eq. 4). exp(-(|dy| + |dx|) / T) is a product,
+    so the row softmax is K_h (h x h) times K_w (w x w), each row-normalised:
+    out[a, c] = sum_{b, d} K_h[a, b] K_w[c, d] v[b, d]: two small matrix products, O(N (h + w) D).
+
+semantic_propagate(m, a_obj, v, block=None, one_hot=False)
+    A_se = M A_obj M^T (SeGRM, Eq. 3), m (B, h, w, C) the partial map at this resolution,
+    a_obj (B, C, C). softmax_rows(A_se) . V is attention with queries M A_obj, keys M, head size C
+    and scale 1. Paths, all exact (float32 rounding):
+    - one_hot=True (every row of m one-hot or zero, e.g. majority-pooled maps): queries and keys
+      take at most C + 1 values, so the sum over keys is a sum over classes: with S = M^T V
+      (C x D), counts n = M^T 1, n_0 zero rows (whose logits are 0) and S_0 their feature sum,
+      a node of class a gets (sum_c e^{A_ac} S_c + S_0) / (sum_c n_c e^{A_ac} + n_0) and a zero
+      row the mean of V: a (C + 1)-row table gathered by class, O(N C D), no blocks.
+    - block=None and N <= DENSE_MAX_NODES: the N x N logits are small, so one fused dense
+      computation: on GPU/TPU jax.nn.dot_product_attention (C and D zero-padded to one multiple of
+      8, scale 1); on CPU plain softmax(q k^T) v, which benchmarks/bench_graph.py measures faster
+      there than dot_product_attention (whose padding of C to D's width triples the logit work).
+    - otherwise: online softmax over key blocks of `block` nodes (default DEFAULT_BLOCK), memory
+      O(B N block) forwards and backwards: the gradient is the flash-attention backward pass
+      (a custom VJP that recomputes each block's probabilities from the saved log-sum-exp).
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+DENSE_MAX_NODES = 1024
+DEFAULT_BLOCK = 256
+
+
+def _manhattan_kernel(n: int, temperature: float):
+    """(n, n) row-normalised exp(-|a - b| / T)."""
+    idx = jnp.arange(n, dtype=jnp.float32)
+    logits = -jnp.abs(idx[:, None] - idx[None, :]) / temperature
+    return jax.nn.softmax(logits, axis=-1)
+
+
+def spatial_propagate(v, temperature: float = 1.0):
+    """softmax_rows(-manhattan / T) . v for v (B, h, w, D); exact, separable."""
+    rows = _manhattan_kernel(v.shape[1], temperature)
+    cols = _manhattan_kernel(v.shape[2], temperature)
+    return jnp.einsum("ab,cd,nbdk->nack", rows, cols, v)
+
+
+def _class_pooled(m, a_obj, v):
+    """Exact softmax(M A M^T) V for one example when every row of m is one-hot or zero.
+
+    m (N, C), a_obj (C, C), v (N, D) -> (N, D). A node's logits depend only on its own class (or
+    its being a zero row) and on the keys' classes, so the result is a (C + 1)-row table
+    gathered by class: O(C^2 D) for the table, O(N C D) for the class sums and the gather.
+    """
+    counts = jnp.sum(m, 0)                             # (C,) nodes per class
+    zero_rows = m.shape[0] - jnp.sum(counts)            # nodes whose logits are all 0
+    sums = m.T @ v                                      # (C, D) feature sum per class
+    total = jnp.sum(v, 0)
+    zero_sum = total - jnp.sum(sums, 0)                 # (D,) feature sum of the zero rows
+    present = counts > 0
+    # per query class: the largest logit some key attains (over present classes, and 0 if a zero row exists)
+    shift = jnp.max(jnp.where(present, a_obj, -jnp.inf), -1, keepdims=True)
+    shift = jnp.where(zero_rows > 0, jnp.maximum(shift, 0.0), shift)
+    weights = jnp.exp(jnp.where(present, a_obj - shift, -jnp.inf))   # (C, C); absent classes weigh 0
+    # exp(0 - shift) per zero row; when there are none it is multiplied by 0, and the clamp keeps it finite
+    zero_weight = jnp.exp(-jnp.maximum(shift, 0.0))                   # (C, 1)
+    table = (weights @ sums + zero_weight * zero_sum) / (weights @ counts[:, None] + zero_rows * zero_weight)
+    # a zero-row query has all logits 0: the plain mean of v
+    return m @ table + (1.0 - jnp.sum(m, -1, keepdims=True)) * (total / m.shape[0])
+
+
+def _dense_attention(q, k, v):
+    """Batched exact attention softmax(q k^T) v with the N x N logits; q, k (B, N, C), v (B, N, D)."""
+    if jax.default_backend() == "cpu":
+        return jax.nn.softmax(q @ jnp.swapaxes(k, 1, 2), axis=-1) @ v
+    return fused_attention(q, k, v)
+
+
+def fused_attention(q, k, v):
+    """The same through jax.nn.dot_product_attention; q, k (B, N, C), v (B, N, D).
+
+    It wants one head size for queries, keys and values: all are zero-padded to a multiple of 8
+    that holds both C and D (zero columns change neither q . k nor the kept output columns).
+    """
+    size = -(-max(q.shape[-1], v.shape[-1]) // 8) * 8
+    pad = lambda a: jnp.pad(a, ((0, 0), (0, 0), (0, size - a.shape[-1])))[:, :, None]
+    out = jax.nn.dot_product_attention(pad(q), pad(k), pad(v), scale=1.0)
+    return out[:, :, 0, :v.shape[-1]]
+
+
+def _key_blocks(k, v, block):
+    """Pad keys to a multiple of `block` and split: (nb, block, C), (nb, block, D), valid (nb, block)."""
+    n = k.shape[0]
+    pad = -n % block
+    valid = jnp.arange(n + pad) < n
+    split = lambda a: jnp.pad(a, ((0, pad), (0, 0))).reshape(-1, block, a.shape[-1])
+    return split(k), split(v), valid.reshape(-1, block)
+
+
+def _flash_forward(q, k, v, block):
+    kb, vb, valid = _key_blocks(k, v, block)
+
+    def step(carry, blk):
+        run_max, run_sum, acc = carry
+        k_j, v_j, valid_j = blk
+        s = jnp.where(valid_j, q @ k_j.T, -jnp.inf)           # (N, block)
+        new_max = jnp.maximum(run_max, jnp.max(s, -1))
+        p = jnp.exp(s - new_max[:, None])
+        rescale = jnp.exp(run_max - new_max)
+        return (new_max, run_sum * rescale + jnp.sum(p, -1), acc * rescale[:, None] + p @ v_j), None
+
+    n = q.shape[0]
+    init = (jnp.full((n,), -jnp.inf, q.dtype), jnp.zeros((n,), q.dtype), jnp.zeros((n, v.shape[1]), v.dtype))
+    (run_max, run_sum, acc), _ = jax.lax.scan(step, init, (kb, vb, valid))
+    return acc / run_sum[:, None], run_max + jnp.log(run_sum)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
+def _flash_attention(q, k, v, block):
+    """softmax(q k^T) v for one example by online softmax over key blocks; q, k (N, C), v (N, D)."""
+    return _flash_forward(q, k, v, block)[0]
+
+
+def _flash_fwd(q, k, v, block):
+    out, lse = _flash_forward(q, k, v, block)
+    return out, (q, k, v, out, lse)
+
+
+def _flash_bwd(block, residuals, d_out):
+    q, k, v, out, lse = residuals
+    kb, vb, valid = _key_blocks(k, v, block)
+    delta = jnp.sum(d_out * out, -1, keepdims=True)           # (N, 1) = rowsum(dP * P)
+
+    def step(d_q, blk):
+        k_j, v_j, valid_j = blk
+        p = jnp.where(valid_j, jnp.exp(q @ k_j.T - lse[:, None]), 0.0)   # (N, block) probabilities
+        d_s = p * (d_out @ v_j.T - delta)
+        return d_q + d_s @ k_j, (d_s.T @ q, p.T @ d_out)
+
+    d_q, (d_k, d_v) = jax.lax.scan(step, jnp.zeros_like(q), (kb, vb, valid))
+    n = k.shape[0]
+    return d_q, d_k.reshape(-1, k.shape[1])[:n], d_v.reshape(-1, v.shape[1])[:n]
+
+
+_flash_attention.defvjp(_flash_fwd, _flash_bwd)
+
+
+def semantic_propagate(m, a_obj, v, block: int | None = None, one_hot: bool = False):
+    """softmax_rows(M A_obj M^T) . V; m (B, h, w, C), a_obj (B, C, C), v (B, h, w, D) -> (B, h, w, D)."""
+    b, h, w, c = m.shape
+    keys = m.reshape(b, h * w, c)
+    values = v.reshape(b, h * w, v.shape[-1])
+    if one_hot:
+        out = jax.vmap(_class_pooled)(keys, a_obj, values)
+    elif block is None and h * w <= DENSE_MAX_NODES:
+        out = _dense_attention(keys @ a_obj, keys, values)
+    else:
+        blocked = lambda q, k, x: _flash_attention(q, k, x, block or DEFAULT_BLOCK)
+        out = jax.vmap(blocked)(keys @ a_obj, keys, values)
+    return out.reshape(v.shape)

@@ -1,0 +1,100 @@
+"""SeGRM, SpGRM and the Relationship Reasoning Layer (Sec. 3.2), as UNet block hooks.
+
+At a block with features X (B, h, w, D) (N = h w nodes) and the network input M (B, H, W, C),
+M_p = pool_map(M, (h, w), pooling) and, per module, the GCN step of Eq. 1 with the row-softmax
+normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
+
+- SeGRM: A_obj = W1 X W2 (B, C, C) (Eq. 2; W1 (C, N) maps nodes to classes, W2 (D, C) channels to
+  classes), A = M_p A_obj M_p^T (Eq. 3), propagated by `semantic_propagate`.
+  params {"w1", "w2", "ln": {"scale", "bias"}, "theta" (D, D)}.
+- SpGRM: A = -manhattan / temperature (Eq. 4), propagated by `spatial_propagate`.
+  params {"ln", "theta"}.
+- The layer: "parallel" (the paper's): X + Z_se(X) + Z_sp(X); "sequential" (Guan et al.'s):
+  Y = X + Z_se(X), then Y + Z_sp(Y); with one module only, X + Z.
+
+`relationship_layer(...)` returns a `rsmp_jax.nn.unet.BlockHook`; its aux holds, when SeGRM is
+present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationship loss needs.
+The layer keeps no state ({}). Hard ("majority") M_p selects the exact class-pooled propagation.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from rsmp_jax.graph.pooling import pool_map
+from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
+from rsmp_jax.nn import init as initializers
+from rsmp_jax.nn.norm import layer_norm, layer_norm_apply
+from rsmp_jax.nn.unet import BlockHook
+
+AGGREGATIONS = ("parallel", "sequential")
+_theta_init = initializers.glorot_uniform()
+
+
+def _gcn_init(key, d):
+    _, ln = layer_norm().init(None, (d,))
+    return {"ln": ln, "theta": _theta_init(key, (d, d))}
+
+
+def _gcn_values(params, x):
+    """LN(X) . Theta, the values every propagation step mixes."""
+    return layer_norm_apply(params["ln"], x) @ params["theta"]
+
+
+def segrm_init(key, feature_shape, num_classes: int):
+    h, w, d = feature_shape
+    k1, k2, k3 = jax.random.split(key, 3)
+    return {**_gcn_init(k3, d),
+            "w1": initializers.normal(1 / math.sqrt(h * w))(k1, (num_classes, h * w)),
+            "w2": initializers.normal(1 / math.sqrt(d))(k2, (d, num_classes))}
+
+
+def segrm(params, x, m, *, block=None, one_hot=False):
+    """x (B, h, w, D), m (B, h, w, C) -> (Z_se (B, h, w, D), A_obj (B, C, C))."""
+    b, h, w, d = x.shape
+    a_obj = params["w1"] @ x.reshape(b, h * w, d) @ params["w2"]
+    z = semantic_propagate(m, a_obj, _gcn_values(params, x), block=block, one_hot=one_hot)
+    return jax.nn.relu(z), a_obj
+
+
+def spgrm_init(key, feature_shape):
+    return _gcn_init(key, feature_shape[-1])
+
+
+def spgrm(params, x, *, temperature=1.0):
+    """x (B, h, w, D) -> Z_sp (B, h, w, D)."""
+    return jax.nn.relu(spatial_propagate(_gcn_values(params, x), temperature))
+
+
+def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation: str = "parallel",
+                       pooling: str = "majority", temperature: float = 1.0, block=None) -> BlockHook:
+    if not (semantic or spatial):
+        raise ValueError("relationship_layer: needs SeGRM, SpGRM or both")
+    if aggregation not in AGGREGATIONS:
+        raise ValueError(f"relationship_layer: aggregation {aggregation!r}, expected one of {AGGREGATIONS}")
+    one_hot = pooling == "majority"
+
+    def init(key, feature_shape, input_shape):
+        k_se, k_sp = jax.random.split(key)
+        params = {}
+        if semantic:
+            params["semantic"] = segrm_init(k_se, feature_shape, input_shape[-1])
+        if spatial:
+            params["spatial"] = spgrm_init(k_sp, feature_shape)
+        return params, {}
+
+    def apply(params, state, x, inputs, *, train: bool):
+        del train
+        aux, y = {}, x
+        if semantic:
+            m = pool_map(inputs, x.shape[1:3], pooling)
+            z_se, a_obj = segrm(params["semantic"], x, m, block=block, one_hot=one_hot)
+            aux = {"m": m, "a_obj": a_obj}
+            y = y + z_se
+        if spatial:
+            source = y if aggregation == "sequential" else x
+            y = y + spgrm(params["spatial"], source, temperature=temperature)
+        return y, state, aux
+
+    return BlockHook(init, apply)

@@ -1,0 +1,88 @@
+"""`rsmp build-dataset` and `rsmp accumulate` (see docs/mapping.md).
+
+    rsmp build-dataset --protocol cpu --out data/maps/cpu --workers 2
+    rsmp accumulate RECORDING.mcap --out DIR [--protocol cpu] [--mpcat40] [--depth-topic ...]
+"""
+
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("build-dataset", help="episodes -> accumulated maps + ground truth, sharded per split")
+    p.add_argument("--protocol", required=True, help="a protocol of --protocols: smoke, cpu or paper")
+    p.add_argument("--out", required=True, help="dataset folder (resumes an interrupted build of the same protocol)")
+    p.add_argument("--source", default="sim", help="'sim' (simulate the episodes) or a folder of MCAP episodes")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--protocols", default=None, help="protocol file (default experiments/datasets.py)")
+    p.set_defaults(run=run_build_dataset)
+
+    p = subparsers.add_parser("accumulate", help="accumulated semantic maps of your own MCAP recording (npz + PNG)")
+    p.add_argument("recording", help="MCAP file with depth, semantic, CameraInfo, pose and static-TF topics")
+    p.add_argument("--out", required=True, help="folder for maps.npz, maps.png and final.png")
+    p.add_argument("--protocol", default="cpu", help="whose mapping settings to use (default cpu)")
+    p.add_argument("--protocols", default=None, help="protocol file (default experiments/datasets.py)")
+    p.add_argument("--every", type=int, default=1, help="draw every k-th step in maps.png (at most 16 rows)")
+    p.add_argument("--stride", type=int, default=1, help="use every k-th frame of the recording")
+    p.add_argument("--mpcat40", action="store_true", help="semantic images hold mpcat40 ids (Habitat/MP3D)")
+    add_topic_arguments(p)
+    p.set_defaults(run=run_accumulate)
+
+
+def add_topic_arguments(parser) -> None:
+    """One option per field of rsmp_jax.data.mcap_io.Topics: --depth-topic, ..., --world-frame, ..."""
+    import dataclasses
+
+    from rsmp_jax.data.mcap_io import Topics
+
+    for field in dataclasses.fields(Topics):
+        flag = field.name if field.name.endswith("_frame") else f"{field.name}_topic"
+        parser.add_argument(f"--{flag.replace('_', '-')}", dest=f"topic_{field.name}", default=field.default,
+                            metavar="FRAME" if field.name.endswith("_frame") else "TOPIC", help=f"default {field.default}")
+
+
+
+def load_protocol(name: str, path=None) -> dict:
+    from rsmp_jax.train.config import load_module
+
+    if path is None:
+        here = Path("experiments/datasets.py")
+        path = here if here.is_file() else Path(__file__).resolve().parents[2] / "experiments" / "datasets.py"
+    get_config = load_module(str(path), "get_config")
+    try:
+        return get_config(name)
+    except KeyError as err:
+        from rsmp_jax.errors import UserError
+
+        raise UserError(f"--protocol: {err.args[0]}") from None
+
+
+def run_build_dataset(args) -> None:
+    import time
+
+    from rsmp_jax.data.build import build_dataset
+    from rsmp_jax.errors import UserError
+
+    if args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    start = time.perf_counter()
+    manifest = build_dataset(load_protocol(args.protocol, args.protocols), args.out, args.source, args.workers)
+    splits = manifest["splits"]
+    size = sum(s["bytes"] for split in splits.values() for s in split["shards"])
+    print(f"{args.out}: " + ", ".join(f"{n} {s['num_maps']}" for n, s in splits.items())
+          + f" maps, {size / 1e6:.1f} MB, {time.perf_counter() - start:.0f} s; see {args.out}/stats.md")
+
+
+def run_accumulate(args) -> None:
+    import dataclasses
+
+    from rsmp_jax.data.mcap_io import Topics
+    from rsmp_jax.mapping.recording import accumulate_recording
+
+    topics = Topics(**{f.name: getattr(args, f"topic_{f.name}") for f in dataclasses.fields(Topics)})
+    protocol = load_protocol(args.protocol, args.protocols)
+    summary = accumulate_recording(args.recording, args.out, protocol["mapping"], topics, every=args.every,
+                                   stride=args.stride, mpcat40=args.mpcat40)
+    agreement = summary.get("observed_agreement")
+    print(f"{args.recording}: {summary['steps']} steps -> {summary['npz']}, {summary['png']}; observed "
+          f"{100 * summary['observed_fraction_last']:.1f}% of the last map"
+          + ("" if agreement is None else f", argmax = ground truth on {100 * agreement:.1f}% of observed cells"))

@@ -1,0 +1,92 @@
+"""Bring your own recording: an MCAP file -> accumulated maps (npz) and PNGs (`rsmp accumulate`).
+
+`accumulate_recording(path, out, mapping, topics, every=1, stride=1, mpcat40=False)`:
+- reads the episode with `rsmp_jax.data.mcap_io.read_episode(path, topics)` (topics and frame
+  names configurable: `Topics`), keeps every `stride`-th frame, converts mpcat40 semantic ids
+  to our 27 classes if asked (`rsmp_jax.data.mpcat40`), validates it (UserError naming the file
+  and step) and accumulates it with MapConfig(**mapping), the canvas enlarged to cover the
+  whole trajectory (its distance from the first pose + depth_max, on each side);
+- if the recording names a scene seed (the simulator's recordings do), regenerates the scene
+  and adds the ground-truth crops and the agreement on observed cells;
+- writes, atomically, out/maps.npz: "map" (T, H, W, 27) float32, "observed" (T, H, W) bool,
+  "poses" (T, 3), "stamps" (T,) ns, and "labels" (T, H, W) uint8 when there is ground truth
+  (the keys `rsmp predict` reads); out/maps.png (every `every`-th step, at most 16 rows) and
+  out/final.png (the last step). Returns a summary dict.
+"""
+
+import dataclasses
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from rsmp_jax.errors import UserError
+
+MAX_ROWS = 16
+
+
+def trajectory_canvas(config, poses) -> int:
+    """Smallest canvas side (cells, a multiple of 16, at least config's) that keeps all evidence."""
+    reach = float(np.hypot(*(np.asarray(poses)[:, :2] - np.asarray(poses)[0, :2]).T).max()) + config.depth_max
+    return max(config.canvas_size, 16 * math.ceil((2 * reach / config.resolution + 2) / 16))
+
+
+def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, stride: int = 1,
+                         mpcat40: bool = False) -> dict:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rsmp_jax.data.mcap_io import Topics, read_episode
+    from rsmp_jax.data.stats import render_pair_row, save_png
+    from rsmp_jax.mapping.config import MapConfig
+    from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
+
+    if every < 1 or stride < 1:
+        raise UserError(f"--every and --stride must be >= 1, got {every} and {stride}")
+    episode = read_episode(str(path), topics or Topics())
+    keep = slice(None, None, stride)
+    semantic = episode.semantic[keep]
+    if mpcat40:
+        from rsmp_jax.data.mpcat40 import to_27
+
+        try:
+            semantic = to_27(semantic)
+        except ValueError as err:
+            raise UserError(f"{path}: {err}") from None
+    episode = dataclasses.replace(episode, rgb=episode.rgb[keep], depth=episode.depth[keep], semantic=semantic,
+                                  poses=episode.poses[keep], stamps=episode.stamps[keep])
+    validate_episode(episode, str(path))
+    config = MapConfig(**mapping)
+    config = dataclasses.replace(config, canvas_size=trajectory_canvas(config, episode.poses))
+    maps, observed = accumulate(episode, config)
+    arrays = {"map": maps, "observed": observed, "poses": episode.poses, "stamps": episode.stamps}
+    summary = {"steps": episode.steps, "canvas_size": config.canvas_size,
+               "observed_fraction_last": float(observed[-1].mean())}
+    if episode.scene_seed >= 0:
+        from rsmp_jax.sim.scene import generate_scene
+
+        scene = generate_scene(episode.scene_seed)
+        arrays["labels"] = ground_truth(scene.labels, scene.resolution, episode.poses, config).astype(np.uint8)
+        agree = (maps.argmax(-1) == arrays["labels"])[observed]
+        summary["observed_agreement"] = float(agree.mean()) if agree.size else None
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "maps.tmp.npz"
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, out / "maps.npz")
+    labels = arrays.get("labels")
+    steps = list(range(0, episode.steps, every))[-MAX_ROWS:]
+    for name, chosen in (("maps.png", steps), ("final.png", [episode.steps - 1])):
+        cols = 2 if labels is not None else 1
+        fig, axes = plt.subplots(len(chosen), cols, figsize=(2.3 * cols * (1 + (name == "final.png")),
+                                                                2.3 * len(chosen) * (1 + (name == "final.png"))),
+                                 squeeze=False)
+        for row, t in zip(axes, chosen):
+            render_pair_row(row, maps[t], None if labels is None else labels[t], observed[t], f"step {t}")
+        save_png(fig, out / name)
+        plt.close(fig)
+    summary.update(npz=str(out / "maps.npz"), png=str(out / "maps.png"))
+    return summary

@@ -1,0 +1,60 @@
+"""ResNet-18 encoder-decoders with optional Relationship Reasoning Layers: SSCNav-style, L2M's
+UNet (M0) and RSMPNet's M1-M5. One builder; `rsmp_jax.models.registry` gives each variant its
+options (skips, SeGRM, SpGRM, aggregation, semantic loss).
+
+The network is `rsmp_jax.nn.unet.resnet_unet`; with SeGRM or SpGRM, a relationship layer hooks
+every encoder and decoder block (layer0..layer4, up3..up0, full). The semantic loss L_A uses the
+last one ("full", at the map's resolution, so M_p is the hard input map and the labels are the
+ground truth itself): loss = lambda CE + (1 - lambda) relation_bce.
+"""
+
+import jax
+
+from rsmp_jax.graph.pooling import pool_labels
+from rsmp_jax.graph.reasoning import relationship_layer
+from rsmp_jax.graph.relation import relation_bce
+from rsmp_jax.models.losses import pixel_cross_entropy, relationship_enhanced
+from rsmp_jax.models.model import Model, check_input_shape, check_maps
+from rsmp_jax.nn.unet import DECODER_BLOCKS, DOWNSAMPLING, resnet_unet
+
+LOSS_BLOCK = DECODER_BLOCKS[-1]
+
+
+def build(config: dict, *, skips: bool, semantic: bool = False, spatial: bool = False,
+          aggregation: str = "parallel", semantic_loss: bool = False) -> Model:
+    name, classes = config["name"], config["num_classes"]
+    if semantic_loss and not semantic:
+        raise ValueError(f"variant {name}: the semantic loss needs SeGRM")
+    hooks = None
+    if semantic or spatial:
+        layer = relationship_layer(semantic, spatial, aggregation, config["pooling"],
+                                   config["temperature"], config["block"])
+        hooks = lambda block: layer
+    net = resnet_unet(classes, config["width"], skips, hooks)
+    one_hot = config["pooling"] == "majority"
+
+    def init(key, input_shape):
+        shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
+        _, params, state = net.init(key, shape)
+        return params, state
+
+    def apply(params, state, maps, *, train: bool):
+        check_maps(name, maps, classes)
+        logits, new_state, aux = net.apply(params, state, maps, train=train)
+        return logits.astype("float32"), new_state, aux
+
+    def loss(params, state, batch, *, train: bool):
+        logits, new_state, aux = apply(params, state, batch["map"], train=train)
+        ce = pixel_cross_entropy(logits, batch["labels"])
+        metrics = {"ce": ce}
+        total = ce
+        if semantic_loss:
+            last = aux[LOSS_BLOCK]
+            labels = pool_labels(batch["labels"], last["m"].shape[1:3], classes)
+            l_a = relation_bce(last["m"], last["a_obj"], labels, config["block"], one_hot)
+            total = relationship_enhanced(ce, l_a, config["lambda"])
+            metrics["relation_bce"] = l_a
+        metrics["loss"] = total
+        return total, (new_state, metrics)
+
+    return Model(name, config, True, init, apply, loss)

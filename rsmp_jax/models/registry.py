@@ -1,0 +1,65 @@
+"""Variants by name: a lookup table from name to (builder, options), never a chain of ifs.
+
+`build_model(config)` fills `DEFAULTS`, validates every key and value (UserError naming the key
+and listing the valid choices) and calls the variant's builder with its options.
+"""
+
+from typing import Callable, NamedTuple
+
+from rsmp_jax.classes import NUM_CLASSES
+from rsmp_jax.errors import UserError
+from rsmp_jax.graph.pooling import MODES
+from rsmp_jax.models import encoder_decoder, no_prediction
+from rsmp_jax.models.model import Model
+
+
+class Variant(NamedTuple):
+    build: Callable   # (config, **options) -> Model
+    options: dict
+
+
+_UNET = {"skips": True}
+VARIANTS = {
+    "no_prediction": Variant(no_prediction.build, {}),
+    "sscnav": Variant(encoder_decoder.build, {"skips": False}),
+    "l2m_unet": Variant(encoder_decoder.build, _UNET),
+    "m0": Variant(encoder_decoder.build, _UNET),
+    "m1": Variant(encoder_decoder.build, {**_UNET, "semantic": True}),
+    "m2": Variant(encoder_decoder.build, {**_UNET, "spatial": True}),
+    "m3": Variant(encoder_decoder.build, {**_UNET, "semantic": True, "semantic_loss": True}),
+    "m4": Variant(encoder_decoder.build, {**_UNET, "semantic": True, "spatial": True,
+                                          "aggregation": "sequential", "semantic_loss": True}),
+    "m5": Variant(encoder_decoder.build, {**_UNET, "semantic": True, "spatial": True,
+                                          "aggregation": "parallel", "semantic_loss": True}),
+}
+
+DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
+            "temperature": 1.0, "block": None}
+
+# key -> (predicate on the value, what a valid value is)
+_CHECKS = {
+    "width": (lambda v: isinstance(v, (int, float)) and v > 0, "a number > 0"),
+    "lambda": (lambda v: isinstance(v, (int, float)) and 0 <= v <= 1, "a number in [0, 1]"),
+    "num_classes": (lambda v: isinstance(v, int) and v >= 2, "an integer >= 2"),
+    "pooling": (lambda v: v in MODES, f"one of {', '.join(MODES)}"),
+    "temperature": (lambda v: isinstance(v, (int, float)) and v > 0, "a number > 0"),
+    "block": (lambda v: v is None or (isinstance(v, int) and v >= 1), "None or an integer >= 1"),
+}
+
+
+def build_model(config: dict) -> Model:
+    if not isinstance(config, dict) or "name" not in config:
+        raise UserError(f"model config: needs a 'name', one of {', '.join(VARIANTS)}")
+    name = config["name"]
+    if name not in VARIANTS:
+        raise UserError(f"model config: unknown name {name!r}; valid names: {', '.join(VARIANTS)}")
+    unknown = sorted(set(config) - set(DEFAULTS) - {"name"})
+    if unknown:
+        raise UserError(f"model config: unknown key(s) {', '.join(map(repr, unknown))}; "
+                        f"valid keys: name, {', '.join(DEFAULTS)}")
+    full = {"name": name, **DEFAULTS, **{k: v for k, v in config.items() if k != "name"}}
+    for key, (valid, what) in _CHECKS.items():
+        if isinstance(full[key], bool) or not valid(full[key]):
+            raise UserError(f"model config: {key}={full[key]!r}: expected {what}")
+    variant = VARIANTS[name]
+    return variant.build(full, **variant.options)

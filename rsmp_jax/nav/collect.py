@@ -1,0 +1,188 @@
+"""Image collection of section 3.2, rendering with the project's renderer, frozen features, cache.
+
+Poses are (N, 3) world (x, y, yaw). The three protocols of the paper:
+- PRM: stop every `prm_spacing` m along every lane's centre line and turn a full circle
+  (`circle_headings` views).
+- 3RM: `rr_poses` poses inside each rotation recognition region's window (its fixed position and
+  orientation range), half as many with its heading just before or past the window, plus
+  `none_poses` anywhere on the lanes that fall outside every region.
+- SRM: stations every `srm_spacing` m along every lane, both directions; at each, `srm_per_state` poses in
+  each of the nine Table 1 states (around a representative offset and heading of the state).
+PRM and 3RM poses get Gaussian jitter (`jitter`: xy m, yaw degrees); poses where the robot's
+disc would touch an obstacle are dropped. Every image is labelled by all three label functions
+(regions.py), so each head trains on every image where its label is defined (-1 = undefined).
+
+Splits are by position, never by frame: the floor is cut into `SPLIT_CELL` m cells and whole
+cells go to train / val / test (80/10/10 of the cells, seeded), so near-duplicate frames of one
+spot never straddle splits.
+
+A dataset is an .npz: features (N, F) float32 (F = 1280 or 2560, efficientnet.features), poses (N, 3), prm / rrm / srm (N,) int labels,
+protocol (N,) int (0 PRM, 1 3RM, 2 SRM), split (N,) int (0 train, 1 val, 2 test), and "meta", a
+JSON string with the feature network's fingerprint and weights digest, the camera and the class
+names. `load_dataset` refuses a cache made by another network or weights with a UserError.
+"""
+
+import json
+import os
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.nav import efficientnet, regions
+from rsmp_jax.nav.building import Building, lanes
+from rsmp_jax.nav.regions import SRM_NAMES, Tolerances, rotation_regions, wrap
+
+SPLIT_CELL = 0.25
+PROTOCOLS = ("PRM", "3RM", "SRM")
+_features = jax.jit(efficientnet.features, static_argnames="pooling")
+
+
+def lane_points(lane, spacing: float, margin: float = 0.3) -> np.ndarray:
+    """(K, 2) points every `spacing` m along a lane's centre line, `margin` m clear of its ends."""
+    s = np.arange(margin, lane.length() - margin + 1e-9, spacing)
+    return np.asarray(lane.start) + s[:, None] * lane.direction()
+
+
+def prm_poses(b: Building, spacing: float, headings: int, rng) -> np.ndarray:
+    out = []
+    for lane in lanes(b):
+        for p in lane_points(lane, spacing):
+            yaws = rng.uniform(0, 2 * np.pi) + np.arange(headings) * 2 * np.pi / headings
+            out.append(np.column_stack([np.tile(p, (headings, 1)), wrap(yaws)]))
+    return np.concatenate(out)
+
+
+def rrm_poses(b: Building, per_region: int, n_none: int, tol: Tolerances, rng) -> np.ndarray:
+    out = []
+    for reg in rotation_regions(b):
+        h = np.array([np.cos(reg.heading), np.sin(reg.heading)])
+        n = np.array([-h[1], h[0]])
+        along = rng.uniform(-tol.before, tol.after, per_region)
+        lateral = rng.uniform(-tol.lateral, tol.lateral, per_region)
+        xy = np.asarray(reg.centre) + along[:, None] * h + lateral[:, None] * n
+        yaw = reg.heading + rng.uniform(-tol.yaw_tol, tol.yaw_tol, per_region)
+        out.append(np.column_stack([xy, wrap(yaw)]))
+        # hard negatives: same heading, just before or past the window (the paper's images
+        # "outside the rotation recognition region"), labelled by geometry like everything else
+        k = per_region // 2
+        along = np.where(rng.random(k) < 0.5, rng.uniform(-1.5, -0.6, k), rng.uniform(tol.after + 0.25, 1.0, k))
+        xy = np.asarray(reg.centre) + along[:, None] * h + rng.uniform(-tol.lateral, tol.lateral, k)[:, None] * n
+        out.append(np.column_stack([xy, wrap(reg.heading + rng.uniform(-tol.yaw_tol, tol.yaw_tol, k))]))
+    rects = np.array([lane.rect() for lane in lanes(b)])
+    areas = (rects[:, 2] - rects[:, 0]) * (rects[:, 3] - rects[:, 1])
+    none = []
+    while sum(len(x) for x in none) < n_none:
+        k = rng.choice(len(rects), 4 * n_none, p=areas / areas.sum())
+        xy = rng.uniform(rects[k, :2], rects[k, 2:])
+        poses = np.column_stack([xy, rng.uniform(-np.pi, np.pi, len(k))])
+        none.append(poses[regions.rotation_region(b, poses, tol) == len(rotation_regions(b))])
+    out.append(np.concatenate(none)[:n_none])
+    return np.concatenate(out)
+
+
+def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radius: float, rng) -> np.ndarray:
+    """Per station and direction, `per_state` poses in each of the nine states: like the paper's
+    "images at the same pose state are put together", each state is a representative pose (offset
+    halfway into its position bin, heading 20 degrees off for the side orientations) with jitter
+    that stays inside the state's bins."""
+    out = []
+    side_phi, phi_jit = np.deg2rad(20.0), np.deg2rad(6.0)
+    for lane in lanes(b):
+        t = tol.position_frac * lane.half_width
+        e_max = max(lane.half_width - radius, t + 0.05)
+        e_side, e_jit = (t + e_max) / 2, (e_max - t) / 4
+        e_rep = {"R": -e_side, "C": 0.0, "L": e_side}
+        phi_rep = {"R": -side_phi, "C": 0.0, "L": side_phi}
+        d = lane.direction()
+        for p in lane_points(lane, spacing):
+            for sign in (1.0, -1.0):  # both directions of travel
+                dd = sign * d
+                normal = np.array([-dd[1], dd[0]])
+                for name in SRM_NAMES:
+                    e = e_rep[name[1]] + rng.uniform(-1, 1, per_state) * (t * 0.6 if name[1] == "C" else e_jit)
+                    phi = phi_rep[name[3]] + rng.uniform(-1, 1, per_state) * (tol.orientation * 0.6 if name[3] == "C" else phi_jit)
+                    xy = p + e[:, None] * normal
+                    out.append(np.column_stack([xy, wrap(np.arctan2(dd[1], dd[0]) + phi)]))
+    return np.concatenate(out)
+
+
+def jitter(poses: np.ndarray, xy: float, yaw_deg: float, rng) -> np.ndarray:
+    noise = rng.standard_normal(poses.shape) * np.array([xy, xy, np.deg2rad(yaw_deg)])
+    out = poses + noise
+    out[:, 2] = wrap(out[:, 2])
+    return out
+
+
+def split_by_position(poses: np.ndarray, fractions: tuple, seed: int) -> np.ndarray:
+    """(N,) split ids (0 train, 1 val, 2 test): whole SPLIT_CELL cells, shuffled with `seed`."""
+    cells = np.floor(poses[:, :2] / SPLIT_CELL).astype(np.int64)
+    unique, inverse = np.unique(cells, axis=0, return_inverse=True)
+    order = np.random.default_rng(seed).permutation(len(unique))
+    rank = np.empty(len(unique), np.int64)
+    rank[order] = np.arange(len(unique))
+    frac = rank / len(unique)
+    cell_split = np.where(frac < fractions[0], 0, np.where(frac < fractions[0] + fractions[1], 1, 2))
+    return cell_split[inverse.reshape(-1)]
+
+
+def extract_features(params, render_batch, poses: np.ndarray, batch: int, pooling: str, desc: str = None) -> np.ndarray:
+    """Render `poses` in batches of `batch` (the last one padded, so one shape compiles) with
+    render_batch(poses) -> (n, h, w, 3) uint8, and return their (N, F) features (efficientnet.features)."""
+    feats = []
+    for i in tqdm(range(0, len(poses), batch), desc=desc, disable=desc is None, unit="batch"):
+        chunk = poses[i:i + batch]
+        padded = np.concatenate([chunk, np.repeat(chunk[-1:], batch - len(chunk), axis=0)])
+        feats.append(np.asarray(_features(params, render_batch(padded), pooling))[:len(chunk)])
+    return np.concatenate(feats)
+
+
+def collect_poses(b: Building, world, sizes: dict, jit_cfg: dict, seed: int, tol: Tolerances = Tolerances()):
+    """All three protocols' poses, jittered and collision-free -> (poses (N, 3), protocol (N,))."""
+    rng = np.random.default_rng(seed)
+    sets = [
+        jitter(prm_poses(b, sizes["prm_spacing"], sizes["circle_headings"], rng), jit_cfg["xy"], jit_cfg["yaw_deg"], rng),
+        jitter(rrm_poses(b, sizes["rr_poses"], sizes["none_poses"], tol, rng), jit_cfg["xy"], jit_cfg["yaw_deg"], rng),
+        srm_poses(b, sizes["srm_spacing"], sizes["srm_per_state"], tol, world.radius, rng),
+    ]
+    poses = np.concatenate(sets)
+    protocol = np.concatenate([np.full(len(s), k) for k, s in enumerate(sets)])
+    keep = np.array([world.free(p[:2]) for p in poses])
+    return poses[keep], protocol[keep]
+
+
+def label_poses(b: Building, poses: np.ndarray, tol: Tolerances = Tolerances()) -> dict:
+    return {"prm": regions.semantic_region(b, poses[:, :2]),
+            "rrm": regions.rotation_region(b, poses, tol),
+            "srm": np.array([regions.pose_state(b, p, tol) for p in poses], np.int64)}
+
+
+def meta_for(params, pooling: str, camera: dict, b: Building) -> dict:
+    return {"network": efficientnet.fingerprint(pooling), "weights": efficientnet.weights_digest(params), "camera": camera,
+            "names": {"prm": list(regions.prm_names(b)), "rrm": list(regions.rrm_names(b)), "srm": list(SRM_NAMES)}}
+
+
+def save_dataset(path: str, arrays: dict, meta: dict) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp.npz"
+    np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
+    os.replace(tmp, path)
+
+
+def load_dataset(path: str, params=None, pooling: str = "mean") -> tuple:
+    """-> (arrays dict, meta dict); with `params`, refuses features made by another network,
+    other weights or another pooling."""
+    if not os.path.isfile(path):
+        raise UserError(f"{path}: feature cache not found (run `rsmp nav collect` first)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+            meta = json.loads(str(z["meta"]))
+    except (OSError, ValueError, KeyError) as err:
+        raise UserError(f"{path}: not a nav feature cache ({err})") from None
+    if params is not None and (meta.get("network") != efficientnet.fingerprint(pooling)
+                               or meta.get("weights") != efficientnet.weights_digest(params)):
+        raise UserError(f"{path}: features were made by another network ({meta.get('network')}, weights "
+                        f"{meta.get('weights')}); re-run `rsmp nav collect`")
+    return arrays, meta

@@ -1,0 +1,114 @@
+"""The decision process of section 2.2.2 and the control strategies of Table 2, from images only.
+
+The controller sees, each step, the three heads' class probabilities for the current camera image
+(PRM over semantic regions, 3RM over rotation regions + none, SRM over the nine pose states) and
+nothing else: no pose, odometry or map. Its memory is a frozen `ControllerState`.
+
+    state = init(goal)                                        # goal: a semantic region name
+    state, command = step(state, probs, names, plan_fn, cfg, t)  # plan_fn(start, goal) -> topology.Plan
+                                                              # command: body (vx, vy, wz), m/s, rad/s
+
+Modes: "localise" (the PRM's majority over the first `localise` frames, standing still, gives the
+start region; the plan follows), "follow" (Table 2 on the SRM state; the
+3RM must name an expected region of the current leg `confirm` frames in a row to start a turn),
+"turn" (the 3RM's top class counts only with probability >= `rrm_min_prob`; rotate in place by pi/2 in the commanded direction, open loop), "arrive" (the PRM has
+named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_steps` more steps),
+"done". `strategy(state_name, cfg)` is Table 2 alone.
+"""
+
+from collections import Counter
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rsmp_jax.errors import UserError
+
+STRATEGIES = {  # Table 2: pose state -> (turn, lateral move); turn +1 = left, lateral +1 = to the left
+    "PLOR": (+1, -1),  # turn left and move to centre from left
+    "PLOC": (0, -1),   # move to centre from left
+    "PLOL": (-1, -1),  # turn right and move to centre from left
+    "PCOR": (+1, 0),   # turn left
+    "PCOC": (0, 0),    # move forward
+    "PCOL": (-1, 0),   # turn right
+    "PROR": (+1, +1),  # turn left and move to centre from right
+    "PROC": (0, +1),   # move to centre from right
+    "PROL": (-1, +1),  # turn right and move to centre from right
+}
+
+
+def strategy(pose_state: str, cfg: dict) -> np.ndarray:
+    """Table 2: SRM state name -> body command (vx, vy, wz). Forward at full speed when centred,
+    at `correct_forward` of it while correcting."""
+    if pose_state not in STRATEGIES:
+        raise UserError(f"controller: unknown pose state {pose_state!r}")
+    turn, lateral = STRATEGIES[pose_state]
+    forward = cfg["speed"] * (1.0 if (turn, lateral) == (0, 0) else cfg["correct_forward"])
+    return np.array([forward, lateral * cfg["strafe"], turn * cfg["correct_rate"]])
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    goal: str
+    plan: object = None          # topology.Plan once localised
+    leg: int = 0
+    mode: str = "localise"
+    votes: tuple = ()            # PRM argmax names seen while localising
+    streak: tuple = ("", 0)      # (name, consecutive frames) of the last 3RM / PRM detection
+    turn_left: float = 0.0       # rad of the current turn still to rotate (signed)
+    countdown: int = 0           # steps left in "arrive"
+    events: tuple = ()           # (step, text) log of decisions, for the report
+
+
+def init(goal: str, turn_first: float = 0.0) -> ControllerState:
+    """A fresh controller for `goal`. `turn_first` (rad) rotates in place before localising: after
+    arriving in a room facing into it, the next task first turns round (what the robot did, not
+    where it is)."""
+    return ControllerState(goal, mode="turn" if turn_first else "localise", turn_left=float(turn_first))
+
+
+def _bump(streak, name):
+    return (name, streak[1] + 1) if streak[0] == name else (name, 1)
+
+
+def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t: int = 0):
+    """One decision. probs: {"prm", "rrm", "srm"} numpy probability vectors; names: their class
+    names. Returns (new state, body command (3,))."""
+    prm = names["prm"][int(np.argmax(probs["prm"]))]
+    k = int(np.argmax(probs["rrm"]))
+    rrm = names["rrm"][k] if probs["rrm"][k] >= cfg["rrm_min_prob"] else "none"
+    srm = names["srm"][int(np.argmax(probs["srm"]))]
+    zero = np.zeros(3)
+    if state.mode == "localise":
+        votes = state.votes + (prm,)
+        if len(votes) < cfg["localise"]:
+            return replace(state, votes=votes), zero
+        start = Counter(votes).most_common(1)[0][0]
+        plan = plan_fn(start, state.goal)
+        mode = "arrive" if start == state.goal else "follow"
+        return replace(state, plan=plan, votes=votes, mode=mode, countdown=cfg["arrive_steps"],
+                       events=state.events + ((t, f"start region {start}: plan {'-'.join(plan.regions)}"),)), zero
+    if state.mode == "turn":
+        rate = cfg["turn_rate"] * cfg["dt"]
+        delta = float(np.clip(state.turn_left, -rate, rate))
+        left = state.turn_left - delta
+        mode = ("follow" if state.plan is not None else "localise") if abs(left) < 1e-9 else "turn"
+        return replace(state, turn_left=left, mode=mode, streak=("", 0)), np.array([0.0, 0.0, delta / cfg["dt"]])
+    if state.mode == "arrive":
+        if state.countdown <= 0:
+            return replace(state, mode="done", events=state.events + ((t, "arrived"),)), zero
+        return replace(state, countdown=state.countdown - 1), strategy(srm, cfg)
+    if state.mode == "done":
+        return state, zero
+    leg = state.plan.legs[state.leg]
+    if leg.expect:  # look for the rotation region that ends this leg
+        streak = _bump(state.streak, rrm) if rrm in leg.expect else ("", 0)
+        if streak[1] >= cfg["confirm"]:
+            turn = leg.expect[rrm] * np.pi / 2
+            return replace(state, leg=state.leg + 1, mode="turn", turn_left=turn, streak=("", 0),
+                           events=state.events + ((t, f"{rrm}: turn {'left' if turn > 0 else 'right'}"),)), zero
+    else:  # last leg: walk until the PRM names the goal
+        streak = _bump(state.streak, prm) if prm == state.goal else ("", 0)
+        if streak[1] >= cfg["arrive_confirm"]:
+            return replace(state, mode="arrive", countdown=cfg["arrive_steps"], streak=streak,
+                           events=state.events + ((t, f"goal {prm} recognised"),)), strategy(srm, cfg)
+    return replace(state, streak=streak), strategy(srm, cfg)

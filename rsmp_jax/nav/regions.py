@@ -1,0 +1,160 @@
+"""Ground-truth labels of the three perception models, from the building's geometry.
+
+Poses are (x, y, yaw) in world metres / radians. Three label sets (the paper's section 2.2.1):
+
+- PRM, semantic regions (Eq. 1): the corridor and each room's two aisles, N_Sem = sum n_i + n_Corr
+  = 9 for four rooms. `semantic_region(b, xy)` -> index into `prm_names(b)` or -1 (outside).
+  A room point belongs to the aisle whose centre line is nearer; the doorway belongs to aisle A.
+- 3RM, rotation recognition regions (Eqs. 6-8): at each door RR_i1 (entering from the corridor
+  while travelling +x, "from the left side"), RR_i2 (travelling -x) and RR_i3 (exiting, facing the
+  corridor), all centred on the corridor centre line at the door axis; in each room the regions of
+  its one L connection, L_i1 (end of aisle A, turning into B) and L_i2 (aisle B, turning back into A)
+  (n_Rot^i = 3 n_T + 2 n_L = 2). N'_Rot = sum n_Rot^i + 3 n + 1 = 21 with the non-recognition class
+  "none" last. A pose is in a region when its position lies in a window around the region's centre
+  (from `before` m behind to `after` m ahead along the region's heading, within `lateral` m of
+  it) and its yaw within `yaw_tol` of that heading.
+- SRM, the nine pose states of Table 1: position P{R,C,L} and orientation O{R,C,L} relative to the
+  centre line of the lane the robot walks (corridor, aisle, or the door axis, which is aisle A's
+  centre line extended to the corridor centre). The lane and its direction of travel are those
+  whose direction is nearest the robot's yaw; undefined (-1) beyond `max_heading` or off the lane.
+  Offset e > 0 means the robot is left of the centre line (facing along the travel direction),
+  heading error > 0 means it is turned left (counter-clockwise).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rsmp_jax.nav.building import Building, Lane, lanes
+
+POSITIONS = ("R", "C", "L")      # Table 1 columns: right, centre, left
+ORIENTATIONS = ("R", "C", "L")   # Table 1 rows
+SRM_NAMES = tuple(f"P{p}O{o}" for p in ("L", "C", "R") for o in ("R", "C", "L"))  # Table 2 order (1..9)
+NONE = "none"
+
+
+@dataclass(frozen=True)
+class RotationRegion:
+    name: str
+    centre: tuple        # world xy, m
+    heading: float       # travel direction the robot must face, rad
+    turn: int            # +1 turn left (+pi/2), -1 turn right, 0 = chosen by the plan (exits)
+    src: str             # semantic region it is entered from
+    dst: str             # semantic region the turn leads into
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    before: float = 0.35
+    after: float = 0.10
+    lateral: float = 0.35
+    yaw_tol: float = np.deg2rad(25.0)
+    position_frac: float = 0.25          # |e| <= frac * half width is "centre"
+    orientation: float = np.deg2rad(8.0)  # |heading error| <= this is "centre"
+    max_heading: float = np.deg2rad(45.0)
+
+
+def wrap(angle):
+    """Angle(s) wrapped into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def prm_names(b: Building) -> tuple:
+    return tuple(n for r in b.rooms for n in (r.aisle_a.name, r.aisle_b.name)) + (b.corridor.name,)
+
+
+def rotation_regions(b: Building) -> tuple:
+    """The N_Rot rotation recognition regions, doors first (RR_i1, RR_i2, RR_i3 per room), then L."""
+    yc = b.corridor.start[1]
+    doors, corners = [], []
+    for r in b.rooms:
+        a, bb = r.aisle_a, r.aisle_b
+        centre = (r.door_x, yc)
+        doors += [
+            RotationRegion(f"RR{r.index}1", centre, 0.0, int(r.side), "C", a.name),
+            RotationRegion(f"RR{r.index}2", centre, np.pi, -int(r.side), "C", a.name),
+            RotationRegion(f"RR{r.index}3", centre, -r.side * np.pi / 2, 0, a.name, "C"),
+        ]
+        da, db = a.direction(), bb.direction()
+        cross = lambda u, v: int(np.sign(u[0] * v[1] - u[1] * v[0]))
+        corners += [
+            RotationRegion(f"L{r.index}1", a.end, float(np.arctan2(da[1], da[0])), cross(da, db), a.name, bb.name),
+            RotationRegion(f"L{r.index}2", a.end, float(np.arctan2(-db[1], -db[0])), cross(-db, -da), bb.name, a.name),
+        ]
+    return tuple(doors + corners)
+
+
+def rrm_names(b: Building) -> tuple:
+    return tuple(r.name for r in rotation_regions(b)) + (NONE,)
+
+
+def _segment_distance(lane: Lane, xy: np.ndarray) -> np.ndarray:
+    p0, d = np.asarray(lane.start), lane.direction()
+    t = np.clip((xy - p0) @ d, 0.0, lane.length())
+    return np.linalg.norm(xy - (p0 + t[..., None] * d), axis=-1)
+
+
+def _inside(rect, xy) -> np.ndarray:
+    x0, y0, x1, y1 = rect
+    return (xy[..., 0] >= x0) & (xy[..., 0] < x1) & (xy[..., 1] >= y0) & (xy[..., 1] < y1)
+
+
+def semantic_region(b: Building, xy) -> np.ndarray:
+    """(..., 2) world xy -> (...,) int index into prm_names(b), -1 outside every region."""
+    xy = np.asarray(xy, np.float64)
+    out = np.full(xy.shape[:-1], -1, np.int64)
+    half = b.door_width / 2
+    for k, r in enumerate(b.rooms):
+        x0, y0, x1, y1 = r.interior
+        doorway = (r.door_x - half, r.door_y - b.wall / 2, r.door_x + half, r.door_y + b.wall / 2)
+        inside = _inside(r.interior, xy) | _inside(doorway, xy)
+        nearer_b = _segment_distance(r.aisle_b, xy) < _segment_distance(r.aisle_a, xy)
+        out = np.where(inside, 2 * k + nearer_b.astype(np.int64), out)
+    return np.where(_inside(b.corridor.rect(), xy), 2 * len(b.rooms), out)
+
+
+def rotation_region(b: Building, poses, tol: Tolerances = Tolerances()) -> np.ndarray:
+    """(..., 3) poses -> (...,) int index into rrm_names(b); the last index is "none"."""
+    poses = np.asarray(poses, np.float64)
+    regions = rotation_regions(b)
+    out = np.full(poses.shape[:-1], len(regions), np.int64)
+    for k, reg in enumerate(regions):
+        h = np.array([np.cos(reg.heading), np.sin(reg.heading)])
+        rel = poses[..., :2] - np.asarray(reg.centre)
+        along = rel @ h
+        lateral = rel[..., 0] * -h[1] + rel[..., 1] * h[0]
+        hit = ((along >= -tol.before) & (along <= tol.after) & (np.abs(lateral) <= tol.lateral)
+               & (np.abs(wrap(poses[..., 2] - reg.heading)) <= tol.yaw_tol))
+        out = np.where(hit & (out == len(regions)), k, out)
+    return out
+
+
+def lane_frame(lane: Lane, pose, reverse: bool):
+    """Offset e (m, + = left of the centre line) and heading error (rad, + = turned left) of a pose
+    relative to `lane` travelled forwards (or backwards when `reverse`)."""
+    d = lane.direction() * (-1.0 if reverse else 1.0)
+    rel = np.asarray(pose[:2]) - np.asarray(lane.start)
+    e = -d[1] * rel[0] + d[0] * rel[1]
+    return float(e), float(wrap(pose[2] - np.arctan2(d[1], d[0])))
+
+
+def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
+    """(3,) pose -> index into SRM_NAMES, or -1 where no lane state is defined."""
+    pose = np.asarray(pose, np.float64)
+    best, best_err = None, tol.max_heading
+    for lane in lanes(b):
+        if not _inside(lane.rect(), pose[:2]):
+            continue
+        for reverse in (False, True):
+            e, phi = lane_frame(lane, pose, reverse)
+            if abs(phi) <= best_err:
+                best, best_err = (lane, e, phi), abs(phi)
+    if best is None:
+        return -1
+    lane, e, phi = best
+    if abs(e) > lane.half_width:
+        return -1
+    t = tol.position_frac * lane.half_width
+    pos = "L" if e > t else ("R" if e < -t else "C")
+    ori = "L" if phi > tol.orientation else ("R" if phi < -tol.orientation else "C")
+    return SRM_NAMES.index(f"P{pos}O{ori}")

@@ -1,0 +1,48 @@
+"""Bilinear resizing of NHWC feature maps with align_corners=True semantics (PyTorch's
+`nn.Upsample(mode="bilinear", align_corners=True)`, used by L2M's ResNetUNet).
+
+Output pixel i of an axis of n_out samples the input at u = i (n_in - 1) / (n_out - 1) (u = 0 when
+n_out == 1): the corner pixels of input and output coincide. Each axis is a small (n_out x n_in)
+interpolation matrix, so resizing is two matrix products (exact, differentiable, no gathers).
+"""
+
+import jax.numpy as jnp
+import numpy as np
+
+from rsmp_jax.nn.layers import Layer
+
+
+def interpolation_matrix(n_out: int, n_in: int) -> np.ndarray:
+    """(n_out, n_in) float32 matrix R with R @ signal = align_corners linear resampling."""
+    if n_out < 1 or n_in < 1:
+        raise ValueError(f"resize: sizes must be positive, got n_out={n_out}, n_in={n_in}")
+    u = np.arange(n_out) * ((n_in - 1) / (n_out - 1)) if n_out > 1 else np.zeros(1)
+    low = np.clip(np.floor(u).astype(int), 0, n_in - 1)
+    high = np.minimum(low + 1, n_in - 1)
+    frac = u - low
+    matrix = np.zeros((n_out, n_in), np.float64)
+    np.add.at(matrix, (np.arange(n_out), low), 1.0 - frac)
+    np.add.at(matrix, (np.arange(n_out), high), frac)
+    return matrix.astype(np.float32)
+
+
+def resize_bilinear(x, out_hw):
+    """(B, h, w, C) -> (B, H, W, C), align_corners=True."""
+    rows = jnp.asarray(interpolation_matrix(out_hw[0], x.shape[1]))
+    cols = jnp.asarray(interpolation_matrix(out_hw[1], x.shape[2]))
+    return jnp.einsum("Hh,Ww,bhwc->bHWc", rows, cols, x)
+
+
+def upsample(scale: int = 2) -> Layer:
+    """Bilinear x`scale` upsampling (align_corners=True) as a stateless layer."""
+
+    def init(key, in_shape):
+        del key
+        h, w, c = in_shape
+        return (h * scale, w * scale, c), {}
+
+    def apply(params, x):
+        del params
+        return resize_bilinear(x, (x.shape[1] * scale, x.shape[2] * scale))
+
+    return Layer(init, apply)

@@ -1,0 +1,162 @@
+"""The training loop: config + run directory -> trained checkpoint, resumable bit for bit.
+
+    train(config, run_dir)                     # builds the model and opens the train split
+    fit(config, run_dir, model, split)         # the loop itself, for any model/split honouring
+                                               # the rsmp_jax.models / rsmp_jax.data contracts
+
+Batches come from `split.batches(batch_size, seed, epoch)`, deterministic in (seed, epoch), so a
+run resumed from its checkpoint at step s (epoch s // steps_per_epoch) skips the first
+s % steps_per_epoch batches of that epoch and continues exactly as if never stopped. Every step's
+metrics are fetched and checked on the host: a NaN or inf stops the run with a UserError naming
+the step, and the last good checkpoint stays as it was. A checkpoint is written every
+`checkpoint_every` steps and at the end; the log every `log_every` steps. With several hosts
+(jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
+shared file system) and process 0 alone writes the log and the checkpoints.
+"""
+
+import json
+import os
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.train import rundir
+from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
+from rsmp_jax.train.optim import adam
+from rsmp_jax.train.sharding import check_batch_size, data_mesh, put_batch, put_replicated
+from rsmp_jax.train.step import init_train_state, make_train_step
+
+
+def open_checked_split(config: dict, split_name: str):
+    """The dataset split named in the config, its map shape checked against the config."""
+    from rsmp_jax.data.dataset import open_split
+
+    root = config["data"]["root"]
+    if not Path(root).is_dir():
+        raise UserError(f"{root}: no dataset; make it with "
+                        f"`rsmp build-dataset --protocol {config['protocol']} --out {root}`")
+    split = open_split(root, split_name)
+    check_map_shape(split, config, f"{root}/{split_name}")
+    return split
+
+
+def check_map_shape(split, config: dict, where: str) -> None:
+    want, got = tuple(config["data"]["map_shape"]), tuple(split.map_shape)
+    if got[-1:] != want[-1:]:
+        raise UserError(f"{where}: maps have {got[-1]} classes, the config expects {want[-1]}")
+    if got != want:
+        raise UserError(f"{where}: maps are {got[0]}x{got[1]}, the config expects {want[0]}x{want[1]}")
+
+
+def build_model(config: dict):
+    from rsmp_jax.models import build_model as build
+
+    return build(config["model"])
+
+
+def train(config: dict, run_dir, *, progress: bool = True) -> dict:
+    model = build_model(config)
+    if not model.trainable:
+        rundir.claim(run_dir, config)
+        print(f"{run_dir}: model {model.name!r} has nothing to train; evaluate it with rsmp eval")
+        return {"step": 0, "total_steps": 0}
+    return fit(config, run_dir, model, open_checked_split(config, config["data"]["train_split"]), progress=progress)
+
+
+def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None) -> dict:
+    """Train to the end (or resume and finish); -> {"step", "total_steps", last logged metrics}."""
+    run_dir = rundir.claim(run_dir, config)
+    tc = config["train"]
+    batch_size, seed = tc["batch_size"], tc["seed"]
+    mesh = data_mesh(devices)
+    check_batch_size(batch_size, mesh, f"{config['name']}: train.batch_size")
+    steps_per_epoch = split.num_maps // batch_size
+    if steps_per_epoch == 0:
+        raise UserError(f"{config['data']['root']}: {split.num_maps} training maps, fewer than one batch of {batch_size}")
+    total = tc["epochs"] * steps_per_epoch
+    optimizer = adam(tc["learning_rate"])
+    train_state = init_train_state(model, optimizer, jax.random.PRNGKey(seed), split.map_shape)
+    ckpt = run_dir / rundir.CHECKPOINT
+    start = 0
+    if ckpt.exists():
+        train_state, meta = load_checkpoint(ckpt, train_state)
+        check_checkpoint_meta(ckpt, meta, config)
+        start = meta["step"]
+    summary = {"step": start, "total_steps": total}
+    if start >= total:
+        print(f"{run_dir}: already trained ({start} of {total} steps)")
+        return summary
+    rundir.truncate_log(run_dir, start)
+
+    train_state = put_replicated(train_state, mesh)
+    step_fn = make_train_step(model, optimizer, mesh)
+    meta = {"step": start, "total_steps": total, "config": config["name"], "model": config["model"]}
+    step, last_saved = start, start
+    window_start, window_steps, first = time.perf_counter(), 0, {}
+    primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
+    with open(run_dir / rundir.LOG if primary else os.devnull, "a") as log, \
+            tqdm(total=total, initial=start, disable=not progress, desc=config["name"], unit="step",
+                 mininterval=1.0, dynamic_ncols=True) as bar:
+        for epoch in range(start // steps_per_epoch, tc["epochs"]):
+            for index, batch in enumerate(split.batches(batch_size, seed=seed, epoch=epoch)):
+                if epoch * steps_per_epoch + index < step:
+                    continue  # trained before the checkpoint we resumed from
+                train_state, metrics = step_fn(train_state, put_batch(batch, mesh))
+                metrics = {name: float(value) for name, value in jax.device_get(metrics).items()}
+                step += 1
+                if step == start + 1:  # the first step compiles: keep it out of the throughput
+                    first = {"first_step_s": time.perf_counter() - window_start}
+                    window_start = time.perf_counter()
+                else:
+                    window_steps += 1
+                bad = sorted(name for name, value in metrics.items() if not np.isfinite(value))
+                if bad:
+                    raise UserError(f"{run_dir}: {bad[0]} is {metrics[bad[0]]} at step {step} (epoch {epoch}); "
+                                    f"training stopped, last good checkpoint kept: {ckpt} (step {last_saved})")
+                if step % tc["log_every"] == 0 or step == total:
+                    record = {"step": step, "epoch": epoch, **metrics, **first, "time": time.time()}
+                    first = {}
+                    if window_steps:
+                        record["maps_per_s"] = window_steps * batch_size / (time.perf_counter() - window_start)
+                        window_start, window_steps = time.perf_counter(), 0
+                    log.write(json.dumps(record) + "\n")
+                    log.flush()
+                    bar.set_postfix(loss=f"{metrics['loss']:.4f}", maps_s=f"{record.get('maps_per_s', 0):.1f}")
+                    summary.update(record)
+                bar.update(1)
+                if primary and (step % tc["checkpoint_every"] == 0 or step == total):
+                    save_checkpoint(ckpt, jax.device_get(train_state), {**meta, "step": step})
+                    last_saved = step
+    summary["step"] = step
+    return summary
+
+
+def check_checkpoint_meta(ckpt, meta: dict, config: dict) -> None:
+    """A checkpoint with the right shapes can still come from another model (lambda, variant)."""
+    if meta["model"] != config["model"]:
+        raise UserError(f"{ckpt}: checkpoint of a different model ({meta['model']}; the run's config says "
+                        f"{config['model']})")
+
+
+def load_trained(run_dir) -> tuple:
+    """-> (config, model, params, state, step) of a run directory's latest checkpoint; a model with
+    nothing to train (no_prediction) needs no checkpoint and gets its init params."""
+    config = rundir.read_config(run_dir)
+    model = build_model(config)
+    key, shape = jax.random.PRNGKey(config["train"]["seed"]), tuple(config["data"]["map_shape"])
+    if not model.trainable:
+        params, state = model.init(key, shape)
+        return config, model, params, state, 0
+    ckpt = Path(run_dir) / rundir.CHECKPOINT
+    if not ckpt.exists():
+        raise UserError(f"{run_dir}: no checkpoint yet; train it with `rsmp train --run-dir {run_dir} --config ...`")
+    like = jax.eval_shape(lambda k: init_train_state(model, adam(config["train"]["learning_rate"]), k, shape), key)
+    train_state, meta = load_checkpoint(ckpt, like)
+    check_checkpoint_meta(ckpt, meta, config)
+    if meta["step"] < meta["total_steps"]:
+        print(f"{run_dir}: note: the run is unfinished (step {meta['step']} of {meta['total_steps']})")
+    return config, model, train_state["params"], train_state["state"], meta["step"]

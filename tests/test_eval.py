@@ -1,0 +1,76 @@
+import json
+from types import SimpleNamespace
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.eval.evaluator import Evaluator
+from rsmp_jax.eval.metrics import confusion_matrix, scores
+from rsmp_jax.eval.report import per_class_table
+from rsmp_jax.eval.tables import write_tables
+from test_train import make_split
+
+
+def test_confusion_and_scores_equal_the_hand_computed_ones():
+    labels = jnp.array([0, 0, 1, 1, 2, 2, 3])
+    pred = jnp.array([0, 1, 1, 1, 0, 2, 0])
+    mask = jnp.array([1, 1, 1, 1, 1, 1, 0], bool)  # the class-3 cell does not count
+    counts = np.asarray(confusion_matrix(pred, labels, mask, 4))
+    np.testing.assert_array_equal(counts, [[1, 1, 0, 0], [0, 2, 0, 0], [1, 0, 1, 0], [0, 0, 0, 0]])  # rows = truth
+    s = scores(counts)
+    assert s["present"] == [True, True, True, False] and s["cells"] == 6
+    np.testing.assert_allclose(s["iou"][:3], [1 / 3, 2 / 3, 1 / 2])  # TP / (TP + FP + FN)
+    np.testing.assert_allclose(s["f1"][:3], [2 / 4, 4 / 5, 2 / 3])  # 2TP / (2TP + FP + FN)
+    np.testing.assert_allclose(s["acc"][:3], [1 / 2, 1, 1 / 2])  # TP / (TP + FN)
+    assert s["iou"][3] is None and s["f1"][3] is None and s["acc"][3] is None
+    np.testing.assert_allclose([s["mIoU"], s["mF1"], s["mAcc"], s["pixel_acc"]],
+                               [(1 / 3 + 2 / 3 + 1 / 2) / 3, (1 / 2 + 4 / 5 + 2 / 3) / 3, 2 / 3, 4 / 6])
+
+
+def test_evaluator_equals_a_numpy_loop_on_all_and_unobserved_cells():
+    split = make_split(7, seed=1)  # 7 maps, batches of 3: the last one is padded
+    table = np.random.default_rng(2).normal(size=(27, 27)).astype(np.float32)
+    model = SimpleNamespace(apply=lambda params, state, maps, train: (maps @ params["w"], state, {}))
+    result = Evaluator(split, model, batch_size=3).run({"w": jnp.asarray(table)}, {})
+    pred = (split.maps @ table).argmax(-1)
+    for name, mask in (("all", np.ones_like(split.observed)), ("unobserved", ~split.observed)):
+        expected = np.zeros((27, 27), np.int64)
+        np.add.at(expected, (split.labels[mask], pred[mask]), 1)
+        assert result[name] == scores(expected), name
+    assert result["maps"] == 7 and result["all"]["cells"] == 7 * 8 * 8
+
+
+def fake_run(root, name, protocol, variant, miou):
+    run = root / name
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"name": f"{protocol}.py:{variant}", "protocol": protocol,
+                                                 "variant": variant}))
+    confusion = np.diag(np.arange(27) + 1)
+    confusion[0, 1] = 1
+    result = {"config": variant, "split": "test", "step": 12, "maps": 3, "all": scores(confusion),
+              "unobserved": scores(confusion)}
+    result["all"]["mIoU"] = miou
+    (run / "metrics-test.json").write_text(json.dumps(result))
+    return result
+
+
+def test_tables_come_from_run_directories(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    result = fake_run(runs, "cpu-m0", "cpu", "m0", 0.1234)
+    fake_run(runs, "paper-m0", "paper", "m0", 0.9)  # another protocol: not in the cpu tables
+    tables = {"t": {"title": "T", "figures": ("iou",), "rows": [("M0", "m0", "base", (24.87, 0.3845, 33.18)),
+                                                                ("M1", "m1", "more", (25.79, 0.3959, 33.83))]}}
+    path, figure = write_tables(tables, runs, "cpu", tmp_path / "out")
+    assert figure.name == "t-iou.png" and figure.read_bytes()[:4] == b"\x89PNG"
+    text = path.read_text()
+    m0 = next(line for line in text.splitlines() if line.startswith("| M0 "))
+    assert "| 12.34 |" in m0 and f"{result['all']['mF1']:.4f}" in m0 and "24.87" in m0 and "90.00" not in text
+    assert "../runs/cpu-m0" in m0
+    assert "not run" in next(line for line in text.splitlines() if line.startswith("| M1 "))
+    assert "| cells |" in per_class_table(result, "x") and "| 26 | clothes |" in per_class_table(result, "x")
+    fake_run(runs, "cpu-m0-again", "cpu", "m0", 0.2)
+    with pytest.raises(UserError, match="two runs of cpu.py:m0"):
+        write_tables(tables, runs, "cpu", tmp_path / "out")

@@ -1,0 +1,161 @@
+"""rsmp_jax.graph: every fast path equals the dense N x N formula, values and gradients."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
+from rsmp_jax.graph.pooling import pool_labels, pool_map
+from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
+from rsmp_jax.graph.reasoning import relationship_layer
+from rsmp_jax.graph.relation import relation_bce
+from rsmp_jax.nn.norm import layer_norm_apply
+
+C, D = 6, 5
+ATOL = 2e-5
+
+
+def inputs(h, w, seed=0, b=2):
+    """Soft map, hard map (one-hot or zero rows, ~30% zero), logits table, values, labels (numpy,
+    so that making them compiles nothing)."""
+    rng = np.random.default_rng(seed)
+    logits = 2.0 * rng.normal(size=(b, h, w, C))
+    soft = np.exp(logits) / np.exp(logits).sum(-1, keepdims=True)
+    hard = np.eye(C)[rng.integers(0, C, (b, h, w))] * (rng.uniform(size=(b, h, w, 1)) > 0.3)
+    a_obj = 3.0 * rng.normal(size=(b, C, C))
+    v = rng.normal(size=(b, h, w, D))
+    labels = rng.integers(0, C, (b, h, w)).astype(np.int32)
+    f32 = lambda a: a.astype(np.float32)
+    return {"soft": f32(soft), "hard": f32(hard)}, f32(a_obj), f32(v), labels
+
+
+def value_and_grads(f, argnums):
+    """jit(x -> (f(x), grad of sum(cos-weights * f))): one compilation per case for value and gradient."""
+
+    def run(*args):
+        out = f(*args)
+        weights = jnp.cos(jnp.arange(out.size, dtype=jnp.float32)).reshape(out.shape)
+        return out, jax.grad(lambda *a: jnp.sum(weights * f(*a)), argnums)(*args)
+
+    return jax.jit(run)
+
+
+def assert_same(fast, dense, args, argnums, atol=ATOL, grad_tol=1e-4):
+    got, got_grads = value_and_grads(fast, argnums)(*args)
+    want, want_grads = value_and_grads(dense, argnums)(*args)
+    np.testing.assert_allclose(got, want, atol=atol, rtol=1e-5)
+    for g, w in zip(got_grads, want_grads):
+        np.testing.assert_allclose(g, w, atol=grad_tol, rtol=grad_tol)
+
+
+@pytest.mark.parametrize("h,w,temperature", [(5, 7, 1.0), (8, 8, 0.5), (1, 6, 2.0)])
+def test_spatial_propagate_equals_dense_with_gradients(h, w, temperature):
+    _, _, v, _ = inputs(h, w)
+    assert_same(lambda x: spatial_propagate(x, temperature), lambda x: spatial_propagate_dense(x, temperature),
+                (v,), (0,))
+
+
+# (map kind, one_hot path, block, h, w) — block None on a small map is the dot_product_attention path
+@pytest.mark.parametrize("kind,one_hot,block,h,w", [
+    ("soft", False, None, 6, 9), ("soft", False, 7, 6, 9), ("soft", False, 16, 8, 8), ("soft", False, 64, 5, 7),
+    ("hard", False, None, 8, 8), ("hard", False, 5, 6, 9), ("hard", True, None, 6, 9), ("hard", True, None, 8, 8)])
+def test_semantic_propagate_equals_dense_with_gradients(kind, one_hot, block, h, w):
+    maps, a_obj, v, _ = inputs(h, w, seed=h)
+    argnums = (1, 2) if one_hot else (0, 1, 2)  # the class-pooled path is exact only on hard maps
+    assert_same(lambda *a: semantic_propagate(*a, block=block, one_hot=one_hot), semantic_propagate_dense,
+                (maps[kind], a_obj, v), argnums)
+
+
+def test_class_pooled_path_survives_extreme_logits():
+    maps, a_obj, v, _ = inputs(4, 4, seed=7)
+    # 60x larger logits overflow exp without the shift; the gradient must stay finite too
+    assert_same(lambda *a: semantic_propagate(*a, one_hot=True), semantic_propagate_dense,
+                (maps["hard"], 60.0 * a_obj, v), (1, 2), atol=1e-4, grad_tol=1e-3)
+    zero = np.zeros_like(maps["hard"])  # every row zero: uniform attention
+    np.testing.assert_allclose(semantic_propagate(zero, a_obj, v, one_hot=True),
+                               np.broadcast_to(v.mean((1, 2), keepdims=True), v.shape), atol=1e-5)
+
+
+@pytest.mark.parametrize("kind,one_hot,block,h,w", [
+    ("soft", False, None, 5, 7), ("soft", False, 4, 8, 8), ("soft", False, 13, 5, 7),
+    ("hard", False, 8, 8, 8), ("hard", True, None, 5, 7)])
+def test_relation_bce_equals_dense_with_gradients(kind, one_hot, block, h, w):
+    maps, a_obj, _, labels = inputs(h, w, seed=w)
+    argnums = (1,) if one_hot else (0, 1)
+    assert_same(lambda m, a: relation_bce(m, a, labels, block=block, one_hot=one_hot),
+                lambda m, a: relation_bce_dense(m, a, labels), (maps[kind], a_obj), argnums,
+                atol=1e-6, grad_tol=1e-5)
+
+
+def test_pool_map_majority_and_average_equal_loops():
+    rng = np.random.default_rng(0)
+    fine = rng.dirichlet(np.ones(C) * 0.3, size=(2, 8, 6)).astype(np.float32)
+    fine[rng.uniform(size=(2, 8, 6)) < 0.4] = 1.0 / C  # unobserved cells are uniform
+    fine[0, :4, :3] = 1.0 / C                          # a coarse cell with nothing observed
+    pool = jax.jit(pool_map, static_argnums=(1, 2))
+    hard = np.asarray(pool(fine, (2, 3), "majority"))
+    avg = np.asarray(pool(fine, (2, 3), "average"))
+    for b, i, j in np.ndindex(2, 2, 3):
+        patch = fine[b, 4 * i:4 * i + 4, 2 * j:2 * j + 2].reshape(-1, C)
+        observed = patch.max(1) - patch.min(1) > 1e-4
+        votes = np.bincount(patch.argmax(1)[observed], minlength=C)
+        want = np.eye(C)[votes.argmax()] if observed.any() else np.zeros(C)
+        np.testing.assert_array_equal(hard[b, i, j], want)
+        np.testing.assert_allclose(avg[b, i, j], patch.mean(0), rtol=1e-6)
+    assert not hard[0, 0, 0].any()
+    np.testing.assert_array_equal(pool(fine, (8, 6), "majority").sum(-1), (fine.max(-1) - fine.min(-1) > 1e-4))
+
+
+def test_pool_labels_majority():
+    labels = jnp.asarray([[[1, 1, 2, 3], [1, 0, 3, 3]]])
+    np.testing.assert_array_equal(pool_labels(labels, (1, 2), 4), [[[1, 3]]])
+    np.testing.assert_array_equal(pool_labels(labels, (2, 4), 4), labels)
+
+
+def dense_layer(params, x, m, aggregation, temperature=1.0):
+    """The Relationship Reasoning Layer written out with the N x N formulas."""
+    b, h, w, d = x.shape
+
+    def z_se(p, y):
+        a_obj = p["w1"] @ y.reshape(b, h * w, d) @ p["w2"]
+        return jax.nn.relu(semantic_propagate_dense(m, a_obj, layer_norm_apply(p["ln"], y) @ p["theta"]))
+
+    def z_sp(p, y):
+        return jax.nn.relu(spatial_propagate_dense(layer_norm_apply(p["ln"], y) @ p["theta"], temperature))
+
+    if aggregation == "parallel":
+        return x + z_se(params["semantic"], x) + z_sp(params["spatial"], x)
+    y = x + z_se(params["semantic"], x)
+    return y + z_sp(params["spatial"], y)
+
+
+@pytest.mark.parametrize("aggregation,pooling", [("parallel", "majority"), ("sequential", "majority"),
+                                                 ("parallel", "average")])
+def test_relationship_layer_equals_dense_formula(aggregation, pooling):
+    h, w = 4, 6
+    rng = np.random.default_rng(1)
+    maps = jnp.asarray(rng.dirichlet(np.ones(C), size=(2, 2 * h, 2 * w)).astype(np.float32))
+    x = jnp.asarray(rng.normal(size=(2, h, w, D)).astype(np.float32))
+    layer = relationship_layer(True, True, aggregation, pooling, temperature=1.0)
+    params, state = layer.init(jax.random.key(0), (h, w, D), maps.shape[1:])
+    y, new_state, aux = jax.jit(lambda p, x, m: layer.apply(p, state, x, m, train=True))(params, x, maps)
+    m = pool_map(maps, (h, w), pooling)
+    np.testing.assert_allclose(y, dense_layer(params, x, m, aggregation), atol=1e-4)
+    assert new_state == {} and aux["a_obj"].shape == (2, C, C)
+    np.testing.assert_array_equal(aux["m"], m)
+
+
+def test_relationship_layer_single_modules():
+    h, w = 4, 4
+    maps, _, x, _ = inputs(h, w, seed=5, b=1)
+    maps = maps["soft"]
+    spatial_only = relationship_layer(False, True)
+    params, state = spatial_only.init(jax.random.key(0), (h, w, D), maps.shape[1:])
+    y, _, aux = jax.jit(lambda p, x, m: spatial_only.apply(p, state, x, m, train=False))(params, x, maps)
+    p = params["spatial"]
+    want = x + jax.nn.relu(spatial_propagate_dense(layer_norm_apply(p["ln"], x) @ p["theta"]))
+    np.testing.assert_allclose(y, want, atol=1e-5)
+    assert set(params) == {"spatial"} and aux == {}
+    with pytest.raises(ValueError):
+        relationship_layer(False, False)

@@ -1,0 +1,141 @@
+"""rsmp_jax.models: the registry, shapes of every variant, the losses, one jitted RSMPNet (M5) step."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.graph.dense import relation_bce_dense
+from rsmp_jax.models import DEFAULTS, VARIANTS, build_model
+
+KEY = jax.random.key(0)
+B, H, W, C = 2, 32, 32, 27
+WIDTH = 0.125  # channels 8 .. 64: the whole UNet-ResNet18 at toy size
+
+
+def make_batch(seed=0):
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(0, C, (B, H, W)).astype(np.int32)
+    observed = rng.uniform(size=(B, H, W)) < 0.5
+    probs = rng.dirichlet(np.ones(C) * 0.2, size=(B, H, W))
+    probs[~observed] = 1.0 / C  # unobserved cells are uniform
+    return {"map": probs.astype(np.float32), "labels": labels, "observed": observed}
+
+
+def test_registry_names_and_defaults():
+    assert set(VARIANTS) == {"no_prediction", "sscnav", "l2m_unet", "m0", "m1", "m2", "m3", "m4", "m5"}
+    model = build_model({"name": "m5"})
+    assert model.name == "m5" and model.trainable
+    assert model.config == {"name": "m5", **DEFAULTS} and model.config["lambda"] == 0.3
+    assert not build_model({"name": "no_prediction"}).trainable
+
+
+@pytest.mark.parametrize("config,message", [
+    ({"name": "m9"}, "valid names: no_prediction, sscnav"),
+    ({"name": "m5", "widht": 1.0}, "valid keys: name, width"),
+    ({}, "needs a 'name'"),
+    ({"name": "m5", "lambda": 1.5}, "lambda=1.5"),
+    ({"name": "m1", "pooling": "max"}, "one of majority, average"),
+    ({"name": "m0", "width": 0}, "width=0"),
+    ({"name": "m0", "num_classes": True}, "num_classes=True"),
+])
+def test_bad_config_is_a_one_line_user_error(config, message):
+    with pytest.raises(UserError, match=message) as err:
+        build_model(config)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_input_shape_is_a_user_error():
+    model = build_model({"name": "m0", "width": WIDTH})
+    with pytest.raises(UserError, match="multiples of 32"):
+        model.init(KEY, (48, 64, C))
+    with pytest.raises(UserError, match=r"expected \(H, W, 27\)"):
+        model.init(KEY, (64, 64, 3))
+
+
+def abstract_loss(model, batch):
+    """Shapes of init and of a training loss, traced but never compiled."""
+    params, state = jax.eval_shape(lambda k: model.init(k, (H, W, C)), KEY)
+    out = jax.eval_shape(lambda p, s, b: (model.apply(p, s, b["map"], train=True),
+                                          model.loss(p, s, b, train=True)), params, state, batch)
+    return params, state, out
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_every_variant_shapes(name):
+    model = build_model({"name": name, "width": WIDTH})
+    batch = make_batch()
+    params, state, ((logits, new_state, aux), (loss, (loss_state, metrics))) = abstract_loss(model, batch)
+    assert logits.shape == (B, H, W, C) and logits.dtype == jnp.float32
+    assert loss.shape == () and jax.tree.structure(new_state) == jax.tree.structure(state)
+    options = VARIANTS[name].options
+    hooks = params.get("hooks", {})
+    expected = {k for k in ("semantic", "spatial") if options.get(k)}
+    blocks = ("layer0", "layer1", "layer2", "layer3", "layer4", "up3", "up2", "up1", "up0", "full")
+    assert set(hooks) == (set(blocks) if expected else set())
+    assert all(set(p) == expected for p in hooks.values())
+    assert set(aux) == (set(blocks) if options.get("semantic") else set())
+    assert set(metrics) == ({"ce", "loss", "relation_bce"} if options.get("semantic_loss") else {"ce", "loss"})
+    assert ("lat0" in params.get("decoder", {})) == bool(options.get("skips"))
+
+
+def test_no_prediction_is_the_input_argmax_and_its_cross_entropy():
+    model = build_model({"name": "no_prediction"})
+    batch = make_batch(1)
+    params, state = model.init(KEY, (H, W, C))
+    assert params == {} and state == {}
+    logits, _, _ = model.apply(params, state, batch["map"], train=False)
+    np.testing.assert_array_equal(np.argmax(logits, -1), np.argmax(batch["map"], -1))
+    loss, (_, metrics) = model.loss(params, state, batch, train=False)
+    p = np.take_along_axis(batch["map"], batch["labels"][..., None], -1)
+    np.testing.assert_allclose(loss, -np.mean(np.log(np.maximum(p, 1e-6))), rtol=1e-5)
+    assert float(metrics["ce"]) == float(loss)
+
+
+@pytest.fixture(scope="module")
+def m5_step():
+    """One compilation: M5's loss and gradients in training mode, the dense relationship BCE on the
+    last SeGRM's aux, and the evaluation forward pass."""
+    model = build_model({"name": "m5", "width": WIDTH})
+    params, state = model.init(KEY, (H, W, C))
+    batch = make_batch(2)
+
+    @jax.jit
+    def run(params, state, batch):
+        grad_fn = jax.value_and_grad(lambda p: model.loss(p, state, batch, train=True), has_aux=True)
+        (loss, (new_state, metrics)), grads = grad_fn(params)
+        logits, eval_state, _ = model.apply(params, state, batch["map"], train=False)
+        last = model.apply(params, state, batch["map"], train=True)[2]["full"]  # what the loss saw
+        dense_bce = relation_bce_dense(last["m"], last["a_obj"], batch["labels"])
+        return loss, new_state, metrics, grads, logits, eval_state, last["m"], dense_bce
+
+    return model, params, state, batch, run(params, state, batch)
+
+
+def test_m5_loss_is_lambda_ce_plus_relation_bce(m5_step):
+    model, _, _, _, (loss, _, metrics, _, _, _, m, dense_bce) = m5_step
+    lam = model.config["lambda"]
+    np.testing.assert_allclose(loss, lam * metrics["ce"] + (1 - lam) * metrics["relation_bce"], rtol=1e-6)
+    # the fast relationship loss (hard M_p, class counts) equals the N x N formula
+    np.testing.assert_allclose(metrics["relation_bce"], dense_bce, rtol=1e-5)
+    assert 2.0 < float(metrics["ce"]) < 6.0 and np.isfinite(float(loss))
+    m = np.asarray(m)  # majority pooling at full resolution: one-hot rows where observed, else zero
+    assert set(np.unique(m.sum(-1))) <= {0.0, 1.0} and m.sum() > 0
+
+
+def test_m5_gradients_reach_every_parameter(m5_step):
+    _, params, _, _, (_, _, _, grads, _, _, _, _) = m5_step
+    assert jax.tree.structure(grads) == jax.tree.structure(params)
+    norms = {jax.tree_util.keystr(path): float(jnp.linalg.norm(g)) for path, g in jax.tree.leaves_with_path(grads)}
+    assert all(np.isfinite(v) for v in norms.values())
+    for part in ("['w1']", "['w2']", "['spatial']['theta']", "['semantic']['theta']", "['encoder']", "['head']"):
+        assert any(part in k and v > 0 for k, v in norms.items()), part
+
+
+def test_m5_batch_norm_state_moves_in_training_only(m5_step):
+    _, _, state, _, (_, new_state, _, _, logits, eval_state, _, _) = m5_step
+    moved = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), state, new_state)
+    assert all(jax.tree.leaves(moved))
+    assert all(jax.tree.leaves(jax.tree.map(lambda a, b: bool(jnp.all(a == b)), state, eval_state)))
+    assert logits.shape == (B, H, W, C) and np.isfinite(np.asarray(logits)).all()

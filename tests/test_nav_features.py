@@ -1,0 +1,196 @@
+"""The torch-free weight reader and the JAX EfficientNet-Lite0 (rsmp_jax/nav/torch_weights.py, efficientnet.py)."""
+
+import collections
+import io
+import os
+import pickle
+import struct
+import sys
+import types
+
+import cv2
+import jax
+import numpy as np
+import pytest
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.nav import collect, efficientnet, torch_weights
+
+FIXTURE = os.path.join(os.path.dirname(__file__), "fixtures", "nav_efficientnet_lite0_features.npz")
+
+
+@pytest.fixture(scope="module")
+def state():
+    return torch_weights.read_state_dict(efficientnet.default_weights_path())
+
+
+@pytest.fixture(scope="module")
+def params(state):
+    return efficientnet.params_from_state_dict(state)
+
+
+@pytest.fixture(scope="module")
+def features_224():
+    return jax.jit(efficientnet.features)
+
+
+def test_state_dict_layout(state):
+    assert len(state) == 296
+    assert state["_conv_stem.weight"].shape == (32, 3, 3, 3) and state["_conv_stem.weight"].dtype == np.float32
+    assert state["_fc.weight"].shape == (1000, 1280)
+    assert state["_bn0.num_batches_tracked"].dtype == np.int64
+    # 16 MBConv blocks with the Lite0 kernel sizes, stage by stage
+    kernels = [state[f"_blocks.{i}._depthwise_conv.weight"].shape[-1] for i in range(16)]
+    assert kernels == [k for k, *_ in efficientnet.block_specs()]
+    assert not any("_se_" in name for name in state)  # lite: no squeeze-and-excitation
+
+
+def test_params_shapes_follow_the_architecture(params):
+    for (k, s, e, cin, cout), name in zip(efficientnet.block_specs(), sorted(params["blocks"])):
+        block = params["blocks"][name]
+        assert block["depthwise"]["w"].shape == (k, k, 1, cin * e)
+        assert block["project"]["w"].shape == (1, 1, cin * e, cout)
+        assert ("expand" in block) == (e != 1)
+
+
+def _same_conv_reference(x, w, stride):
+    """Slow TF-'SAME' convolution in numpy: x (H, W, Ci), w (k, k, Ci, Co)."""
+    k = w.shape[0]
+    h = x.shape[0]
+    out = -(-h // stride)
+    pad = max((out - 1) * stride + k - h, 0)
+    xp = np.pad(x, ((pad // 2, pad - pad // 2), (pad // 2, pad - pad // 2), (0, 0)))
+    y = np.zeros((out, out, w.shape[3]))
+    for i in range(out):
+        for j in range(out):
+            patch = xp[i * stride:i * stride + k, j * stride:j * stride + k]
+            y[i, j] = np.einsum("abc,abcd->d", patch, w)
+    return y
+
+
+def test_folded_stem_equals_conv_then_batch_norm(state, params):
+    x = np.random.default_rng(0).uniform(-1, 1, (1, 9, 9, 3)).astype(np.float32)
+    w = np.transpose(state["_conv_stem.weight"], (2, 3, 1, 0))
+    raw = _same_conv_reference(x[0], w, 2)
+    g, b = state["_bn0.weight"], state["_bn0.bias"]
+    m, v = state["_bn0.running_mean"], state["_bn0.running_var"]
+    want = (raw - m) / np.sqrt(v + efficientnet.BN_EPS) * g + b
+    got = np.asarray(efficientnet._conv(x, params["stem"], stride=2))[0]
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+
+
+def test_fixed_input_matches_stored_features(params, features_224):
+    ref = np.load(FIXTURE, allow_pickle=False)
+    x = np.random.default_rng(int(ref["input_seed"])).integers(0, 256, tuple(ref["input_shape"]), dtype=np.uint8)
+    got = np.asarray(features_224(params, x))
+    assert got.shape == (1, efficientnet.FEATURE_DIM)
+    np.testing.assert_allclose(got, ref["features"], rtol=1e-4, atol=1e-4)
+    # the left/right pooling of the same 7 x 7 map: columns 0-3 and 3-6, against numpy
+    fmap = np.asarray(jax.jit(efficientnet.feature_map)(params, x))
+    halves = np.asarray(collect._features(params, x, "halves"))
+    want = np.concatenate([fmap[:, :, :4].mean((1, 2)), fmap[:, :, 3:].mean((1, 2))], -1)
+    np.testing.assert_allclose(halves, want, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(fmap.mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
+
+
+def test_imagenet_class_of_a_classic_test_image(params, features_224):
+    """Grace Hopper (matplotlib's sample image) is "military uniform" (652) for ImageNet networks."""
+    import matplotlib.cbook
+
+    path = matplotlib.cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)
+    img = cv2.imread(str(path))[:, :, ::-1]
+    h, w = img.shape[:2]
+    s = min(h, w)
+    crop = img[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
+    x = cv2.resize(crop, (224, 224), interpolation=cv2.INTER_AREA)[None]
+    probs = np.asarray(jax.nn.softmax(efficientnet.imagenet_logits(params, features_224(params, x))))[0]
+    assert int(np.argmax(probs)) == 652 and probs[652] > 0.2
+    assert {667, 834, 906, 457} & set(np.argsort(-probs)[1:6].tolist())  # mortarboard, suit, Windsor tie, bow tie
+
+
+class _Evil:
+    def __reduce__(self):
+        return (os.system, ("echo pwned",))
+
+
+def test_unpickler_refuses_globals_outside_its_allow_list(tmp_path):
+    bad = tmp_path / "evil.pth"
+    with open(bad, "wb") as f:
+        for obj in (torch_weights.LEGACY_MAGIC, torch_weights.LEGACY_PROTOCOL, {"little_endian": True}):
+            pickle.dump(obj, f, protocol=2)
+        pickle.dump({"w": _Evil()}, f, protocol=2)
+    with pytest.raises(UserError, match="refusing to unpickle (posix|os|nt).system"):
+        torch_weights.read_state_dict(str(bad))
+    with pytest.raises(UserError, match="refusing"):
+        torch_weights.RestrictedUnpickler(io.BytesIO(pickle.dumps(print)), "x").load()
+
+
+def test_missing_truncated_and_foreign_files(tmp_path):
+    with pytest.raises(UserError, match="not found"):
+        efficientnet.load_params(str(tmp_path / "none.pth"))
+    data = open(efficientnet.default_weights_path(), "rb").read()
+    cut = tmp_path / "cut.pth"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(UserError, match="truncated|corrupt"):
+        torch_weights.read_state_dict(str(cut))
+    head = tmp_path / "head.pth"
+    head.write_bytes(data[:5000])
+    with pytest.raises(UserError, match="corrupt"):
+        torch_weights.read_state_dict(str(head))
+    zipped = tmp_path / "zip.pth"
+    zipped.write_bytes(b"PK\x03\x04" + bytes(100))
+    with pytest.raises(UserError, match="zip-format"):
+        torch_weights.read_state_dict(str(zipped))
+
+
+def test_reader_rebuilds_strided_views(tmp_path, monkeypatch):
+    """A legacy file written the way torch writes one (stand-in torch modules), holding a
+    transposed view into a shared storage, reads back exactly."""
+    torch, utils = types.ModuleType("torch"), types.ModuleType("torch._utils")
+
+    class FloatStorage:
+        pass
+
+    def _rebuild_tensor_v2(*args):
+        raise AssertionError("never called while pickling")
+
+    FloatStorage.__module__, _rebuild_tensor_v2.__module__ = "torch", "torch._utils"
+    FloatStorage.__qualname__, _rebuild_tensor_v2.__qualname__ = "FloatStorage", "_rebuild_tensor_v2"
+    torch.FloatStorage, utils._rebuild_tensor_v2 = FloatStorage, _rebuild_tensor_v2
+    monkeypatch.setitem(sys.modules, "torch", torch)
+    monkeypatch.setitem(sys.modules, "torch._utils", utils)
+    storage = FloatStorage()
+
+    class View:
+        def __reduce__(self):
+            return (_rebuild_tensor_v2, (storage, 1, (2, 2), (1, 2), False, collections.OrderedDict()))
+
+    class Pickler(pickle.Pickler):
+        def persistent_id(self, obj):
+            return ("storage", FloatStorage, "k0", "cpu", 6, None) if obj is storage else None
+
+    data = np.arange(6, dtype=np.float32)
+    buf = io.BytesIO()
+    for obj in (torch_weights.LEGACY_MAGIC, torch_weights.LEGACY_PROTOCOL, {"little_endian": True}):
+        pickle.dump(obj, buf, protocol=2)
+    Pickler(buf, protocol=2).dump(collections.OrderedDict(t=View()))
+    pickle.dump(["k0"], buf, protocol=2)
+    buf.write(struct.pack("<q", 6) + data.tobytes())
+    path = tmp_path / "view.pth"
+    path.write_bytes(buf.getvalue())
+    got = torch_weights.read_state_dict(str(path))["t"]
+    np.testing.assert_array_equal(got, [[1, 3], [2, 4]])
+
+
+def test_feature_cache_from_another_network_is_refused(tmp_path, params):
+    path = str(tmp_path / "cache.npz")
+    collect.save_dataset(path, {"features": np.zeros((1, 4), np.float32)}, {"network": "resnet18", "weights": "abc"})
+    with pytest.raises(UserError, match="another network"):
+        collect.load_dataset(path, params)
+    same_net_other_pooling = {"network": efficientnet.fingerprint("mean"), "weights": efficientnet.weights_digest(params)}
+    collect.save_dataset(path, {"features": np.zeros((1, 4), np.float32)}, same_net_other_pooling)
+    assert collect.load_dataset(path, params, "mean")[1]["network"].endswith("pool-mean")
+    with pytest.raises(UserError, match="another network"):
+        collect.load_dataset(path, params, "halves")
+    with pytest.raises(UserError, match="not found"):
+        collect.load_dataset(str(tmp_path / "missing.npz"), params)

@@ -1,0 +1,157 @@
+"""Region labels, topology and planner, Table 2 control and a short closed loop (rsmp_jax/nav)."""
+
+import numpy as np
+import pytest
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.nav import building as bld
+from rsmp_jax.nav import closed_loop, collect, controller, regions, robot, topology
+from rsmp_jax.nav.regions import SRM_NAMES, prm_names, rrm_names
+
+
+def _paper_building():
+    import importlib.util
+    import os
+
+    spec = importlib.util.spec_from_file_location("nav_cfg", os.path.join(os.path.dirname(__file__), "..", "experiments", "nav.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.get_config("smoke")
+
+
+CFG = _paper_building()
+B = bld.make_building(CFG["building"])
+GRID = bld.rasterise(B)
+WORLD = robot.make_world(GRID, CFG["robot"]["radius"])
+YC = B.corridor.start[1]
+
+
+def test_class_counts_follow_eqs_1_6_7_8():
+    assert len(prm_names(B)) == 9                      # Eq. 1: 4 rooms x 2 aisles + 1 corridor
+    assert len(rrm_names(B)) == 21                     # Eqs. 6-8: 4 x (3 n_T + 2 n_L = 2) + 3 x 4 + 1
+    assert len(SRM_NAMES) == 9 and SRM_NAMES[0] == "PLOR" and SRM_NAMES[4] == "PCOC"  # Table 2 order
+
+
+def test_semantic_regions_of_hand_made_points():
+    r1, r2 = B.room(1), B.room(2)
+    pts = {"C": (5.0, YC), "R1A": (r1.door_x, r1.interior[3] - 1.0), "R1B": (r1.aisle_b.end[0] - 0.3, r1.aisle_b.end[1]),
+           "R2A": (r2.door_x, r2.door_y), "R2B": (r2.aisle_b.end[0], r2.aisle_b.end[1])}
+    got = regions.semantic_region(B, np.array(list(pts.values())))
+    assert [prm_names(B)[k] for k in got] == list(pts)
+    assert regions.semantic_region(B, np.array([0.05, 0.05])) == -1  # outside the building
+
+
+def test_rotation_regions_of_hand_made_poses():
+    r1, r2 = B.room(1), B.room(2)
+    name = lambda pose: rrm_names(B)[regions.rotation_region(B, np.array(pose))]
+    assert name((r1.door_x - 0.2, YC + 0.1, 0.1)) == "RR11"           # corridor, travelling +x at room 1's door
+    assert name((r1.door_x + 0.2, YC, np.pi - 0.1)) == "RR12"         # travelling -x
+    assert name((r1.door_x, YC - 0.2, np.pi / 2)) == "RR13"           # leaving room 1 (south), facing north
+    assert name((r2.door_x, YC + 0.2, -np.pi / 2)) == "RR23"          # leaving room 2 (north), facing south
+    assert name((r1.door_x - 0.2, YC, np.pi / 2 + 1.0)) == "none"     # right place, wrong heading
+    assert name((r1.door_x - 1.0, YC, 0.0)) == "none"                 # too early
+    corner = r1.aisle_a.end
+    assert name((corner[0], corner[1] + 0.2, -np.pi / 2)) == "L11"    # end of aisle A, facing the far wall
+    assert name((corner[0] + 0.2, corner[1], np.pi)) == "L12"         # aisle B, facing back to the corner
+
+
+def test_pose_states_of_table_1():
+    state = lambda pose: SRM_NAMES[regions.pose_state(B, np.array(pose))]
+    assert state((5.0, YC, 0.0)) == "PCOC"
+    assert state((5.0, YC + 0.5, 0.0)) == "PLOC"                    # travelling +x, north is the left
+    assert state((5.0, YC + 0.5, np.pi)) == "PROC"                  # travelling -x, north is the right
+    assert state((5.0, YC - 0.5, -0.3)) == "PROR"                   # right of centre, turned right
+    assert state((5.0, YC, 0.3)) == "PCOL"
+    r2 = B.room(2)
+    assert state((r2.door_x + 0.2, r2.door_y, np.pi / 2 + 0.3)) == "PROL"  # doorway, entering northwards
+    assert regions.pose_state(B, np.array([5.0, YC, np.pi / 2])) == -1  # across the corridor: no lane state
+
+
+def test_planner_on_the_paper_graph():
+    g = topology.build_graph(B)
+    assert len(g.edges) == 20 and set(g.nodes) == set(prm_names(B))
+    assert topology.fewest_regions_path(g, "R1A", "R2A") == ("R1A", "C", "R2A")
+    assert topology.fewest_regions_path(g, "R3B", "R1B") == ("R3B", "R3A", "C", "R1A", "R1B")
+    plan = topology.make_plan(B, "R1A", "R2A")  # Figure 10's first task: exit left, enter right
+    assert plan.legs[0].expect == {"RR13": +1} and plan.legs[1].expect == {"RR22": -1} and plan.legs[2].expect == {}
+    plan = topology.make_plan(B, "C", "R2A")    # from the corridor the direction is unknown: both entrances
+    assert plan.legs[0].expect == {"RR21": +1, "RR22": -1}
+    with pytest.raises(UserError, match="unknown region 'R9A'"):
+        topology.make_plan(B, "C", "R9A")
+
+
+@pytest.mark.parametrize("state", SRM_NAMES)
+def test_each_table_2_strategy_moves_the_robot_the_right_way(state):
+    """From a pose in `state`, the strategy's command reduces |offset| and/or |heading error|."""
+    cfg = dict(CFG["control"], dt=CFG["robot"]["dt"])
+    e0 = {"L": 0.5, "C": 0.0, "R": -0.5}[state[1]]
+    phi0 = {"L": 0.3, "C": 0.0, "R": -0.3}[state[3]]
+    start = np.array([5.0, YC + e0, phi0])
+    assert SRM_NAMES[regions.pose_state(B, start)] == state
+    s = robot.init(start)
+    quiet = dict(CFG["robot"], noise_scale=0.0, noise_yaw=0.0)
+    for _ in range(3):
+        s = robot.step(WORLD, s, controller.strategy(state, cfg), np.random.default_rng(0), quiet)
+    e1, phi1 = regions.lane_frame(B.corridor, s.pose, reverse=False)
+    assert s.pose[0] > start[0]                                   # always some progress along the corridor
+    assert (abs(e1) < abs(e0)) == (e0 != 0) and (abs(phi1) < abs(phi0)) == (phi0 != 0)
+    if e0 == 0:
+        assert abs(e1) < 0.05
+    if phi0 == 0:
+        assert abs(phi1) < 1e-9
+
+
+def test_robot_is_blocked_by_walls_and_counts_the_collision():
+    s = robot.init((5.0, YC + 0.7, np.pi / 2))  # 0.3 m from the north wall, facing it
+    quiet = dict(CFG["robot"], noise_scale=0.0, noise_yaw=0.0)
+    for _ in range(5):
+        s = robot.step(WORLD, s, np.array([0.5, 0.0, 0.0]), np.random.default_rng(0), quiet)
+    assert s.collisions >= 3 and s.pose[1] < YC + 1.0 - CFG["robot"]["radius"] + 1e-6
+
+
+def test_short_closed_loop_run_reaches_its_goal():
+    """Corridor -> Room 2 with the ground-truth perception (the controller only ever sees the
+    three label vectors) and 10% actuation noise."""
+    r2 = B.room(2)
+    tasks = [closed_loop.Task("near", (r2.door_x - 1.6, YC - 0.3, 0.15), ("R2A",), 3)]
+    names = {"prm": list(prm_names(B)), "rrm": list(rrm_names(B)), "srm": list(SRM_NAMES)}
+    env = {"building": B, "world": WORLD}
+    cfg = dict(control=CFG["control"], robot=CFG["robot"], max_steps=120, batch=1, relu_logits=True)
+    (res,) = closed_loop.run(tasks, env, closed_loop.oracle_perception(B), names, cfg)
+    assert res["success"] and res["collisions"] == 0
+    assert [e for _, e in res["legs"][0]["events"]][:2] == ["start region C: plan C-R2A", "RR21: turn left"]
+    assert 1.0 <= res["path_length"] / res["shortest"] < 1.6
+    # a goal behind the robot is not reached: it walks away along the corridor and times out
+    (bad,) = closed_loop.run([closed_loop.Task("away", (r2.door_x - 1.6, YC, np.pi), ("R2A",), 3)],
+                             env, closed_loop.oracle_perception(B), names, dict(cfg, max_steps=40))
+    assert not bad["success"]
+
+
+def test_collection_protocols_and_position_splits():
+    rng = np.random.default_rng(0)
+    poses, protocol = collect.collect_poses(B, WORLD, CFG["collect"], CFG["jitter"], 0)
+    assert set(np.unique(protocol)) == {0, 1, 2}
+    labels = collect.label_poses(B, poses)
+    assert (labels["prm"][protocol == 0] >= 0).all()
+    rr = labels["rrm"][protocol == 1]
+    assert len(np.unique(rr)) >= 15  # most recognition regions sampled, plus none
+    srm = collect.srm_poses(B, 4.0, 1, regions.Tolerances(), CFG["robot"]["radius"], rng)
+    states = np.array([regions.pose_state(B, p) for p in srm])
+    assert (states >= 0).mean() > 0.9 and len(np.unique(states[states >= 0])) == 9
+    split = collect.split_by_position(poses, (0.8, 0.1), 0)
+    cells = np.floor(poses[:, :2] / collect.SPLIT_CELL).astype(int)
+    for cell in np.unique(cells, axis=0)[:50]:  # a floor cell never straddles two splits
+        assert len(np.unique(split[(cells == cell).all(1)])) == 1
+    assert 0.6 < (split == 0).mean() < 0.95
+
+
+def test_building_variants_differ_and_stay_valid():
+    v = bld.make_building(bld.variant(CFG["building"], 7))
+    assert [r.style for r in v.rooms] != [r.style for r in B.rooms] or v.lighting != B.lighting
+    doors = sorted(r.door_x for r in v.rooms)
+    assert min(np.diff(doors)) > 1.5
+    grid = bld.rasterise(v)
+    w = robot.make_world(grid, CFG["robot"]["radius"])
+    for lane in bld.lanes(v):  # every lane centre is walkable
+        for p in collect.lane_points(lane, 0.5):
+            assert w.free(p), (lane.name, p)
