@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_graph.py [--sizes 32 64 128] [--out experiments/results/bench/graph.md]
 
 B = 8 maps, D = 64 channels, C = 27 classes, h = w = size (N = size^2 nodes). For every op and
-path: wall time (best of a few runs after compilation), XLA's memory estimate of the compiled
+path: wall time (after compilation; best of 3 after a warm-up, one run at 128 x 128), XLA's memory estimate of the compiled
 program (arguments + outputs + temporaries, from `memory_analysis`), its FLOP count and the
 achieved fraction of a ~135 GFLOP/s float32 matmul peak (MATMUL_PEAK_GFLOPS, this 2-core CPU).
 XLA's cost_analysis counts a loop body once, so blocked (scanned) paths are credited with the
@@ -30,6 +30,7 @@ B, D, C = 8, 64, 27
 MATMUL_PEAK_GFLOPS = 135.0
 DENSE_LIMIT_BYTES = 6 * 2 ** 30
 BLOCK = 256
+N_BY_N_PATHS = ("dense", "dot_product_attention")  # these form the (B, N, N) logits
 
 
 def make_inputs(size, seed=0):
@@ -58,7 +59,7 @@ def dot_product(m, a, v):
 
 
 def cases(x):
-    """(op, path, fn, args, loop?) ; fn is jitted here."""
+    """(op, path, fn, args, scanned?) per measured row."""
     sp, se, rb = spatial_propagate, semantic_propagate, relation_bce
     soft, hard, a, v, lab = x["soft"], x["hard"], x["a_obj"], x["v"], x["labels"]
     rbce_grad = lambda fn: jax.grad(fn, argnums=1)
@@ -66,7 +67,6 @@ def cases(x):
         ("spatial_propagate", "separable", lambda v: sp(v), (v,), False),
         ("spatial_propagate", "dense", lambda v: spatial_propagate_dense(v), (v,), False),
         ("semantic_propagate (soft M_p)", f"blocked {BLOCK}", lambda m, a, v: se(m, a, v, block=BLOCK), (soft, a, v), True),
-        ("semantic_propagate (soft M_p)", "auto", lambda m, a, v: se(m, a, v), (soft, a, v), None),
         ("semantic_propagate (soft M_p)", "dot_product_attention", dot_product, (soft, a, v), False),
         ("semantic_propagate (soft M_p)", "dense", semantic_propagate_dense, (soft, a, v), False),
         ("semantic_propagate (hard M_p)", "class-pooled", lambda m, a, v: se(m, a, v, one_hot=True), (hard, a, v), False),
@@ -92,9 +92,8 @@ def measure(fn, args, repeats):
     mem = compiled.memory_analysis()
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-    jax.block_until_ready(compiled(*args))
     best = float("inf")
-    for _ in range(repeats):
+    for _ in range(repeats + 1 if repeats > 1 else 1):  # several: the first call only warms up
         start = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         best = min(best, time.perf_counter() - start)
@@ -120,14 +119,14 @@ def run(sizes):
             for op, path, fn, args, loop in table:
                 bar.set_postfix_str(f"{size}x{size} {op} {path}")
                 row = {"size": size, "op": op, "path": path}
-                if path == "dense" and dense_bytes(size) > DENSE_LIMIT_BYTES:
+                if path in N_BY_N_PATHS and dense_bytes(size) > DENSE_LIMIT_BYTES:
                     row["note"] = f"skipped: N x N needs ~{dense_bytes(size) / 2 ** 30:.0f} GB"
                     rows.append(row)
                     bar.update()
                     continue
                 repeats = 3 if size <= 64 else 1
                 seconds, peak, flops = measure(fn, args, repeats)
-                if loop or (loop is None and size * size > 1024):  # scanned: credit the dense formula's FLOPs
+                if loop:  # scanned: credit the dense formula's FLOPs
                     flops = dense_flops(*dense_of[op])
                 row.update(ms=1e3 * seconds, peak_mb=peak / 2 ** 20, gflop=flops / 1e9,
                            peak_frac=flops / seconds / 1e9 / MATMUL_PEAK_GFLOPS)
@@ -163,7 +162,8 @@ def main(argv=None):
     header = (f"# bench_graph: B={B}, D={D}, C={C}, float32, {jax.devices()[0].platform} "
               f"({os.cpu_count()} cores); `.venv/bin/python benchmarks/bench_graph.py`\n\n"
               "Peak memory is XLA's estimate for the compiled program (arguments + outputs + temporaries).\n"
-              "auto = semantic_propagate with block=None (on CPU: the dense formula up to 1024 nodes, else blocked 256).\n\n")
+              "semantic_propagate's automatic path (block=None) is the dense row up to 1024 nodes on CPU, else blocked 256.\n"
+              "Time: best of 3 runs after a warm-up at 32x32 and 64x64, one run at 128x128.\n\n")
     text = header + format_table(rows) + "\n"
     print(text)
     if args.out:

@@ -13,6 +13,7 @@ Writes the table to experiments/results/bench/mapping.md.
 """
 
 import argparse
+import os
 import platform
 import tempfile
 import time
@@ -99,7 +100,7 @@ def main() -> None:
     lines = ["# Mapping benchmark", "",
              f"`{' '.join(['.venv/bin/python', 'benchmarks/bench_mapping.py'])}` on {platform.processor() or platform.machine()}, "
              f"{jax.device_count()} {jax.default_backend()} device(s), MapConfig defaults (64 x 64 map, 128 x 128 canvas), "
-             "128 x 128 frames.", "",
+             f"128 x 128 frames; load average at the start {os.getloadavg()[0]:.1f} (shared machine).", "",
              "| what | work | maps / s | ratio |", "|---|---|---:|---:|"]
     lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
     text = "\n".join(lines) + "\n"

@@ -140,9 +140,12 @@ def main():
               f"Column rendering is {fast / render_rows[-1][4]:.0f}x the per-ray reference (per CPU-second). "
               f"Segment overflow seen: {overflow}.", "",
               f"Scene generation: {gen_s * 1000:.0f} ms per checked house (mean of 10, retries included).", "",
-              f"## `rsmp simulate`, {n} episodes of 10 steps at 128 x 128 with RGB, MCAP written "
-              "(wall time including start-up, scene generation and compilation)", "",
-              "| workers | episodes / s (wall) | episodes / CPU-second | MB per episode | 50,000 episodes, wall at this rate | on 2 idle cores (from CPU-seconds) |",
+              f"## `rsmp simulate`, {n} episodes of 10 steps at 128 x 128 with RGB, MCAP written", "",
+              "Wall time of the whole command: scene generation, motion, rendering, writing. With 1 worker it runs "
+              "in this process, whose renderer is already compiled; with 2, each spawned worker starts Python and "
+              "JAX and compiles its own renderer, which a run this short does not amortise.", "",
+              "| workers | episodes / s (wall) | episodes / CPU-second | MB per episode "
+              "| 50,000 episodes, wall at this rate | on 2 idle cores (from CPU-seconds) |",
               "|---|---|---|---|---|---|"]
     lines += [f"| {w} | {e:.2f} | {c:.2f} | {b / 1e6:.2f} | {50_000 / e / 3600:.1f} h | {50_000 / (2 * c) / 60:.0f} min |"
               for w, e, c, b in sim_rows]

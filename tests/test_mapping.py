@@ -171,10 +171,13 @@ def synthetic_episode(steps=4, seed=5):
 
 
 def test_accumulated_episode_equals_per_cell_reference():
-    frames_, camera = synthetic_episode()
+    config = MapConfig(map_size=16, canvas_size=48)  # steps touch a 32-cell window of the canvas
+    assert config.window_size == 32
+    frames_, camera = synthetic_episode(steps=5)
+    frames_["pose"][3:, 0] += 1.2  # a jump that moves the window across the canvas
     batched = {key: np.asarray(v)[None] for key, v in frames_.items()}
-    maps, observed = accumulate_episodes(batched, {key: v[None] for key, v in camera.items()}, SMALL, C)
-    ref_maps, ref_observed = reference.accumulate_episode(frames_, camera, SMALL, C)
+    maps, observed = accumulate_episodes(batched, {key: v[None] for key, v in camera.items()}, config, C)
+    ref_maps, ref_observed = reference.accumulate_episode(frames_, camera, config, C)
     maps, observed = np.asarray(maps[0]), np.asarray(observed[0])
     # a seen-weight within float error of the threshold may flip a cell (then uniform in one of them)
     same = observed == ref_observed

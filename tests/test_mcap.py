@@ -61,7 +61,7 @@ def test_corrupt_and_truncated_files_are_rejected(tmp_path, episode):
         read_episode(str(tmp_path / "absent.mcap"))
 
 
-def _write_raw(path, image_size, info_size, encoding):
+def _write_raw(path, image_size, info_size, encoding, rgb_delay_ns=0):
     """A one-frame file whose semantic image and CameraInfo are built by hand."""
     from mcap_ros2.writer import Writer
 
@@ -73,8 +73,9 @@ def _write_raw(path, image_size, info_size, encoding):
         w, h = image_size
         iw, ih = info_size
         bpp = {"mono8": 1, "rgb8": 3, "32FC1": 4}
-        def image(enc):
-            return {"header": header, "height": h, "width": w, "encoding": enc, "is_bigendian": 0,
+        def image(enc, delay=0):
+            stamp = {"sec": 0, "nanosec": 5 + delay}
+            return {"header": {**header, "stamp": stamp}, "height": h, "width": w, "encoding": enc, "is_bigendian": 0,
                     "step": w * bpp[enc], "data": bytes(h * w * bpp[enc])}
         ident = {"translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
         tf = lambda parent, child: {"transforms": [{"header": {**header, "frame_id": parent},  # noqa: E731
@@ -86,7 +87,7 @@ def _write_raw(path, image_size, info_size, encoding):
             "k": [4.0, 0, 2, 0, 4.0, 2, 0, 0, 1], "r": [1.0, 0, 0, 0, 1, 0, 0, 0, 1], "p": [0.0] * 12,
             "binning_x": 0, "binning_y": 0,
             "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}, 5, 5)
-        writer.write_message("/camera/color/image_raw", sch["sensor_msgs/Image"], image("rgb8"), 5, 5)
+        writer.write_message("/camera/color/image_raw", sch["sensor_msgs/Image"], image("rgb8", rgb_delay_ns), 5, 5)
         writer.write_message("/camera/depth/image_raw", sch["sensor_msgs/Image"], image("32FC1"), 5, 5)
         writer.write_message("/camera/semantic/image_raw", sch["sensor_msgs/Image"], image(encoding), 5, 5)
         writer.finish()
@@ -104,3 +105,13 @@ def test_images_must_match_camera_info(tmp_path):
     _write_raw(str(encoding), (4, 4), (4, 4), "rgb8")
     with pytest.raises(UserError, match=r"encoding.mcap: topic /camera/semantic/image_raw .*encoding 'rgb8'"):
         read_episode(str(encoding))
+
+
+def test_frames_pair_messages_within_the_skew(tmp_path):
+    near, far = tmp_path / "near.mcap", tmp_path / "far.mcap"
+    _write_raw(str(near), (4, 4), (4, 4), "mono8", rgb_delay_ns=3_000_000)
+    assert read_episode(str(near)).stamps.tolist() == [0]
+    _write_raw(str(far), (4, 4), (4, 4), "mono8", rgb_delay_ns=50_000_000)
+    with pytest.raises(UserError, match=r"far.mcap: no depth image has .* within 10 ms"):
+        read_episode(str(far))
+    assert read_episode(str(far), max_skew_s=0.1).rgb.shape == (1, 4, 4, 3)

@@ -194,3 +194,14 @@ def test_feature_cache_from_another_network_is_refused(tmp_path, params):
         collect.load_dataset(path, params, "halves")
     with pytest.raises(UserError, match="not found"):
         collect.load_dataset(str(tmp_path / "missing.npz"), params)
+
+
+def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
+    from rsmp_jax.cli import main
+
+    assert main(["nav", "run", "--work", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "heads.npz: trained heads not found" in err[0]
+    assert main(["nav", "collect", "--weights", str(tmp_path / "none.pth"), "--work", str(tmp_path)]) == 2
+    assert "weights file not found" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "dataset.npz").exists()

@@ -11,13 +11,15 @@ Topics (`Topics`, all configurable; see docs/recording.md):
                                            PoseStamped of the body in world_frame (both are read)
   tf_static    tf2_msgs/msg/TFMessage      body_frame -> camera_frame (optical: z forward, x right,
                                            y down), once
-Every message of one frame carries the same header stamp (nanoseconds since the episode start);
-the reader pairs messages by stamp. The file's metadata "rsmp_episode" holds the seeds.
+Every message of one frame carries the same header stamp (nanoseconds since the episode start).
+The reader keys frames on the depth images and takes the other messages nearest in stamp within
+`max_skew_s` (default 10 ms), so recordings of unsynchronised sensors read too. The file's
+metadata "rsmp_episode" holds the seeds.
 
 `write_episode(path, episode, topics)` writes atomically (temporary name, then os.replace).
-`iter_frames(path, topics)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
+`iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
-`read_episode(path, topics)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
+`read_episode(path, topics, max_skew_s)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
 topic, an image whose size or encoding does not match its CameraInfo) raises UserError naming
 the file and the problem.
 """
@@ -253,49 +255,58 @@ def _metadata(path) -> dict:
     return {}
 
 
-def iter_frames(path: str, topics: Topics = Topics()):
+def _nearest(stamps: np.ndarray, stamp: int, max_skew_ns: int):
+    """Index of the stamp nearest to `stamp` in sorted `stamps`, or None if none is within max_skew_ns."""
+    i = int(np.searchsorted(stamps, stamp))
+    best = min((j for j in (i - 1, i) if 0 <= j < len(stamps)), key=lambda j: abs(int(stamps[j]) - stamp), default=None)
+    return best if best is not None and abs(int(stamps[best]) - stamp) <= max_skew_ns else None
+
+
+def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
+    """Frames keyed on the depth images: each takes the rgb, semantic, CameraInfo and pose
+    messages nearest in header stamp, within max_skew_s seconds (else the frame is skipped)."""
     names = {"rgb": topics.rgb, "depth": topics.depth, "semantic": topics.semantic}
-    pending, info, extrinsics = {}, {}, None
-    seen = set()
+    by_kind = {kind: {} for kind in (*names, "info", "pose")}
+    extrinsics = None
     for topic, schema, msg in _messages(path, [topics.camera_info, topics.pose, topics.tf_static, *names.values()]):
-        seen.add(topic)
         if topic == topics.tf_static:
             for tr in msg.transforms:
                 if tr.header.frame_id == topics.body_frame and tr.child_frame_id == topics.camera_frame:
                     extrinsics = tr.transform
-            continue
-        if topic == topics.camera_info:
-            info[_stamp(msg.header)] = msg
-            continue
-        if topic == topics.pose:
+        elif topic == topics.camera_info:
+            by_kind["info"][_stamp(msg.header)] = msg
+        elif topic == topics.pose:
             if schema.endswith("PoseStamped"):
                 if msg.header.frame_id == topics.world_frame:
-                    pending.setdefault(_stamp(msg.header), {})["pose"] = (msg.pose.position, msg.pose.orientation)
+                    by_kind["pose"][_stamp(msg.header)] = (msg.pose.position, msg.pose.orientation)
             else:
                 for tr in msg.transforms:
                     if tr.header.frame_id == topics.world_frame and tr.child_frame_id == topics.body_frame:
-                        pending.setdefault(_stamp(tr.header), {})["pose"] = (tr.transform.translation,
-                                                                              tr.transform.rotation)
-            continue
-        kind = next(k for k, t in names.items() if t == topic)
-        pending.setdefault(_stamp(msg.header), {})[kind] = msg
+                        by_kind["pose"][_stamp(tr.header)] = (tr.transform.translation, tr.transform.rotation)
+        else:
+            by_kind[next(k for k, t in names.items() if t == topic)][_stamp(msg.header)] = msg
     if extrinsics is None:
         raise UserError(f"{path}: topic {topics.tf_static} has no transform {topics.body_frame} -> {topics.camera_frame}")
+    cam_to_body = _extrinsics_matrix(extrinsics)
+    stamps = {kind: np.array(sorted(v), np.int64) for kind, v in by_kind.items()}
+    skew = int(round(max_skew_s * 1e9))
     frames = []
-    for stamp in sorted(pending):
-        parts = pending[stamp]
-        if not all(k in parts for k in ("rgb", "depth", "semantic", "pose")) or stamp not in info:
-            continue  # not a complete frame: a message of this stamp is missing
-        cam = info[stamp]
-        k = np.array(cam.k, float).reshape(3, 3)
+    for stamp in stamps["depth"]:
+        match = {kind: _nearest(stamps[kind], int(stamp), skew) for kind in ("rgb", "semantic", "info", "pose")}
+        if any(i is None for i in match.values()):
+            continue  # an incomplete frame
+        parts = {kind: by_kind[kind][int(stamps[kind][i])] for kind, i in match.items()}
+        parts["depth"] = by_kind["depth"][int(stamp)]
+        cam = parts["info"]
         position, orientation = parts["pose"]
-        frames.append({"stamp": stamp,
+        frames.append({"stamp": int(stamp),
                        **{kind: _decode_image(path, names[kind], parts[kind], kind, cam) for kind in names},
-                       "pose": np.array([position.x, position.y, _yaw(orientation)]), "intrinsics": k,
-                       "cam_to_body": _extrinsics_matrix(extrinsics)})
+                       "pose": np.array([position.x, position.y, _yaw(orientation)]),
+                       "intrinsics": np.array(cam.k, float).reshape(3, 3), "cam_to_body": cam_to_body})
     if not frames:
-        raise UserError(f"{path}: no frame has all of {', '.join(names.values())}, {topics.camera_info} and "
-                        f"{topics.pose} ({topics.world_frame} -> {topics.body_frame}) at one stamp")
+        raise UserError(f"{path}: no depth image has {', '.join((topics.rgb, topics.semantic, topics.camera_info))} "
+                        f"and a pose on {topics.pose} ({topics.world_frame} -> {topics.body_frame}) "
+                        f"within {max_skew_s * 1000:g} ms")
     yield from frames
 
 
@@ -307,10 +318,10 @@ def _extrinsics_matrix(transform) -> np.ndarray:
     return m
 
 
-def read_episode(path: str, topics: Topics = Topics()):
+def read_episode(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
     from rsmp_jax.sim.episode import Episode
 
-    frames = list(iter_frames(path, topics))
+    frames = list(iter_frames(path, topics, max_skew_s))
     shapes = {f["depth"].shape for f in frames}
     if len(shapes) > 1:
         raise UserError(f"{path}: image sizes change within the recording ({sorted(shapes)})")

@@ -40,15 +40,17 @@ def write_shard(path, arrays: dict) -> None:
     os.replace(tmp, path)
 
 
-def _expected_shapes(n: int, map_shape: tuple) -> dict:
-    return {"map": (n, *map_shape), "labels": (n, *map_shape[:2]), "observed": (n, *map_shape[:2]),
-            "episode": (n,), "step": (n,), "scene_seed": (n,)}
-
-
-def _problem(key, shape, dtype, expected_shape) -> str:
-    if tuple(shape) != tuple(expected_shape) or np.dtype(dtype) != np.dtype(DTYPES[key]):
-        return f"{key} is {np.dtype(dtype)}{list(shape)}, expected {np.dtype(DTYPES[key])}{list(expected_shape)}"
-    return ""
+def _check_layout(path, found: dict, n: int, map_shape: tuple) -> None:
+    """found: key -> (shape, dtype) of a shard's arrays; UserError unless they are the layout above."""
+    if set(found) != set(DTYPES):
+        raise UserError(f"{path}: shard has keys {sorted(found)}, expected {sorted(DTYPES)}")
+    expected = {"map": (n, *map_shape), "labels": (n, *map_shape[:2]), "observed": (n, *map_shape[:2]),
+                "episode": (n,), "step": (n,), "scene_seed": (n,)}
+    for key, want in expected.items():
+        shape, dtype = found[key]
+        if tuple(shape) != want or np.dtype(dtype) != np.dtype(DTYPES[key]):
+            raise UserError(f"{path}: {key} is {np.dtype(dtype)}{list(shape)}, "
+                            f"expected {np.dtype(DTYPES[key])}{list(want)}")
 
 
 def check_shard_header(path, map_shape: tuple, num_maps: int) -> None:
@@ -65,12 +67,7 @@ def check_shard_header(path, map_shape: tuple, num_maps: int) -> None:
                 headers[name.removesuffix(".npy")] = (shape, dtype)
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
         raise UserError(f"{path}: unreadable shard ({err})") from None
-    if set(headers) != set(DTYPES):
-        raise UserError(f"{path}: shard has keys {sorted(headers)}, expected {sorted(DTYPES)}")
-    for key, shape in _expected_shapes(num_maps, map_shape).items():
-        problem = _problem(key, *headers[key], shape)
-        if problem:
-            raise UserError(f"{path}: {problem}")
+    _check_layout(path, headers, num_maps, map_shape)
 
 
 def read_shard(path, map_shape: tuple) -> dict:
@@ -79,13 +76,8 @@ def read_shard(path, map_shape: tuple) -> dict:
             arrays = {k: f[k] for k in f.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
         raise UserError(f"{path}: unreadable shard ({err})") from None
-    if set(arrays) != set(DTYPES):
-        raise UserError(f"{path}: shard has keys {sorted(arrays)}, expected {sorted(DTYPES)}")
-    n = len(arrays["map"])
-    for key, shape in _expected_shapes(n, map_shape).items():
-        problem = _problem(key, arrays[key].shape, arrays[key].dtype, shape)
-        if problem:
-            raise UserError(f"{path}: {problem}")
+    n = len(arrays["map"]) if "map" in arrays else 0
+    _check_layout(path, {k: (v.shape, v.dtype) for k, v in arrays.items()}, n, map_shape)
     if n and arrays["labels"].max() >= map_shape[2]:
         raise UserError(f"{path}: labels up to {arrays['labels'].max()}, outside 0..{map_shape[2] - 1}")
     return arrays

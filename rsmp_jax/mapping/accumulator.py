@@ -6,7 +6,9 @@ One step takes a frame and returns the accumulated egocentric map at that step:
   the first pose) -> `bayes.bayes_update` -> `warp` back into the current egocentric frame.
 Each step grid is interpolated once into the canvas and the canvas once out, so maps do not
 blur as the episode goes on. Cells the agent's window leaves and re-enters keep their evidence
-while they stay on the canvas.
+while they stay on the canvas. A step reads and writes only the window of the canvas around the
+agent (`config.window_size`, 96 cells for a 64-cell map): outside it the registered observation
+is uniform, which leaves a normalised product unchanged, so a step costs the same on any canvas.
 
 State (`AccumulatorState`, frozen dataclass registered as a pytree):
   log_canvas (Hc, Wc, C) float32  normalised log-probabilities in the canvas frame
@@ -36,7 +38,7 @@ from rsmp_jax.mapping.bayes import bayes_update, uniform_log
 from rsmp_jax.mapping.config import MapConfig
 from rsmp_jax.mapping.pooling import pool_labels
 from rsmp_jax.mapping.projection import point_cells
-from rsmp_jax.mapping.registration import warp
+from rsmp_jax.mapping.registration import cells_to_world, warp, world_to_cells
 
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["log_canvas", "seen_canvas", "origin"],
@@ -66,16 +68,36 @@ def _with_seen(probs, seen, num_classes):
     return jnp.concatenate([probs, seen[..., None]], axis=-1), fill
 
 
+def _window(state: AccumulatorState, pose, config: MapConfig):
+    """Top-left canvas cell (r0, c0) of the window centred on `pose`, kept inside the canvas, and
+    the window's own pose (its centre cell's world position, the canvas's yaw)."""
+    n, (hc, wc) = config.window_size, config.canvas_shape
+    centre = jnp.round(world_to_cells(state.origin, jnp.asarray(pose, jnp.float32)[:2], config.canvas_shape,
+                                      config.resolution)).astype(jnp.int32)
+    r0, c0 = jnp.clip(centre[0] - n // 2, 0, hc - n), jnp.clip(centre[1] - n // 2, 0, wc - n)
+    xy = cells_to_world(state.origin, jnp.stack([r0 + n // 2, c0 + n // 2]).astype(jnp.float32),
+                        config.canvas_shape, config.resolution)
+    return r0, c0, jnp.concatenate([xy, state.origin[2:]])
+
+
 def step(state: AccumulatorState, frame: dict, camera: dict, config: MapConfig):
     num_classes = state.log_canvas.shape[-1]
+    n = config.window_size
     grid, seen = observe(frame, camera, config, num_classes)
+    # Outside the step grid's footprint the registered observation is uniform, a no-op for Bayes:
+    # only the canvas window around the agent is read and written (cost independent of canvas size).
+    r0, c0, window_pose = _window(state, frame["pose"], config)
+    log_window = jax.lax.dynamic_slice(state.log_canvas, (r0, c0, 0), (n, n, num_classes))
+    seen_window = jax.lax.dynamic_slice(state.seen_canvas, (r0, c0), (n, n))
     stacked, fill = _with_seen(grid, seen, num_classes)
-    registered = warp(stacked, frame["pose"], state.origin, config.canvas_shape, config.resolution, fill)
-    state = AccumulatorState(log_canvas=bayes_update(state.log_canvas, registered[..., :num_classes]),
-                             seen_canvas=jnp.maximum(state.seen_canvas, registered[..., num_classes]),
+    registered = warp(stacked, frame["pose"], window_pose, (n, n), config.resolution, fill)
+    log_window = bayes_update(log_window, registered[..., :num_classes])
+    seen_window = jnp.maximum(seen_window, registered[..., num_classes])
+    state = AccumulatorState(log_canvas=jax.lax.dynamic_update_slice(state.log_canvas, log_window, (r0, c0, 0)),
+                             seen_canvas=jax.lax.dynamic_update_slice(state.seen_canvas, seen_window, (r0, c0)),
                              origin=state.origin)
-    stacked, fill = _with_seen(jnp.exp(state.log_canvas), state.seen_canvas, num_classes)
-    ego = warp(stacked, state.origin, frame["pose"], config.map_shape, config.resolution, fill)
+    stacked, fill = _with_seen(jnp.exp(log_window), seen_window, num_classes)
+    ego = warp(stacked, window_pose, frame["pose"], config.map_shape, config.resolution, fill)
     observed = ego[..., num_classes] >= config.observed_threshold
     probs = ego[..., :num_classes] / ego[..., :num_classes].sum(-1, keepdims=True)
     return state, (jnp.where(observed[..., None], probs, 1.0 / num_classes), observed)

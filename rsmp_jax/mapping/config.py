@@ -10,11 +10,12 @@ experiments/datasets.py overrides them per protocol with plain dicts (`MapConfig
 | depth_min, depth_max | 0.1, 4.0 | z-depth range kept (m); outside, and non-finite or <= 0, = no return |
 | height_min, height_max | -0.2, 1.8 | body-frame z band kept (m): keeps floor returns (the only evidence of free space) and drops the ceiling |
 | epsilon | 0.01 | added to each cell's label frequencies before normalising |
-| canvas_size | 128 | side of the common frame (cells) the steps are registered into, centred on the first pose; evidence farther than canvas_size * resolution / 2 from the first pose is lost, so it must exceed the episode's travel + depth_max (12.8 m: 6.4 m > 10 steps of 0.25 m + 4 m) |
+| canvas_size | 128 | side of the common frame (cells) the steps are registered into, centred on the first pose; evidence farther than canvas_size * resolution / 2 from the first pose is lost, so it must exceed the episode's travel + depth_max (10 steps move at most 2.25 m; 2.25 + 4 < 6.4 m) |
 | observed_threshold | 0.5 | an egocentric cell is "observed" when its interpolated seen-weight reaches this |
 """
 
 import dataclasses
+import math
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,3 +45,9 @@ class MapConfig:
     @property
     def canvas_shape(self) -> tuple:
         return (self.canvas_size, self.canvas_size)
+
+    @property
+    def window_size(self) -> int:
+        """Side of the canvas window a step touches: holds the map turned any way (sqrt 2 x map_size)
+        plus the interpolation margin, a multiple of 16, at most the canvas."""
+        return min(self.canvas_size, 16 * math.ceil((math.sqrt(2) * self.map_size + 4) / 16))

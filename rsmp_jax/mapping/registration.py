@@ -4,8 +4,9 @@ A grid of shape (H, W, K) "at pose p" is egocentric to p = (x, y, yaw) in the wo
 (H//2, W//2) is centred on (x, y), row 0 lies ahead, column 0 to the left (rsmp_jax.frames).
 Grids may have any size: the common frame of an episode is a larger canvas at the first pose.
 
-- `cell_centres_world(pose, shape, res)` -> (H, W, 2) world (x, y) of a grid's cell centres;
-  `world_to_cells(pose, points, shape, res)` its inverse, to fractional (row, col).
+- `cells_to_world(pose, cells, shape, res)`: (..., 2) (row, col) -> (..., 2) world (x, y);
+  `cell_centres_world(pose, shape, res)` -> (H, W, 2) for every cell of a grid;
+  `world_to_cells(pose, points, shape, res)` the inverse, to fractional (row, col).
 - `source_cells(src_pose, dst_pose, src_shape, dst_shape, res)` -> (Hd, Wd, 2) fractional
   (row, col) in the source grid of every destination cell centre (a rotation + translation).
 - `bilinear(grid, cells, fill)`: sample grid (Hs, Ws, K) at fractional cells (..., 2); corners
@@ -18,14 +19,20 @@ Poses are world (x, y, yaw) in metres and radians; res is metres per cell, share
 import jax.numpy as jnp
 
 
-def cell_centres_world(pose, shape: tuple, res: float) -> jnp.ndarray:
-    """(H, W, 2) world (x, y) of the cell centres of a grid of `shape` egocentric to `pose`."""
+def cells_to_world(pose, cells: jnp.ndarray, shape: tuple, res: float) -> jnp.ndarray:
+    """(..., 2) (row, col) of a grid of `shape` egocentric to `pose` -> (..., 2) world (x, y)."""
     h, w = shape
-    rows, cols = jnp.meshgrid(jnp.arange(h, dtype=jnp.float32), jnp.arange(w, dtype=jnp.float32), indexing="ij")
-    xb, yb = (h // 2 - rows) * res, (w // 2 - cols) * res
+    xb, yb = (h // 2 - cells[..., 0]) * res, (w // 2 - cells[..., 1]) * res
     pose = jnp.asarray(pose, jnp.float32)
     c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
     return jnp.stack([pose[0] + c * xb - s * yb, pose[1] + s * xb + c * yb], axis=-1)
+
+
+def cell_centres_world(pose, shape: tuple, res: float) -> jnp.ndarray:
+    """(H, W, 2) world (x, y) of the cell centres of a grid of `shape` egocentric to `pose`."""
+    rows, cols = jnp.meshgrid(jnp.arange(shape[0], dtype=jnp.float32), jnp.arange(shape[1], dtype=jnp.float32),
+                              indexing="ij")
+    return cells_to_world(pose, jnp.stack([rows, cols], axis=-1), shape, res)
 
 
 def world_to_cells(pose, points: jnp.ndarray, shape: tuple, res: float) -> jnp.ndarray:

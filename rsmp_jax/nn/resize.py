@@ -9,7 +9,6 @@ interpolation matrix, so resizing is two matrix products (exact, differentiable,
 import jax.numpy as jnp
 import numpy as np
 
-from rsmp_jax.nn.layers import Layer
 
 
 def interpolation_matrix(n_out: int, n_in: int) -> np.ndarray:
@@ -31,18 +30,3 @@ def resize_bilinear(x, out_hw):
     rows = jnp.asarray(interpolation_matrix(out_hw[0], x.shape[1]))
     cols = jnp.asarray(interpolation_matrix(out_hw[1], x.shape[2]))
     return jnp.einsum("Hh,Ww,bhwc->bHWc", rows, cols, x)
-
-
-def upsample(scale: int = 2) -> Layer:
-    """Bilinear x`scale` upsampling (align_corners=True) as a stateless layer."""
-
-    def init(key, in_shape):
-        del key
-        h, w, c = in_shape
-        return (h * scale, w * scale, c), {}
-
-    def apply(params, x):
-        del params
-        return resize_bilinear(x, (x.shape[1] * scale, x.shape[2] * scale))
-
-    return Layer(init, apply)

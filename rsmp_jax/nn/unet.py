@@ -36,7 +36,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from rsmp_jax.nn.layers import Module, conv2d
+from rsmp_jax.nn.layers import Layer, Module, conv2d
 from rsmp_jax.nn.resize import resize_bilinear
 from rsmp_jax.nn.resnet import resnet18_stages, scaled
 
@@ -53,9 +53,10 @@ class BlockHook(NamedTuple):
     apply: Callable  # (params, state, x, inputs, *, train: bool) -> (x, new_state, aux)
 
 
-def conv_relu(features: int, kernel: int, padding: int):
+def conv_relu(features: int, kernel: int, padding: int) -> Layer:
+    """L2M's convrelu: conv (PyTorch's default init) then ReLU."""
     conv = conv2d(features, kernel, 1, padding)
-    return conv.init, lambda params, x: jax.nn.relu(conv.apply(params, x))
+    return Layer(conv.init, lambda params, x: jax.nn.relu(conv.apply(params, x)))
 
 
 def _upsample2(x):
@@ -90,7 +91,7 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
                 params["hooks"][name], state["hooks"][name] = hook_of[name].init(next(keys), shape, tuple(in_shape))
 
         def dec(name, shape):
-            shape, params["decoder"][name] = layers[name][0](next(keys), shape)
+            shape, params["decoder"][name] = layers[name].init(next(keys), shape)
             return shape
 
         shape = tuple(in_shape)
@@ -125,7 +126,7 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
                 aux[name] = hook_aux
             return y
 
-        dec = lambda name, y: layers[name][1](params["decoder"][name], y)
+        dec = lambda name, y: layers[name].apply(params["decoder"][name], y)
         feats, y = {}, x
         for name, stage in encoder:
             y, new_state["encoder"][name] = stage.apply(params["encoder"][name], state["encoder"][name],

@@ -8,9 +8,9 @@ reached from). Actions: move forward `config.forward_m` (only if the whole strai
 navigable), turn left or right by an angle uniform in [turn_min, turn_max] rad.
 
 `explore(scene, rng, config)` -> poses (T, 3) float64 world (x, y, yaw): a start drawn
-uniformly on the navigable cells with a random heading, then T - 1 actions of a policy that
-mostly goes forward while MARGIN_M of free space would remain ahead, and otherwise turns towards
-the more open side (continuing that way until the view opens).
+uniformly on the navigable cells, facing the most open of START_HEADINGS random headings, then
+T - 1 actions of a policy that mostly goes forward while MARGIN_M of free space would remain
+ahead, and otherwise turns towards the more open side (continuing that way until the view opens).
 """
 
 import functools
@@ -23,6 +23,7 @@ from rsmp_jax.classes import VOID
 CLEARANCE = 1.6   # metres: solids whose bottom is higher do not block the agent
 LOOK_M = 2.0      # how far the policy looks ahead
 MARGIN_M = 0.5    # free space it keeps in front of it after a forward move
+START_HEADINGS = 4  # random headings the start chooses from
 
 
 def obstacles(scene) -> np.ndarray:
@@ -62,7 +63,10 @@ def explore(scene, rng, config) -> np.ndarray:
         raise ValueError("scene has no navigable cell for the agent")
     i = rng.integers(rows.size)
     res = scene.resolution
-    pose = np.array([(cols[i] + 0.5) * res, (rows[i] + 0.5) * res, rng.uniform(-np.pi, np.pi)])
+    x, y = (cols[i] + 0.5) * res, (rows[i] + 0.5) * res
+    headings = rng.uniform(-np.pi, np.pi, START_HEADINGS)  # start facing the most open of a few
+    yaw = headings[np.argmax([_free_along(nav, res, x, y, h, LOOK_M) for h in headings])]
+    pose = np.array([x, y, yaw])
     poses, turning = [pose.copy()], 0.0
     for _ in range(config.steps - 1):
         x, y, yaw = pose

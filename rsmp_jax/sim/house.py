@@ -406,7 +406,8 @@ def dining(canvas, rng, box, problems):
     size = (rng.uniform(1.4, 2.0), rng.uniform(0.8, 1.0))
     if _wall_length(box, "N") < _wall_length(box, "W"):
         size = size[::-1]
-    _table_with_chairs(canvas, rng, box, size[0], size[1], 0.75, M["wood"], M[("wood", "fabric_grey", "wood_light")[rng.integers(3)]], problems, "dining")
+    chairs = M[("wood", "fabric_grey", "wood_light")[rng.integers(3)]]
+    _table_with_chairs(canvas, rng, box, size[0], size[1], 0.75, M["wood"], chairs, problems, "dining")
     if rng.random() < 0.7:
         _try_wall(canvas, rng, box, [_box(rng.uniform(1.0, 1.8), 0.45, "cabinet", 0.9, M["wood"])], tries=15)
     _plants(canvas, rng, box, int(rng.integers(1, 3)))
