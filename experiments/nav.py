@@ -1,6 +1,7 @@
 """Visual semantic navigation (second seed paper): building, data collection, heads, closed loop.
 
-    rsmp nav all --config experiments/nav.py:small     # `make nav`: collect + train + run on 2 CPU cores
+    rsmp nav all --config experiments/nav.py:small     # `make nav`: collect + train + run, ~5 min on 2 CPU cores
+    rsmp nav all --config experiments/nav.py:medium --work data/nav/medium --out experiments/results/nav/medium
     rsmp nav all --config experiments/nav.py:full      # more images, seeds and building variants
     rsmp nav all --config experiments/nav.py:smoke     # seconds; what the tests run
 
@@ -27,20 +28,30 @@ ROBOT = dict(radius=0.22, dt=0.2, noise_scale=0.1, noise_yaw=0.02)
 CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, turn_rate=1.2,
                localise=3, confirm=3, rrm_min_prob=0.5, arrive_confirm=3, arrive_steps=5)
 RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_depth=1.0)
+# `rsmp nav validate`: candidate CONTROL overrides compared on the Table 4 protocol towards another room
+# with other seeds (validation.md); the CONTROL above is what these runs chose, never the test runs
+VALIDATION = dict(room=3, seed=50, control=[{}, dict(arrive_steps=10), dict(arrive_confirm=6)])
 
 SIZES = {
     # circle_headings: PRM views per stop; rr_poses: 3RM poses per recognition region;
     # none_poses: 3RM non-recognition poses; srm_per_state: SRM poses per state, station (every srm_spacing m)
-    # and direction; batch: images a render/feature call (closed-loop episodes = 10 x seeds: one compiled shape);
-    # variant: the collection sizes of each unseen building variant's (all held-out) test set.
-    "small": dict(prm_spacing=1.0, circle_headings=12, rr_poses=30, none_poses=240, srm_spacing=1.0, srm_per_state=1,
-                  epochs=300, seeds=2, variants=1, max_steps=300, batch=20,
-                  variant=dict(prm_spacing=2.0, circle_headings=8, rr_poses=8, none_poses=60, srm_spacing=3.0, srm_per_state=1)),
+    # and direction; seeds: closed-loop repeats of each start; batch: images a render/feature call (collection
+    # and closed loop: one compiled shape; small, so few live episodes waste little padding); variant: the
+    # collection sizes of each unseen building variant's (all held-out) test set; variant_loop: also run
+    # Table 4 and Figure 10 in closed loop on each variant (else accuracy only).
+    # `small` is `make nav` (~5 min on 2 shared cores): ~1300 images, one seed.
+    "small": dict(prm_spacing=2.0, circle_headings=8, rr_poses=12, none_poses=100, srm_spacing=1.5, srm_per_state=1,
+                  epochs=300, seeds=1, variants=1, variant_loop=False, max_steps=200, batch=4,
+                  variant=dict(prm_spacing=3.0, circle_headings=8, rr_poses=4, none_poses=30, srm_spacing=4.0, srm_per_state=1)),
+    # `medium`: the committed results in experiments/results/nav/medium (~2450 images, two seeds, a variant in closed loop)
+    "medium": dict(prm_spacing=1.0, circle_headings=12, rr_poses=30, none_poses=240, srm_spacing=1.0, srm_per_state=1,
+                   epochs=300, seeds=2, variants=1, variant_loop=True, max_steps=300, batch=4,
+                   variant=dict(prm_spacing=2.0, circle_headings=8, rr_poses=8, none_poses=60, srm_spacing=3.0, srm_per_state=1)),
     "full": dict(prm_spacing=0.5, circle_headings=24, rr_poses=60, none_poses=900, srm_spacing=0.5, srm_per_state=2,
-                 epochs=600, seeds=5, variants=3, max_steps=400, batch=50,
+                 epochs=600, seeds=5, variants=3, variant_loop=True, max_steps=400, batch=8,
                  variant=dict(prm_spacing=1.0, circle_headings=12, rr_poses=20, none_poses=200, srm_spacing=1.0, srm_per_state=1)),
     "smoke": dict(prm_spacing=4.0, circle_headings=4, rr_poses=2, none_poses=16, srm_spacing=4.0, srm_per_state=1,
-                  epochs=20, seeds=1, variants=0, max_steps=40, batch=10, variant={}),
+                  epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }
 
 
@@ -48,7 +59,7 @@ def get_config(arg: str = "small") -> dict:
     if arg not in SIZES:
         raise KeyError(f"unknown nav config {arg!r}; known: {sorted(SIZES)}")
     return dict(
-        name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL, runs=RUNS, collect=SIZES[arg],
+        name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL, runs=RUNS, validation=VALIDATION, collect=SIZES[arg],
         heads=dict(lr=3e-3, epochs=SIZES[arg]["epochs"], batch=256, relu_logits=True, weight_decay=1e-4),
         split=dict(train=0.8, val=0.1, seed=0),
         jitter=dict(xy=0.08, yaw_deg=4.0),

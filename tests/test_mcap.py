@@ -112,6 +112,6 @@ def test_frames_pair_messages_within_the_skew(tmp_path):
     _write_raw(str(near), (4, 4), (4, 4), "mono8", rgb_delay_ns=3_000_000)
     assert read_episode(str(near)).stamps.tolist() == [0]
     _write_raw(str(far), (4, 4), (4, 4), "mono8", rgb_delay_ns=50_000_000)
-    with pytest.raises(UserError, match=r"far.mcap: no depth image has .* within 10 ms"):
+    with pytest.raises(UserError, match=r"far.mcap: depth message 0 \(stamp \d+ ns\) has no message on /camera/color/image_raw within 10 ms"):
         read_episode(str(far))
     assert read_episode(str(far), max_skew_s=0.1).rgb.shape == (1, 4, 4, 3)

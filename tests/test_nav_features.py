@@ -79,6 +79,16 @@ def test_folded_stem_equals_conv_then_batch_norm(state, params):
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("k, stride, size", [(3, 1, 7), (5, 2, 9)])
+def test_depthwise_equals_grouped_convolution(k, stride, size):
+    rng = np.random.default_rng(k + stride)
+    x = rng.normal(size=(2, size, size, 6)).astype(np.float32)
+    conv = {"w": rng.normal(size=(k, k, 1, 6)).astype(np.float32), "b": rng.normal(size=6).astype(np.float32)}
+    want = jax.lax.conv_general_dilated(x, conv["w"], (stride, stride), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"),
+                                        feature_group_count=6) + conv["b"]
+    np.testing.assert_allclose(np.asarray(efficientnet.depthwise(x, conv, stride)), np.asarray(want), rtol=1e-5, atol=1e-5)
+
+
 def test_fixed_input_matches_stored_features(params, features_224):
     ref = np.load(FIXTURE, allow_pickle=False)
     x = np.random.default_rng(int(ref["input_seed"])).integers(0, 256, tuple(ref["input_shape"]), dtype=np.uint8)

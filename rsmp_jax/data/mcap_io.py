@@ -264,7 +264,8 @@ def _nearest(stamps: np.ndarray, stamp: int, max_skew_ns: int):
 
 def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
     """Frames keyed on the depth images: each takes the rgb, semantic, CameraInfo and pose
-    messages nearest in header stamp, within max_skew_s seconds (else the frame is skipped)."""
+    messages nearest in header stamp, within max_skew_s seconds; a depth image lacking any of them
+    is a UserError naming the file, the depth message's index and stamp, and what is missing."""
     names = {"rgb": topics.rgb, "depth": topics.depth, "semantic": topics.semantic}
     by_kind = {kind: {} for kind in (*names, "info", "pose")}
     extrinsics = None
@@ -291,10 +292,13 @@ def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
     stamps = {kind: np.array(sorted(v), np.int64) for kind, v in by_kind.items()}
     skew = int(round(max_skew_s * 1e9))
     frames = []
-    for stamp in stamps["depth"]:
+    topic_of = {**names, "info": topics.camera_info, "pose": topics.pose}
+    for index, stamp in enumerate(stamps["depth"]):
         match = {kind: _nearest(stamps[kind], int(stamp), skew) for kind in ("rgb", "semantic", "info", "pose")}
-        if any(i is None for i in match.values()):
-            continue  # an incomplete frame
+        missing = [topic_of[kind] for kind, i in match.items() if i is None]
+        if missing:
+            raise UserError(f"{path}: depth message {index} (stamp {int(stamp)} ns) has no message on "
+                            f"{', '.join(missing)} within {max_skew_s * 1000:g} ms")
         parts = {kind: by_kind[kind][int(stamps[kind][i])] for kind, i in match.items()}
         parts["depth"] = by_kind["depth"][int(stamp)]
         cam = parts["info"]
@@ -304,9 +308,7 @@ def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
                        "pose": np.array([position.x, position.y, _yaw(orientation)]),
                        "intrinsics": np.array(cam.k, float).reshape(3, 3), "cam_to_body": cam_to_body})
     if not frames:
-        raise UserError(f"{path}: no depth image has {', '.join((topics.rgb, topics.semantic, topics.camera_info))} "
-                        f"and a pose on {topics.pose} ({topics.world_frame} -> {topics.body_frame}) "
-                        f"within {max_skew_s * 1000:g} ms")
+        raise UserError(f"{path}: topic {topics.depth} has no messages")
     yield from frames
 
 

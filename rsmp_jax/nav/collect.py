@@ -35,7 +35,6 @@ from rsmp_jax.nav.building import Building, lanes
 from rsmp_jax.nav.regions import SRM_NAMES, Tolerances, rotation_regions, wrap
 
 SPLIT_CELL = 0.25
-PROTOCOLS = ("PRM", "3RM", "SRM")
 _features = jax.jit(efficientnet.features, static_argnames="pooling")
 
 

@@ -3,7 +3,8 @@
     rsmp nav all --config experiments/nav.py:small --work data/nav/small --out experiments/results/nav
 
 collect renders the paper's three image collections and caches frozen EfficientNet-Lite0 features
-in --work; train fits the PRM / 3RM / SRM heads there; run drives the closed-loop experiments and
+in --work; train fits the PRM / 3RM / SRM heads there; validate compares the config's candidate
+controller settings on validation runs (another room, other seeds: validation.md); run drives the closed-loop experiments and
 writes tables (*.md), trajectory figures (*.png) and results.json to --out.
 """
 
@@ -43,6 +44,10 @@ def _run(args) -> int:
             logs = experiment.train(cfg, args.work, params)
             finals = {h: round(log[-1]["val_acc"], 3) for h, log in logs.items()}
             print(f"train: validation accuracy {finals} -> {args.work}/heads.npz ({time.time() - t0:.0f} s)")
+        elif stage == "validate":
+            rows = experiment.validate(cfg, args.work, args.out, params)
+            print(f"validate: {[(over, sm['success'], sm['episodes']) for over, sm in rows]} -> {args.out}/validation.md "
+                  f"({time.time() - t0:.0f} s)")
         else:
             s = experiment.run(cfg, args.work, args.out, params)
             t3 = {h: round(100 * v["accuracy"], 1) for h, v in s["table3"].items()}
@@ -54,7 +59,8 @@ def _run(args) -> int:
 def register(subparsers) -> None:
     parser = subparsers.add_parser("nav", help="visual semantic navigation: collect, train, run",
                                    description=__doc__.splitlines()[0])
-    parser.add_argument("stage", choices=("collect", "train", "run", "all"))
+    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all"),
+                        help="all = collect, train, run; validate compares controller settings on validation runs")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")
     parser.add_argument("--out", default="experiments/results/nav", help="results folder (default %(default)s)")

@@ -105,18 +105,32 @@ def load_params(path: str | None = None) -> dict:
     return params_from_state_dict(read_state_dict(path), path)
 
 
-def _conv(x, conv, stride=1, groups=1):
-    y = jax.lax.conv_general_dilated(
-        x, conv["w"], (stride, stride), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"),
-        feature_group_count=groups)
+def _conv(x, conv, stride=1):
+    y = jax.lax.conv_general_dilated(x, conv["w"], (stride, stride), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
     return y + conv["b"]
+
+
+def depthwise(x, conv, stride=1):
+    """Depthwise convolution (w: (k, k, 1, C)) with TF "SAME" padding, as a sum of k*k shifted,
+    strided slices times per-channel weights. Equals lax.conv_general_dilated with
+    feature_group_count=C (tested), but XLA's CPU grouped convolution is ~20x slower than this."""
+    w = conv["w"]
+    (h, wd), (kh, kw) = x.shape[1:3], w.shape[:2]
+    pads = jax.lax.padtype_to_pads((h, wd), (kh, kw), (stride, stride), "SAME")
+    xp = jnp.pad(x, ((0, 0), pads[0], pads[1], (0, 0)))
+    ho, wo = -(-h // stride), -(-wd // stride)
+    y = conv["b"]
+    for i in range(kh):
+        for j in range(kw):
+            y = y + xp[:, i:i + stride * (ho - 1) + 1:stride, j:j + stride * (wo - 1) + 1:stride, :] * w[i, j, 0]
+    return y
 
 
 def _mbconv(x, block, stride):
     inputs = x
     if "expand" in block:
         x = jax.nn.relu6(_conv(x, block["expand"]))
-    x = jax.nn.relu6(_conv(x, block["depthwise"], stride, groups=x.shape[-1]))
+    x = jax.nn.relu6(depthwise(x, block["depthwise"], stride))
     x = _conv(x, block["project"])
     if stride == 1 and inputs.shape[-1] == x.shape[-1]:
         x = x + inputs

@@ -3,6 +3,7 @@
     collect(cfg, work)   renders the three protocols in the base building (and a held-out set in
                          each unseen variant), extracts frozen features -> work/dataset.npz, work/variant<k>.npz
     train(cfg, work)     fits the PRM, 3RM and SRM heads on the train split -> work/heads.npz
+    validate(cfg, work, out)  controller settings compared on validation runs (another room, other seeds) -> out/validation.md
     run(cfg, work, out)  Table 3 (accuracies), Table 4 (nine corridor starts), Figure 10 (Room
                          1 -> 2 -> 3 -> 4), the same on the variants -> out/*.md, out/*.png, out/results.json
 
@@ -136,11 +137,12 @@ def load_heads(work: str, params, pooling: str) -> tuple:
 
 # ---------------------------------------------------------------- tasks
 
-def table4_tasks(b: bld.Building, cfg: dict, seeds: int) -> list:
+def table4_tasks(b: bld.Building, cfg: dict, seeds: int, room: int = None, seed: int = None) -> list:
     """The nine corridor starts of Table 4 (Table 1 states), facing along the corridor towards the
-    target room's door, `approach` m away, with seeded start jitter."""
+    target room's door (default runs.table4_room), `approach` m away, with seeded start jitter."""
     run = cfg["runs"]
-    target = b.room(run["table4_room"])
+    target = b.room(run["table4_room"] if room is None else room)
+    seed = cfg["seed"] if seed is None else seed
     lane = b.corridor
     x0, x1 = lane.start[0] + 0.5, lane.end[0] - 0.5
     from_east = (x1 - target.door_x) >= (target.door_x - x0)
@@ -152,7 +154,7 @@ def table4_tasks(b: bld.Building, cfg: dict, seeds: int) -> list:
         e = {"L": run["offset"], "C": 0.0, "R": -run["offset"]}[state[1]]
         phi = {"L": np.deg2rad(run["yaw_deg"]), "C": 0.0, "R": -np.deg2rad(run["yaw_deg"])}[state[3]]
         for s in range(seeds):
-            rng = np.random.default_rng([cfg["seed"], s, SRM_NAMES.index(state)])
+            rng = np.random.default_rng([seed, s, SRM_NAMES.index(state)])
             jx, jy = rng.normal(0, cfg["start_jitter"]["xy"], 2)
             jyaw = rng.normal(0, np.deg2rad(cfg["start_jitter"]["yaw_deg"]))
             pose = (x + jx, lane.start[1] + normal_y * e + jy, regions.wrap(d_yaw + phi + jyaw))
@@ -273,16 +275,50 @@ def _failures(results):
     return "\n".join(out)
 
 
+def _loop_setup(cfg, work, params):
+    head_params, meta = load_heads(work, params, cfg["features"])
+    models = {"features": params, "heads": head_params}
+    loop_cfg = dict(control=cfg["control"], robot=cfg["robot"], relu_logits=cfg["heads"]["relu_logits"],
+                    max_steps=cfg["collect"]["max_steps"], batch=cfg["collect"]["batch"], pooling=cfg["features"])
+    return models, meta, loop_cfg
+
+
+def validate(cfg: dict, work: str, out: str, params=None) -> list:
+    """Choose controller settings on validation runs, never on the test runs: the Table 4 protocol
+    towards another room (cfg["validation"]["room"]) with other seeds, once per candidate override
+    of cfg["control"] in cfg["validation"]["control"]; writes out/validation.md, returns the rows."""
+    params = params or efficientnet.load_params(cfg.get("weights"))
+    models, meta, loop_cfg = _loop_setup(cfg, work, params)
+    val = cfg["validation"]
+    env = environment(cfg["building"], cfg)
+    tasks = table4_tasks(env["building"], cfg, cfg["collect"]["seeds"], room=val["room"], seed=val["seed"])
+    perceive = closed_loop.image_perception(env["render"], models, loop_cfg)
+    rows = []
+    for over in val["control"]:
+        res = closed_loop.run(tasks, env, perceive, meta["names"], dict(loop_cfg, control=dict(cfg["control"], **over)),
+                              desc=f"validation {over}")
+        rows.append((over, _summary(res), res))
+    os.makedirs(out, exist_ok=True)
+    text = [f"# Validation runs (config `{cfg['name']}`): controller settings chosen here, not on the test runs", "",
+            f"Table 4 protocol towards Room {val['room']} (the test runs go to Room {cfg['runs']['table4_room']}), "
+            f"start-jitter seed {val['seed']}, {len(tasks)} episodes a setting.", "",
+            "| control override | success | path / shortest | collisions / episode | stopped short (in C) |", "|---|---|---|---|---|"]
+    for over, sm, res in rows:
+        short = sum(1 for r in res if not r["success"] and r["legs"] and r["legs"][-1]["stopped_in"] == "C"
+                    and r["legs"][-1]["steps"] < cfg["collect"]["max_steps"])
+        text.append(f"| {over} | {sm['success']}/{sm['episodes']} | {sm['path_ratio']:.2f} | {sm['collisions']:.1f} | {short} |")
+    text += ["", "## Failures", "", _failures([r for _, _, res in rows for r in res]) or "none"]
+    _atomic_text(os.path.join(out, "validation.md"), "\n".join(text) + "\n")
+    return [(over, sm) for over, sm, _ in rows]
+
+
 def run(cfg: dict, work: str, out: str, params=None) -> dict:
     """Closed-loop experiments and all reports; returns the summary dict (also out/results.json)."""
-    os.makedirs(out, exist_ok=True)
     params = params or efficientnet.load_params(cfg.get("weights"))
-    head_params, meta = load_heads(work, params, cfg["features"])
-    relu = cfg["heads"]["relu_logits"]
+    models, meta, loop_cfg = _loop_setup(cfg, work, params)
+    head_params, relu = models["heads"], cfg["heads"]["relu_logits"]
     arrays, _ = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
-    models = {"features": params, "heads": head_params}
-    loop_cfg = dict(control=cfg["control"], robot=cfg["robot"], relu_logits=relu, max_steps=cfg["collect"]["max_steps"],
-                    batch=cfg["collect"]["batch"], pooling=cfg["features"])
+    os.makedirs(out, exist_ok=True)
     seeds = cfg["collect"]["seeds"]
     summary = {"config": cfg["name"], "table3": {}, "table4": {}, "figure10": {}, "variants": []}
 
@@ -312,14 +348,16 @@ def run(cfg: dict, work: str, out: str, params=None) -> dict:
         path = os.path.join(work, f"variant{k}.npz")
         varrays, _ = col.load_dataset(path, params, cfg["features"])
         acc = _accuracy_rows(varrays, head_params, relu, 2)
-        venv = environment(vcfg, cfg)
-        vt4 = table4_tasks(venv["building"], cfg, seeds)
-        vf10 = figure10_tasks(venv["building"], cfg, seeds)
-        vres = closed_loop.run(vt4 + vf10, venv, closed_loop.image_perception(venv["render"], models, loop_cfg),
-                               meta["names"], loop_cfg, desc=f"closed loop, variant {k}")
-        _plot(vres, venv, os.path.join(out, f"variant{k}_trajectories.png"), f"Unseen variant {k}: Table 4 starts + Room 1 -> 4")
-        row = {"variant": k, "accuracy": {h: v[2] for h, v in acc.items()}, "test_images": {h: v[1] for h, v in acc.items()},
-               "table4": _summary(vres[:len(vt4)]), "figure10": _summary(vres[len(vt4):])}
+        row = {"variant": k, "accuracy": {h: v[2] for h, v in acc.items()}, "test_images": {h: v[1] for h, v in acc.items()}}
+        vres = []
+        if cfg["collect"]["variant_loop"]:
+            venv = environment(vcfg, cfg)
+            vt4 = table4_tasks(venv["building"], cfg, seeds)
+            vf10 = figure10_tasks(venv["building"], cfg, seeds)
+            vres = closed_loop.run(vt4 + vf10, venv, closed_loop.image_perception(venv["render"], models, loop_cfg),
+                                   meta["names"], loop_cfg, desc=f"closed loop, variant {k}")
+            _plot(vres, venv, os.path.join(out, f"variant{k}_trajectories.png"), f"Unseen variant {k}: Table 4 starts + Room 1 -> 4")
+            row.update(table4=_summary(vres[:len(vt4)]), figure10=_summary(vres[len(vt4):]))
         summary["variants"].append(row)
         variant_rows.append((row, vres))
 
@@ -358,7 +396,9 @@ def _write_reports(cfg, out, summary, r4, r10, variant_rows):
         text.append(f"| {name} with oracle perception (ground-truth labels, same controller and noise) | {o['episodes']} | "
                     f"{o['success']} | {100 * o['success_rate']:.0f}% | {o['path_ratio']:.2f} | {o['collisions']:.1f} | - |")
     for row, _ in variant_rows:
-        a, v4, v10 = row["accuracy"], row["table4"], row["figure10"]
+        if "table4" not in row:
+            continue
+        v4, v10 = row["table4"], row["figure10"]
         text.append(f"| unseen variant {row['variant']}: Table 4 | {v4['episodes']} | {v4['success']} | {100 * v4['success_rate']:.0f}% | "
                     f"{v4['path_ratio']:.2f} | {v4['collisions']:.1f} | not run in the paper |")
         text.append(f"| unseen variant {row['variant']}: Figure 10 | {v10['episodes']} | {v10['success']} | {100 * v10['success_rate']:.0f}% | "
@@ -371,7 +411,7 @@ def _write_reports(cfg, out, summary, r4, r10, variant_rows):
             text.append(f"| {row['variant']} | {100 * a['prm']:.1f} | {100 * a['rrm']:.1f} | {100 * a['srm']:.1f} |")
     text += ["", "Figures: `table4_trajectories.png`, `table4_start_views.png` (the camera's first image per start, "
              "the paper's Table 4 column), `figure10_trajectories.png`"
-             + "".join(f", `variant{row['variant']}_trajectories.png`" for row, _ in variant_rows) + ".",
+             + "".join(f", `variant{row['variant']}_trajectories.png`" for row, _ in variant_rows if "table4" in row) + ".",
              "", "## Table 4 runs", "", _results_table(r4), "", "## Figure 10 runs", "", _results_table(r10)]
     fails = _failures(r4 + r10 + [r for _, rs in variant_rows for r in rs])
     text += ["", "## Failures (last decisions before the stop)", "", fails or "none"]

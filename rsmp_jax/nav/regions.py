@@ -27,8 +27,6 @@ import numpy as np
 
 from rsmp_jax.nav.building import Building, Lane, lanes
 
-POSITIONS = ("R", "C", "L")      # Table 1 columns: right, centre, left
-ORIENTATIONS = ("R", "C", "L")   # Table 1 rows
 SRM_NAMES = tuple(f"P{p}O{o}" for p in ("L", "C", "R") for o in ("R", "C", "L"))  # Table 2 order (1..9)
 NONE = "none"
 
