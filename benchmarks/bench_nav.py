@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_nav.py          # prints a table, writes experiments/results/bench/nav.md
 
 Rows, measured side by side in one run on this machine (timings exclude compilation):
-- EfficientNet-Lite0 features, jit, batches of 1 / 8 / 32 at 128 x 128 and 224 x 224: images/s.
+- EfficientNet-Lite0 features, jit, batches of 1 / 8 / 32 at 128 x 128 and 224 x 224: images/s;
+  and at 128 x 128 with XLA's grouped convolution for the depthwise layers (the slow reference).
 - One FC+softmax head (Eqs. 3-5): 300 Adam epochs on 2000 x 2560 cached features, 9 classes.
 - Closed loop on the navigation building: steps/s of render -> features -> heads -> controller
   -> noisy robot, for 1 and 10 episodes in lock step, against the 5 Hz real-time target; and the
@@ -43,6 +44,17 @@ def main():
             x = rng.integers(0, 256, (batch, size, size, 3), dtype=np.uint8)
             sec = timed(lambda: _features(params, x, "halves").block_until_ready(), 3)
             rows.append((f"features {size}x{size}, batch {batch}", f"{batch / sec:.1f} images/s", f"{1000 * sec / batch:.0f} ms/image"))
+
+    # the same network with XLA's grouped convolution for the depthwise layers (the first round's code)
+    def grouped(x, conv, stride=1):
+        return jax.lax.conv_general_dilated(x, conv["w"], (stride, stride), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"),
+                                            feature_group_count=x.shape[-1]) + conv["b"]
+    fast, efficientnet.depthwise = efficientnet.depthwise, grouped
+    slow = jax.jit(efficientnet.features, static_argnames="pooling")
+    x = rng.integers(0, 256, (8, 128, 128, 3), dtype=np.uint8)
+    sec = timed(lambda: slow(params, x, "halves").block_until_ready(), 2)
+    efficientnet.depthwise = fast
+    rows.append(("features 128x128, batch 8, grouped-conv depthwise (before)", f"{8 / sec:.1f} images/s", f"{1000 * sec / 8:.0f} ms/image"))
 
     feats = np.abs(rng.normal(size=(2000, 2560))).astype(np.float32)
     labels = rng.integers(0, 9, 2000)

@@ -26,11 +26,14 @@ CAMERA = dict(width=128, height=128, hfov_deg=90.0, height_m=1.0, max_depth=20.0
 ROBOT = dict(radius=0.22, dt=0.2, noise_scale=0.1, noise_yaw=0.02)
 # Decision process (section 2.2.2) and Table 2 gains
 CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, turn_rate=1.2,
-               localise=3, confirm=3, rrm_min_prob=0.5, arrive_confirm=3, arrive_steps=5)
+               localise=3, confirm=2, rrm_min_prob=0.5, arrive_confirm=3, arrive_steps=10)
 RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_depth=1.0)
 # `rsmp nav validate`: candidate CONTROL overrides compared on the Table 4 protocol towards another room
 # with other seeds (validation.md); the CONTROL above is what these runs chose, never the test runs
-VALIDATION = dict(room=3, seed=50, control=[{}, dict(arrive_steps=10), dict(arrive_confirm=6)])
+# (first round: confirm=3, arrive_steps=5; validation.md: 0/9 -> 6/9 with confirm=2, arrive_steps=10)
+VALIDATION = dict(room=3, seed=50, seeds=1, control=[
+    dict(confirm=3, arrive_steps=5), dict(confirm=3, arrive_steps=5, arrive_confirm=6), dict(confirm=3, arrive_steps=10),
+    dict(confirm=3, arrive_steps=15), dict(confirm=2, arrive_steps=10), dict(confirm=3, arrive_steps=10, rrm_min_prob=0.3)])
 
 SIZES = {
     # circle_headings: PRM views per stop; rr_poses: 3RM poses per recognition region;
@@ -39,13 +42,13 @@ SIZES = {
     # and closed loop: one compiled shape; small, so few live episodes waste little padding); variant: the
     # collection sizes of each unseen building variant's (all held-out) test set; variant_loop: also run
     # Table 4 and Figure 10 in closed loop on each variant (else accuracy only).
-    # `small` is `make nav` (~5 min on 2 shared cores): ~1300 images, one seed.
-    "small": dict(prm_spacing=2.0, circle_headings=8, rr_poses=12, none_poses=100, srm_spacing=1.5, srm_per_state=1,
-                  epochs=300, seeds=1, variants=1, variant_loop=False, max_steps=200, batch=4,
-                  variant=dict(prm_spacing=3.0, circle_headings=8, rr_poses=4, none_poses=30, srm_spacing=4.0, srm_per_state=1)),
-    # `medium`: the committed results in experiments/results/nav/medium (~2450 images, two seeds, a variant in closed loop)
-    "medium": dict(prm_spacing=1.0, circle_headings=12, rr_poses=30, none_poses=240, srm_spacing=1.0, srm_per_state=1,
-                   epochs=300, seeds=2, variants=1, variant_loop=True, max_steps=300, batch=4,
+    # `small` is `make nav` (~4 min on 2 shared cores): 2448 images, two seeds, the variant's accuracy only.
+    "small": dict(prm_spacing=1.0, circle_headings=12, rr_poses=30, none_poses=240, srm_spacing=1.0, srm_per_state=1,
+                  epochs=300, seeds=2, variants=1, variant_loop=False, max_steps=300, batch=4,
+                  variant=dict(prm_spacing=2.0, circle_headings=8, rr_poses=8, none_poses=60, srm_spacing=3.0, srm_per_state=1)),
+    # `medium`: the committed results in experiments/results/nav/medium (2.5x the images, three seeds, a variant in closed loop)
+    "medium": dict(prm_spacing=0.5, circle_headings=12, rr_poses=60, none_poses=480, srm_spacing=0.5, srm_per_state=1,
+                   epochs=300, seeds=3, variants=1, variant_loop=True, max_steps=300, batch=4,
                    variant=dict(prm_spacing=2.0, circle_headings=8, rr_poses=8, none_poses=60, srm_spacing=3.0, srm_per_state=1)),
     "full": dict(prm_spacing=0.5, circle_headings=24, rr_poses=60, none_poses=900, srm_spacing=0.5, srm_per_state=2,
                  epochs=600, seeds=5, variants=3, variant_loop=True, max_steps=400, batch=8,

@@ -291,7 +291,7 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
     models, meta, loop_cfg = _loop_setup(cfg, work, params)
     val = cfg["validation"]
     env = environment(cfg["building"], cfg)
-    tasks = table4_tasks(env["building"], cfg, cfg["collect"]["seeds"], room=val["room"], seed=val["seed"])
+    tasks = table4_tasks(env["building"], cfg, val["seeds"], room=val["room"], seed=val["seed"])
     perceive = closed_loop.image_perception(env["render"], models, loop_cfg)
     rows = []
     for over in val["control"]:
