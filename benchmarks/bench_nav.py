@@ -50,9 +50,9 @@ def main():
         return jax.lax.conv_general_dilated(x, conv["w"], (stride, stride), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"),
                                             feature_group_count=x.shape[-1]) + conv["b"]
     fast, efficientnet.depthwise = efficientnet.depthwise, grouped
-    slow = jax.jit(efficientnet.features, static_argnames="pooling")
+    slow = jax.jit(lambda p, im: efficientnet.features(p, im, "halves"))  # a new function: no reuse of _features' trace
     x = rng.integers(0, 256, (8, 128, 128, 3), dtype=np.uint8)
-    sec = timed(lambda: slow(params, x, "halves").block_until_ready(), 2)
+    sec = timed(lambda: slow(params, x).block_until_ready(), 2)
     efficientnet.depthwise = fast
     rows.append(("features 128x128, batch 8, grouped-conv depthwise (before)", f"{8 / sec:.1f} images/s", f"{1000 * sec / 8:.0f} ms/image"))
 

@@ -28,12 +28,11 @@ ROBOT = dict(radius=0.22, dt=0.2, noise_scale=0.1, noise_yaw=0.02)
 CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, turn_rate=1.2,
                localise=3, confirm=2, rrm_min_prob=0.5, arrive_confirm=3, arrive_steps=10)
 RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_depth=1.0)
-# `rsmp nav validate`: candidate CONTROL overrides compared on the Table 4 protocol towards another room
-# with other seeds (validation.md); the CONTROL above is what these runs chose, never the test runs
-# (first round: confirm=3, arrive_steps=5; validation.md: 0/9 -> 6/9 with confirm=2, arrive_steps=10)
-VALIDATION = dict(room=3, seed=50, seeds=1, control=[
-    dict(confirm=3, arrive_steps=5), dict(confirm=3, arrive_steps=5, arrive_confirm=6), dict(confirm=3, arrive_steps=10),
-    dict(confirm=3, arrive_steps=15), dict(confirm=2, arrive_steps=10), dict(confirm=3, arrive_steps=10, rrm_min_prob=0.3)])
+# `rsmp nav validate`: candidate CONTROL overrides compared on the Table 4 protocol towards other rooms
+# with other seeds (validation.md); the CONTROL above is what these runs chose, never the test runs.
+# Round 1 (Room 3 only, docs/navigation.md) preferred confirm=2; round 2 (Rooms 3 and 4) decides between
+# it and the first round's confirm=3, both with arrive_steps=10.
+VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=3, arrive_steps=10), dict(confirm=2, arrive_steps=10)])
 
 SIZES = {
     # circle_headings: PRM views per stop; rr_poses: 3RM poses per recognition region;

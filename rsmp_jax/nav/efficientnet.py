@@ -113,7 +113,8 @@ def _conv(x, conv, stride=1):
 def depthwise(x, conv, stride=1):
     """Depthwise convolution (w: (k, k, 1, C)) with TF "SAME" padding, as a sum of k*k shifted,
     strided slices times per-channel weights. Equals lax.conv_general_dilated with
-    feature_group_count=C (tested), but XLA's CPU grouped convolution is ~20x slower than this."""
+    feature_group_count=C (tested), but XLA's CPU grouped convolution is 5-25x slower than this
+    (benchmarks/bench_nav.py)."""
     w = conv["w"]
     (h, wd), (kh, kw) = x.shape[1:3], w.shape[:2]
     pads = jax.lax.padtype_to_pads((h, wd), (kh, kw), (stride, stride), "SAME")

@@ -285,13 +285,13 @@ def _loop_setup(cfg, work, params):
 
 def validate(cfg: dict, work: str, out: str, params=None) -> list:
     """Choose controller settings on validation runs, never on the test runs: the Table 4 protocol
-    towards another room (cfg["validation"]["room"]) with other seeds, once per candidate override
+    towards other rooms (cfg["validation"]["rooms"]) with other seeds, once per candidate override
     of cfg["control"] in cfg["validation"]["control"]; writes out/validation.md, returns the rows."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     models, meta, loop_cfg = _loop_setup(cfg, work, params)
     val = cfg["validation"]
     env = environment(cfg["building"], cfg)
-    tasks = table4_tasks(env["building"], cfg, val["seeds"], room=val["room"], seed=val["seed"])
+    tasks = [t for room in val["rooms"] for t in table4_tasks(env["building"], cfg, val["seeds"], room=room, seed=val["seed"])]
     perceive = closed_loop.image_perception(env["render"], models, loop_cfg)
     rows = []
     for over in val["control"]:
@@ -300,7 +300,7 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
         rows.append((over, _summary(res), res))
     os.makedirs(out, exist_ok=True)
     text = [f"# Validation runs (config `{cfg['name']}`): controller settings chosen here, not on the test runs", "",
-            f"Table 4 protocol towards Room {val['room']} (the test runs go to Room {cfg['runs']['table4_room']}), "
+            f"Table 4 protocol towards Rooms {', '.join(map(str, val['rooms']))} (the test runs go to Room {cfg['runs']['table4_room']}), "
             f"start-jitter seed {val['seed']}, {len(tasks)} episodes a setting.", "",
             "| control override | success | path / shortest | collisions / episode | stopped short (in C) |", "|---|---|---|---|---|"]
     for over, sm, res in rows:
