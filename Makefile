@@ -3,7 +3,6 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 RSMP   := $(VENV)/bin/rsmp
-OUT    ?= data/demo
 CONFIG ?= experiments/cpu.py:m5
 RUN    ?= runs/$(PROTOCOL)-$(word 2,$(subst :, ,$(CONFIG)))
 SPLIT  ?= test
@@ -18,8 +17,15 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $@
 
+# The main job on a small default: simulate -> build maps -> train a small RSMPNet -> evaluate -> figures.
+# It starts from an empty data/demo each time (about 5 minutes on 2 cores).
 demo: setup
-	$(RSMP) simulate --split train --episodes 4 --out $(OUT)/episodes --preview $(OUT)/preview.png
+	rm -rf data/demo
+	$(RSMP) simulate --split train --episodes 4 --out data/demo/episodes --preview data/demo/preview.png
+	$(RSMP) build-dataset --protocol smoke --out data/demo/maps
+	$(RSMP) train --config experiments/demo.py:m5 --run-dir data/demo/run-m5
+	$(RSMP) eval --run-dir data/demo/run-m5 --split test
+	$(RSMP) predict --run-dir data/demo/run-m5 data/demo/maps/test/shard-00000.npz
 
 test: setup
 	$(PY) -m pytest
@@ -50,4 +56,4 @@ bench: setup
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 clean-demo:
-	rm -rf $(OUT)
+	rm -rf data/demo

@@ -10,6 +10,7 @@ Protocols:
 - cpu:   the whole ablation on a 2-core CPU in about an hour: the "cpu" dataset of
          experiments/datasets.py, channel widths x 0.25, 3 epochs, lr 2e-3 (~4-5 minutes a run).
 - smoke: seconds, for tests and for trying the commands.
+- demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
 
 LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
@@ -24,6 +25,9 @@ PROTOCOLS = {
             "checkpoint_every": 100, "log_every": 10},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},
+    # `make demo`: the smoke dataset (built in data/demo/maps), trained long enough (240 steps, ~2 minutes) to learn something.
+    "demo": {"width": 0.125, "data": "data/demo/maps", "epochs": 40, "batch_size": 4, "learning_rate": 2e-3,
+             "checkpoint_every": 60, "log_every": 10},
 }
 
 # variant -> model config without the protocol's width (the model registry checks the keys)
