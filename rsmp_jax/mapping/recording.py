@@ -1,6 +1,7 @@
 """Bring your own recording: an MCAP file -> accumulated maps (npz) and PNGs (`rsmp accumulate`).
 
-`accumulate_recording(path, out, mapping, topics, every=1, stride=1, mpcat40=False)`:
+`recording_maps(path, mapping, topics, stride=1, mpcat40=False)` -> (arrays, summary), and
+`accumulate_recording(path, out, mapping, topics, every=1, stride=1, mpcat40=False)`, which writes them:
 - reads the episode with `rsmp_jax.data.mcap_io.read_episode(path, topics)` (topics and frame
   names configurable: `Topics`), keeps every `stride`-th frame, converts mpcat40 semantic ids
   to our 27 classes if asked (`rsmp_jax.data.mpcat40`), validates it (UserError naming the file
@@ -32,19 +33,15 @@ def trajectory_canvas(config, poses) -> int:
     return max(config.canvas_size, 16 * math.ceil((2 * reach / config.resolution + 2) / 16))
 
 
-def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, stride: int = 1,
-                         mpcat40: bool = False) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: bool = False):
+    """An MCAP recording -> (arrays, summary): the accumulated maps of every `stride`-th frame
+    ("map", "observed", "poses", "stamps", and "labels" when the recording names a scene seed)."""
     from rsmp_jax.data.mcap_io import Topics, read_episode
-    from rsmp_jax.data.stats import render_pair_row, save_png
     from rsmp_jax.mapping.config import MapConfig
     from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
 
-    if every < 1 or stride < 1:
-        raise UserError(f"--every and --stride must be >= 1, got {every} and {stride}")
+    if stride < 1:
+        raise UserError(f"--stride must be >= 1, got {stride}")
     episode = read_episode(str(path), topics or Topics())
     keep = slice(None, None, stride)
     semantic = episode.semantic[keep]
@@ -71,6 +68,21 @@ def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, 
         arrays["labels"] = ground_truth(scene.labels, scene.resolution, episode.poses, config).astype(np.uint8)
         agree = (maps.argmax(-1) == arrays["labels"])[observed]
         summary["observed_agreement"] = float(agree.mean()) if agree.size else None
+    return arrays, summary
+
+
+def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, stride: int = 1,
+                         mpcat40: bool = False) -> dict:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rsmp_jax.data.stats import render_pair_row, save_png
+
+    if every < 1:
+        raise UserError(f"--every must be >= 1, got {every}")
+    arrays, summary = recording_maps(path, mapping, topics, stride, mpcat40)
+    maps, observed, steps_total = arrays["map"], arrays["observed"], summary["steps"]
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -78,8 +90,8 @@ def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, 
     np.savez_compressed(tmp, **arrays)
     os.replace(tmp, out / "maps.npz")
     labels = arrays.get("labels")
-    steps = list(range(0, episode.steps, every))[-MAX_ROWS:]
-    for name, chosen in (("maps.png", steps), ("final.png", [episode.steps - 1])):
+    steps = list(range(0, steps_total, every))[-MAX_ROWS:]
+    for name, chosen in (("maps.png", steps), ("final.png", [steps_total - 1])):
         cols = 2 if labels is not None else 1
         fig, axes = plt.subplots(len(chosen), cols, figsize=(2.3 * cols * (1 + (name == "final.png")),
                                                                 2.3 * len(chosen) * (1 + (name == "final.png"))),

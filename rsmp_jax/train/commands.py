@@ -20,9 +20,10 @@ def register(subparsers) -> None:
     p.add_argument("--batch-size", type=int, default=None, help="default: the config's train.eval_batch_size")
     p.set_defaults(run=run_eval)
 
-    p = subparsers.add_parser("predict", help="PNG panels input / prediction / ground truth for maps in an .npz")
+    p = subparsers.add_parser("predict", help="PNG panels input / prediction / ground truth for maps in an .npz or an MCAP recording")
     p.add_argument("--run-dir", required=True)
-    p.add_argument("input", help='.npz with "map" (N, H, W, 27), optional "labels", "observed" (e.g. a dataset shard)')
+    p.add_argument("input", help='.npz with "map" (N, H, W, 27), optional "labels", "observed" (e.g. a dataset shard), '
+                                 'or an .mcap recording (accumulated as `rsmp accumulate` does, default topics)')
     p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/predictions/<input name>.png)")
     p.add_argument("--start", type=int, default=0, help="first map")
     p.add_argument("--count", type=int, default=4, help="number of maps (rows)")
@@ -78,7 +79,12 @@ def run_predict(args) -> None:
     from rsmp_jax.train.loop import load_trained
 
     config, model, params, state, _ = load_trained(args.run_dir)
-    data = read_maps(args.input)
+    if args.input.endswith(".mcap"):
+        from rsmp_jax.mapping.recording import recording_maps
+
+        data = recording_maps(args.input, mapping={})[0]
+    else:
+        data = read_maps(args.input)
     if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
         raise UserError(f"{args.input}: maps are {list(data['map'].shape[1:])}, the run expects {config['data']['map_shape']}")
     chosen = slice(args.start, args.start + args.count)
