@@ -60,8 +60,8 @@ def main() -> None:
             run["times"].append(time.perf_counter() - t0)
 
     lines = [f"# Training throughput (benchmarks/bench_train.py --steps {args.steps})", "",
-             f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores (shared with other "
-             f"work while measured), jax {jax.__version__} on {jax.devices()[0].platform}; batch {BATCH}, "
+             f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores (load average "
+             f"{os.getloadavg()[0]:.1f} at the end of the run), jax {jax.__version__} on {jax.devices()[0].platform}; batch {BATCH}, "
              f"maps {SHAPE[0]}x{SHAPE[1]}x{SHAPE[2]}, one jitted train step incl. Adam; median of {args.steps} steps.", "",
              "| model | width | params | compile s | step s (median) | maps/s | step / M0 step |", "|---|---|---|---|---|---|---|"]
     for (name, width), run in runs.items():
