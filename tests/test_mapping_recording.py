@@ -40,6 +40,23 @@ def test_accumulate_command_writes_the_maps_of_a_recording(tmp_path, capsys):
     assert "3 steps" in capsys.readouterr().out
 
 
+def test_predict_reads_a_recording_like_its_accumulated_maps(tmp_path, capsys):
+    """`rsmp predict RUN REC.mcap` draws the same panels as predicting on `rsmp accumulate`'s maps.npz
+    (no_prediction: a run without parameters, so no training is needed)."""
+    write_episode(str(tmp_path / "rec.mcap"), small_episode())
+    run = str(tmp_path / "run")
+    assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", run]) == 0
+    assert main(["accumulate", str(tmp_path / "rec.mcap"), "--out", str(tmp_path / "acc")]) == 0
+    assert main(["predict", "--run-dir", run, str(tmp_path / "rec.mcap"), "--out", str(tmp_path / "a.png")]) == 0
+    assert main(["predict", "--run-dir", run, str(tmp_path / "acc" / "maps.npz"), "--out", str(tmp_path / "b.png")]) == 0
+    assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    (tmp_path / "bad.mcap").write_bytes(b"not an mcap file")
+    capsys.readouterr()
+    assert main(["predict", "--run-dir", run, str(tmp_path / "bad.mcap")]) == 2
+    assert "bad.mcap: not a readable MCAP file" in capsys.readouterr().err
+
+
 def test_canvas_grows_with_the_trajectory():
     config = MapConfig()
     assert trajectory_canvas(config, np.zeros((2, 3))) == config.canvas_size
