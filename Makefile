@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # The main job on a small default: simulate -> build maps -> train a small RSMPNet -> evaluate -> figures.
-# It starts from an empty data/demo each time (about 5 minutes on 2 cores).
+# It starts from an empty data/demo each time (about 2 minutes on 2 cores after the install).
 demo: setup
 	rm -rf data/demo
 	$(RSMP) simulate --split train --episodes 4 --out data/demo/episodes --preview data/demo/preview.png
