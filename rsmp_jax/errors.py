@@ -3,7 +3,3 @@
 
 class UserError(Exception):
     """A problem with the user's input (file, config, argument); the message names it."""
-
-
-def fail(message: str) -> "NoReturn":  # noqa: F821 - typing only
-    raise UserError(message)
