@@ -95,12 +95,16 @@ def test_fixed_input_matches_stored_features(params, features_224):
     got = np.asarray(features_224(params, x))
     assert got.shape == (1, efficientnet.FEATURE_DIM)
     np.testing.assert_allclose(got, ref["features"], rtol=1e-4, atol=1e-4)
-    # the left/right pooling of the same 7 x 7 map: columns 0-3 and 3-6, against numpy
-    fmap = np.asarray(jax.jit(efficientnet.feature_map)(params, x))
-    halves = np.asarray(collect._features(params, x, "halves"))
-    want = np.concatenate([fmap[:, :, :4].mean((1, 2)), fmap[:, :, 3:].mean((1, 2))], -1)
-    np.testing.assert_allclose(halves, want, rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(fmap.mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
+    # the poolings of the same maps against numpy: halves of the 7 x 7 head (columns 0-3 and
+    # 3-6), then column and row means of the 14 x 14 (stride 16) and 28 x 28 (stride 8) maps
+    maps = {k: np.asarray(v) for k, v in jax.jit(efficientnet.feature_maps)(params, x).items()}
+    assert maps[8].shape == (1, 28, 28, 40) and maps[16].shape == (1, 14, 14, 112) and maps[32].shape == (1, 7, 7, 1280)
+    halves = np.concatenate([maps[32][:, :, :4].mean((1, 2)), maps[32][:, :, 3:].mean((1, 2))], -1)
+    strips = lambda m: np.concatenate([m.mean(1).reshape(1, -1), m.mean(2).reshape(1, -1)], -1)
+    layout = np.asarray(collect._features(params, x, "layout"))
+    assert layout.shape == (1, 2560 + 28 * 112 + 56 * 40)
+    np.testing.assert_allclose(layout, np.concatenate([halves, strips(maps[16]), strips(maps[8])], -1), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(maps[32].mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
 
 
 def test_imagenet_class_of_a_classic_test_image(params, features_224):

@@ -64,7 +64,12 @@ def test_pose_states_of_table_1():
     assert state((5.0, YC, 0.3)) == "PCOL"
     r2 = B.room(2)
     assert state((r2.door_x + 0.2, r2.door_y, np.pi / 2 + 0.3)) == "PROL"  # doorway, entering northwards
-    assert regions.pose_state(B, np.array([5.0, YC, np.pi / 2])) == -1  # across the corridor: no lane state
+    assert regions.pose_state(B, np.array([3.5, YC, np.pi / 2])) == -1  # across the corridor, no door near: no lane state
+    # beside Room 2's door axis after an early or late turn (off aisle A's strip): its side of the axis
+    assert state((r2.door_x - 0.8, YC + 0.3, np.pi / 2)) == "PLOC"         # facing north, west of the axis: left
+    assert state((r2.door_x + 0.7, YC - 0.2, np.pi / 2 - 0.3)) == "PROR"
+    assert state((r2.door_x - 0.8, YC + 0.3, -np.pi / 2)) == "PROC"        # walking out of Room 2, west of the axis
+    assert regions.pose_state(B, np.array([r2.door_x - 1.3, YC, np.pi / 2])) == -1  # beyond the corridor's half width
 
 
 def test_planner_on_the_paper_graph():

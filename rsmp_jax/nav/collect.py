@@ -4,7 +4,7 @@ Poses are (N, 3) world (x, y, yaw). The three protocols of the paper:
 - PRM: stop every `prm_spacing` m along every lane's centre line and turn a full circle
   (`circle_headings` views).
 - 3RM: `rr_poses` poses inside each rotation recognition region's window (its fixed position and
-  orientation range), half as many with its heading just before or past the window, plus
+  orientation range), as many with its heading just before or past the window (hard negatives), plus
   `none_poses` anywhere on the lanes that fall outside every region.
 - SRM: stations every `srm_spacing` m along every lane, both directions; at each, `srm_per_state` poses in
   each of the nine Table 1 states (around a representative offset and heading of the state).
@@ -64,9 +64,11 @@ def rrm_poses(b: Building, per_region: int, n_none: int, tol: Tolerances, rng) -
         yaw = reg.heading + rng.uniform(-tol.yaw_tol, tol.yaw_tol, per_region)
         out.append(np.column_stack([xy, wrap(yaw)]))
         # hard negatives: same heading, just before or past the window (the paper's images
-        # "outside the rotation recognition region"), labelled by geometry like everything else
-        k = per_region // 2
-        along = np.where(rng.random(k) < 0.5, rng.uniform(-1.5, -0.6, k), rng.uniform(tol.after + 0.25, 1.0, k))
+        # "outside the rotation recognition region"), labelled by geometry like everything else;
+        # as many as inside and 60% before it: with half as many from 0.6 m on, the 3RM fired
+        # 0.5-0.8 m before the door axis in closed loop
+        k = per_region
+        along = np.where(rng.random(k) < 0.6, rng.uniform(-1.2, -(tol.before + 0.1), k), rng.uniform(tol.after + 0.15, 0.8, k))
         xy = np.asarray(reg.centre) + along[:, None] * h + rng.uniform(-tol.lateral, tol.lateral, k)[:, None] * n
         out.append(np.column_stack([xy, wrap(reg.heading + rng.uniform(-tol.yaw_tol, tol.yaw_tol, k))]))
     rects = np.array([lane.rect() for lane in lanes(b)])
@@ -85,22 +87,32 @@ def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radi
     """Per station and direction, `per_state` poses in each of the nine states: like the paper's
     "images at the same pose state are put together", each state is a representative pose (offset
     halfway into its position bin, heading 20 degrees off for the side orientations) with jitter
-    that stays inside the state's bins."""
-    out = []
-    side_phi, phi_jit = np.deg2rad(20.0), np.deg2rad(6.0)
+    that stays inside the state's bins. Stations: every `spacing` m on every lane, and two on the
+    corridor part of each door axis (at 0.2 and 0.6 of the corridor's half width from its centre
+    line), whose side states spread over the whole `door_approaches` strip, 0.05 m past the centre
+    bin to 0.1 m short of the corridor's half width: what a robot sees after turning early or late."""
+    stations = []  # (lane, points, centre bin half width t, side offset range)
     for lane in lanes(b):
         t = tol.position_frac * lane.half_width
         e_max = max(lane.half_width - radius, t + 0.05)
-        e_side, e_jit = (t + e_max) / 2, (e_max - t) / 4
-        e_rep = {"R": -e_side, "C": 0.0, "L": e_side}
-        phi_rep = {"R": -side_phi, "C": 0.0, "L": side_phi}
+        stations.append((lane, lane_points(lane, spacing), t, (t + (e_max - t) / 4, e_max - (e_max - t) / 4)))
+    hw = b.corridor.half_width
+    for lane, _ in regions.door_approaches(b):
+        t = tol.position_frac * lane.half_width
+        points = np.asarray(lane.start) + np.array([[0.2 * hw], [0.6 * hw]]) * lane.direction()
+        stations.append((lane, points, t, (t + 0.05, hw - 0.1)))
+    out = []
+    side_phi, phi_jit = np.deg2rad(20.0), np.deg2rad(6.0)
+    phi_rep = {"R": -side_phi, "C": 0.0, "L": side_phi}
+    for lane, points, t, (e_lo, e_hi) in stations:
         d = lane.direction()
-        for p in lane_points(lane, spacing):
+        for p in points:
             for sign in (1.0, -1.0):  # both directions of travel
                 dd = sign * d
                 normal = np.array([-dd[1], dd[0]])
                 for name in SRM_NAMES:
-                    e = e_rep[name[1]] + rng.uniform(-1, 1, per_state) * (t * 0.6 if name[1] == "C" else e_jit)
+                    side = {"R": -1.0, "C": 0.0, "L": 1.0}[name[1]]
+                    e = (side * (e_lo + e_hi) / 2 + rng.uniform(-1, 1, per_state) * (t * 0.6 if side == 0 else (e_hi - e_lo) / 2))
                     phi = phi_rep[name[3]] + rng.uniform(-1, 1, per_state) * (tol.orientation * 0.6 if name[3] == "C" else phi_jit)
                     xy = p + e[:, None] * normal
                     out.append(np.column_stack([xy, wrap(np.arctan2(dd[1], dd[0]) + phi)]))

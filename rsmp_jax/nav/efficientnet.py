@@ -8,6 +8,7 @@ w' = w * gamma / sqrt(var + eps), b = beta - mean * gamma / sqrt(var + eps).
     params = load_params(path)              # from the torch state dict, see torch_weights.py
     feats  = features(params, images)       # (N, H, W, 3) uint8 RGB -> (N, 1280) float32
     feats  = features(params, images, "halves")  # (N, 2560): left and right halves pooled apart
+    feats  = features(params, images, "layout")  # (N, 5632) at 128 x 128: halves + finer strips
     logits = imagenet_logits(params, feats) # (N, 1000) ImageNet-1k classes (index 652 = military uniform)
 
 Params are a named dict: {"stem": conv, "blocks": {"b00": {"expand"?, "depthwise", "project"}},
@@ -18,7 +19,9 @@ at p = 0.39, then mortarboard, Windsor tie, suit (ImageNet mean/std input: same 
 `fingerprint(pooling)` names the network and pooling so a feature cache from another extractor
 is refused. "mean" is the paper's global pooled bottleneck; "halves" keeps the left/right layout
 that the side recognition (SRM) needs (for an even map width, e.g. 128 px input -> 4 x 4, the
-global mean is their average, so a linear head on halves can do all a head on the mean can).
+global mean is their average, so a linear head on halves can do all a head on the mean can);
+"layout" adds column and row means of two earlier, finer maps (stride 16 and 8), where the
+floor-wall edges that give the robot's lateral offset are still resolved.
 """
 
 import hashlib
@@ -35,7 +38,7 @@ FEATURE_DIM = 1280
 # (repeats, kernel, stride, expand ratio, in channels, out channels) of the seven stages.
 STAGES = ((1, 3, 1, 1, 32, 16), (2, 3, 2, 6, 16, 24), (2, 5, 2, 6, 24, 40), (3, 3, 2, 6, 40, 80),
           (3, 5, 1, 6, 80, 112), (4, 5, 2, 6, 112, 192), (1, 3, 1, 6, 192, 320))
-POOLINGS = ("mean", "halves")
+POOLINGS = ("mean", "halves", "layout")
 
 
 def fingerprint(pooling: str) -> str:
@@ -143,24 +146,48 @@ def normalise(images):
     return (images.astype(jnp.float32) - 127.0) / 128.0
 
 
-def feature_map(params: dict, images) -> jax.Array:
-    """(N, H, W, 3) uint8 RGB -> (N, ceil(H/32), ceil(W/32), 1280) head activations."""
+def feature_maps(params: dict, images) -> dict:
+    """(N, H, W, 3) uint8 RGB -> {output stride: activations}: the last block output at strides
+    8 (40 channels) and 16 (112 channels), and 32: the (N, ceil(H/32), ceil(W/32), 1280) head."""
     x = jax.nn.relu6(_conv(normalise(images), params["stem"], stride=2))
+    out, stride = {}, 2
     for (k, s, e, cin, cout), name in zip(block_specs(), sorted(params["blocks"])):
         x = _mbconv(x, params["blocks"][name], s)
-    return jax.nn.relu6(_conv(x, params["head"]))
+        stride *= s
+        out[stride] = x
+    return {8: out[8], 16: out[16], 32: jax.nn.relu6(_conv(x, params["head"]))}
+
+
+def feature_map(params: dict, images) -> jax.Array:
+    """(N, H, W, 3) uint8 RGB -> (N, ceil(H/32), ceil(W/32), 1280) head activations."""
+    return feature_maps(params, images)[32]
+
+
+def _halves(fmap):
+    w = fmap.shape[2]  # an odd width shares its centre column between the halves
+    return jnp.concatenate([fmap[:, :, :(w + 1) // 2].mean(axis=(1, 2)), fmap[:, :, w // 2:].mean(axis=(1, 2))], -1)
+
+
+def _strips(fmap):
+    """(N, h, w, C) -> (N, (w + h) C): the mean of every column, then of every row."""
+    n = fmap.shape[0]
+    return jnp.concatenate([fmap.mean(axis=1).reshape(n, -1), fmap.mean(axis=2).reshape(n, -1)], -1)
 
 
 def features(params: dict, images, pooling: str = "mean") -> jax.Array:
-    """(N, H, W, 3) uint8 RGB -> pooled bottleneck features (the transfer features): (N, 1280) for
-    "mean", (N, 2560) = [left half mean, right half mean] for "halves"."""
-    fmap = feature_map(params, images)
+    """(N, H, W, 3) uint8 RGB -> pooled features (the transfer features):
+    "mean": (N, 1280), the global pooled bottleneck;
+    "halves": (N, 2560) = [left half mean, right half mean] of the bottleneck;
+    "layout": halves + column and row means of the stride-16 and stride-8 maps, (N, 5632) at
+    128 x 128 (2560 + 16 * 112 + 32 * 40)."""
+    if pooling not in POOLINGS:
+        raise UserError(f"features: unknown pooling {pooling!r} (known: {', '.join(POOLINGS)})")
+    maps = feature_maps(params, images)
     if pooling == "mean":
-        return fmap.mean(axis=(1, 2))
+        return maps[32].mean(axis=(1, 2))
     if pooling == "halves":
-        w = fmap.shape[2]  # an odd width shares its centre column between the halves
-        return jnp.concatenate([fmap[:, :, :(w + 1) // 2].mean(axis=(1, 2)), fmap[:, :, w // 2:].mean(axis=(1, 2))], -1)
-    raise UserError(f"features: unknown pooling {pooling!r} (known: {', '.join(POOLINGS)})")
+        return _halves(maps[32])
+    return jnp.concatenate([_halves(maps[32]), _strips(maps[16]), _strips(maps[8])], -1)
 
 
 def imagenet_logits(params: dict, feats) -> jax.Array:

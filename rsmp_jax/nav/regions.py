@@ -16,7 +16,8 @@ Poses are (x, y, yaw) in world metres / radians. Three label sets (the paper's s
 - SRM, the nine pose states of Table 1: position P{R,C,L} and orientation O{R,C,L} relative to the
   centre line of the lane the robot walks (corridor, aisle, or the door axis, which is aisle A's
   centre line extended to the corridor centre). The lane and its direction of travel are those
-  whose direction is nearest the robot's yaw; undefined (-1) beyond `max_heading` or off the lane.
+  whose direction is nearest the robot's yaw; undefined (-1) beyond `max_heading` or off the lane,
+  except beside a door axis in the corridor (`door_approaches`), where it is the side of the axis.
   Offset e > 0 means the robot is left of the centre line (facing along the travel direction),
   heading error > 0 means it is turned left (counter-clockwise).
 """
@@ -136,6 +137,16 @@ def lane_frame(lane: Lane, pose, reverse: bool):
     return float(e), float(wrap(pose[2] - np.arctan2(d[1], d[0])))
 
 
+def door_approaches(b: Building) -> tuple:
+    """Per room, (aisle A, rect): the corridor part of its door axis widened to `corridor.half_width`
+    either side. A robot that turned towards a door too early or too late stands here beside the
+    axis, off aisle A's strip; its SRM state is still its side of the door axis (aisle A's
+    thresholds), so Table 2's lateral move brings it onto the axis before the doorway."""
+    _, y0, _, y1 = b.corridor.rect()
+    hw = b.corridor.half_width
+    return tuple((r.aisle_a, (r.door_x - hw, y0, r.door_x + hw, y1)) for r in b.rooms)
+
+
 def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
     """(3,) pose -> index into SRM_NAMES, or -1 where no lane state is defined."""
     pose = np.asarray(pose, np.float64)
@@ -147,11 +158,18 @@ def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
             e, phi = lane_frame(lane, pose, reverse)
             if abs(phi) <= best_err:
                 best, best_err = (lane, e, phi), abs(phi)
+    if best is not None and abs(best[1]) > best[0].half_width:
+        best = None
+    if best is None:  # beside a door axis in the corridor (a turn started early or late)?
+        for lane, rect in door_approaches(b):
+            if _inside(rect, pose[:2]):
+                for reverse in (False, True):
+                    e, phi = lane_frame(lane, pose, reverse)
+                    if abs(phi) <= tol.max_heading:
+                        best = (lane, e, phi)
     if best is None:
         return -1
     lane, e, phi = best
-    if abs(e) > lane.half_width:
-        return -1
     t = tol.position_frac * lane.half_width
     pos = "L" if e > t else ("R" if e < -t else "C")
     ori = "L" if phi > tol.orientation else ("R" if phi < -tol.orientation else "C")

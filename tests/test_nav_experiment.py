@@ -1,0 +1,46 @@
+"""`rsmp nav all` end to end on the `smoke` config: collect -> train -> run and its reports (rsmp_jax/nav/experiment.py)."""
+
+import importlib.util
+import json
+import os
+
+import numpy as np
+import pytest
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.nav import collect, efficientnet, experiment
+
+
+def _config(name):
+    spec = importlib.util.spec_from_file_location("nav_cfg", os.path.join(os.path.dirname(__file__), "..", "experiments", "nav.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return json.loads(json.dumps(mod.get_config(name)))
+
+
+def test_smoke_pipeline_writes_consistent_reports(tmp_path):
+    cfg = _config("smoke")
+    params = efficientnet.load_params()
+    work, out = str(tmp_path / "work"), str(tmp_path / "out")
+    counts = experiment.collect(cfg, work, params)
+    arrays, meta = collect.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
+    assert counts == {"dataset.npz": len(arrays["poses"])} and len(arrays["poses"]) > 50
+    assert arrays["features"].shape[1] == 2560 + 16 * 112 + 32 * 40   # "layout" pooling at 128 x 128
+    assert set(np.unique(arrays["split"])) == {0, 1, 2}
+    logs = experiment.train(cfg, work, params)
+    assert set(logs) == {"prm", "rrm", "srm"} and all(log[-1]["epoch"] == cfg["heads"]["epochs"] for log in logs.values())
+    summary = experiment.run(cfg, work, out, params)
+    saved = json.load(open(os.path.join(out, "results.json")))
+    assert {k: saved["table4"][k] for k in ("episodes", "success")} == {k: summary["table4"][k] for k in ("episodes", "success")}
+    assert summary["table4"]["episodes"] == 9 * cfg["collect"]["seeds"] and len(saved["table4_runs"]) == 9 * cfg["collect"]["seeds"]
+    assert 0 <= summary["table4"]["success"] <= summary["table4"]["episodes"]
+    assert summary["oracle"]["table4"]["episodes"] == 9 * cfg["collect"]["seeds"]
+    for head, row in summary["table3"].items():
+        assert 0.0 <= row["accuracy"] <= 1.0 and row["test"] == int(((arrays[head] >= 0) & (arrays["split"] == 2)).sum())
+    for name in ("table3.md", "navigation.md", "table4_trajectories.png", "figure10_trajectories.png", "building.png"):
+        assert os.path.getsize(os.path.join(out, name)) > 0
+    table3 = open(os.path.join(out, "table3.md")).read()
+    assert f"| PRM | 9 | {summary['table3']['prm']['images']} |" in table3 and "96.8" in table3
+    # heads trained on one pooling are refused for another
+    with pytest.raises(UserError, match="another network"):
+        experiment.load_heads(work, params, "mean")
