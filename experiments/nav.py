@@ -1,6 +1,6 @@
 """Visual semantic navigation (second seed paper): building, data collection, heads, closed loop.
 
-    rsmp nav all --config experiments/nav.py:small     # `make nav`: collect + train + run, ~6 min on 2 CPU cores
+    rsmp nav all --config experiments/nav.py:small     # `make nav`: collect + train + run, ~4 min on 2 CPU cores
     rsmp nav all --config experiments/nav.py:medium --work data/nav/medium --out experiments/results/nav/medium
     rsmp nav all --config experiments/nav.py:full --work data/nav/full --out experiments/results/nav/full
     rsmp nav all --config experiments/nav.py:smoke     # seconds; what the tests run
@@ -41,11 +41,11 @@ SIZES = {
     # and closed loop: one compiled shape; small, so few live episodes waste little padding); variant: the
     # collection sizes of each unseen building variant's (all held-out) test set; variant_loop: also run
     # Table 4 and Figure 10 in closed loop on each variant (else accuracy only).
-    # `small` is `make nav` (~6 min on 2 cores): ~5,000 images, two seeds, the variant's accuracy only.
+    # `small` is `make nav` (~4 min on 2 cores): ~5,700 images, two seeds, the variant's accuracy only.
     "small": dict(prm_spacing=0.5, circle_headings=12, rr_poses=60, none_poses=600, srm_spacing=0.5, srm_per_state=1,
                   epochs=300, seeds=2, variants=1, variant_loop=False, max_steps=300, batch=8,
                   variant=dict(prm_spacing=2.0, circle_headings=8, rr_poses=8, none_poses=60, srm_spacing=3.0, srm_per_state=1)),
-    # `medium`: experiments/results/nav/medium (~8,000 images, three seeds, a variant in closed loop)
+    # `medium`: experiments/results/nav/medium (~9,000 images, three seeds, a variant in closed loop)
     "medium": dict(prm_spacing=0.5, circle_headings=24, rr_poses=60, none_poses=900, srm_spacing=0.5, srm_per_state=2,
                    epochs=300, seeds=3, variants=1, variant_loop=True, max_steps=400, batch=8,
                    variant=dict(prm_spacing=1.0, circle_headings=12, rr_poses=20, none_poses=200, srm_spacing=1.0, srm_per_state=1)),
