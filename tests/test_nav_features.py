@@ -107,6 +107,39 @@ def test_fixed_input_matches_stored_features(params, features_224):
     np.testing.assert_allclose(maps[32].mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
 
 
+def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, features_224):
+    """An independent forward pass in torch (its own loader, F.conv2d with groups for the
+    depthwise layers, batch norm unfolded) on the original state dict. Torch is not a dependency:
+    skipped where it is not installed (as on the project's CI machine)."""
+    torch = pytest.importorskip("torch")
+    import torch.nn.functional as F
+
+    sd = torch.load(efficientnet.default_weights_path(), map_location="cpu", weights_only=True)
+
+    def conv(x, name, stride, groups=1):  # TF "SAME": the odd pixel of padding goes after
+        w = sd[f"{name}.weight"]
+        k, size = w.shape[-1], x.shape[-1]
+        pad = max((-(-size // stride) - 1) * stride + k - size, 0)
+        return F.conv2d(F.pad(x, (pad // 2, pad - pad // 2, pad // 2, pad - pad // 2)), w, stride=stride, groups=groups)
+
+    def bn(x, name):
+        return F.batch_norm(x, sd[f"{name}.running_mean"], sd[f"{name}.running_var"], sd[f"{name}.weight"],
+                            sd[f"{name}.bias"], training=False, eps=efficientnet.BN_EPS)
+
+    x = np.random.default_rng(3).integers(0, 256, (1, 224, 224, 3), dtype=np.uint8)
+    y = F.relu6(bn(conv((torch.from_numpy(x).float().permute(0, 3, 1, 2) - 127.0) / 128.0, "_conv_stem", 2), "_bn0"))
+    for i, (k, s, e, cin, cout) in enumerate(efficientnet.block_specs()):
+        pre, inputs = f"_blocks.{i}", y
+        if e != 1:
+            y = F.relu6(bn(conv(y, f"{pre}._expand_conv", 1), f"{pre}._bn0"))
+        y = F.relu6(bn(conv(y, f"{pre}._depthwise_conv", s, groups=y.shape[1]), f"{pre}._bn1"))
+        y = bn(conv(y, f"{pre}._project_conv", 1), f"{pre}._bn2")
+        if s == 1 and cin == cout:
+            y = y + inputs
+    want = F.relu6(bn(conv(y, "_conv_head", 1), "_bn1")).mean((2, 3)).numpy()
+    np.testing.assert_allclose(np.asarray(features_224(params, x)), want, rtol=1e-3, atol=1e-3)
+
+
 def test_imagenet_class_of_a_classic_test_image(params, features_224):
     """Grace Hopper (matplotlib's sample image) is "military uniform" (652) for ImageNet networks."""
     import matplotlib.cbook
