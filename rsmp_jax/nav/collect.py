@@ -16,7 +16,7 @@ Splits are by position, never by frame: the floor is cut into `SPLIT_CELL` m cel
 cells go to train / val / test (80/10/10 of the cells, seeded), so near-duplicate frames of one
 spot never straddle splits.
 
-A dataset is an .npz: features (N, F) float32 (F = 1280 or 2560, efficientnet.features), poses (N, 3), prm / rrm / srm (N,) int labels,
+A dataset is an .npz: features (N, F) float32 (F = 1280, 2560 or 5632: efficientnet.features), poses (N, 3), prm / rrm / srm (N,) int labels,
 protocol (N,) int (0 PRM, 1 3RM, 2 SRM), split (N,) int (0 train, 1 val, 2 test), and "meta", a
 JSON string with the feature network's fingerprint and weights digest, the camera and the class
 names. `load_dataset` refuses a cache made by another network or weights with a UserError.

@@ -373,7 +373,8 @@ def _write_reports(cfg, out, summary, r4, r10, variant_rows):
     lines = [f"# Table 3: the three perception heads (config `{cfg['name']}`)", "",
              "Test split = whole 0.25 m floor cells never seen in training (80/10/10 of the cells).",
              f"Frozen EfficientNet-Lite0 features, pooling `{cfg['features']}` (mean: 1280-d; halves: left and right "
-             "halves pooled apart, 2560-d) here; Inception-V3 (2048-d global pool) in the paper.", "",
+             "halves pooled apart, 2560-d; layout: halves + column and row means of the stride-16 and stride-8 maps, "
+             "5632-d at 128 x 128) here; Inception-V3 (2048-d global pool) in the paper.", "",
              "| model | output nodes | images (ours) | test images (ours) | accuracy % (ours) | images (paper) | test (paper) | accuracy % (paper) |",
              "|---|---|---|---|---|---|---|---|"]
     for h in HEADS:
