@@ -103,7 +103,7 @@ def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radi
         stations.append((lane, points, t, (t + 0.05, hw - 0.1)))
     out = []
     side_phi, phi_jit = np.deg2rad(20.0), np.deg2rad(6.0)
-    phi_rep = {"R": -side_phi, "C": 0.0, "L": side_phi}
+    sign_of = {"R": -1.0, "C": 0.0, "L": 1.0}  # a state letter's side, for position and orientation
     for lane, points, t, (e_lo, e_hi) in stations:
         d = lane.direction()
         for p in points:
@@ -111,9 +111,9 @@ def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radi
                 dd = sign * d
                 normal = np.array([-dd[1], dd[0]])
                 for name in SRM_NAMES:
-                    side = {"R": -1.0, "C": 0.0, "L": 1.0}[name[1]]
-                    e = (side * (e_lo + e_hi) / 2 + rng.uniform(-1, 1, per_state) * (t * 0.6 if side == 0 else (e_hi - e_lo) / 2))
-                    phi = phi_rep[name[3]] + rng.uniform(-1, 1, per_state) * (tol.orientation * 0.6 if name[3] == "C" else phi_jit)
+                    side, turn = sign_of[name[1]], sign_of[name[3]]
+                    e = side * (e_lo + e_hi) / 2 + rng.uniform(-1, 1, per_state) * (t * 0.6 if side == 0 else (e_hi - e_lo) / 2)
+                    phi = turn * side_phi + rng.uniform(-1, 1, per_state) * (tol.orientation * 0.6 if turn == 0 else phi_jit)
                     xy = p + e[:, None] * normal
                     out.append(np.column_stack([xy, wrap(np.arctan2(dd[1], dd[0]) + phi)]))
     return np.concatenate(out)

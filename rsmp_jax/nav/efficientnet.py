@@ -158,11 +158,6 @@ def feature_maps(params: dict, images) -> dict:
     return {8: out[8], 16: out[16], 32: jax.nn.relu6(_conv(x, params["head"]))}
 
 
-def feature_map(params: dict, images) -> jax.Array:
-    """(N, H, W, 3) uint8 RGB -> (N, ceil(H/32), ceil(W/32), 1280) head activations."""
-    return feature_maps(params, images)[32]
-
-
 def _halves(fmap):
     w = fmap.shape[2]  # an odd width shares its centre column between the halves
     return jnp.concatenate([fmap[:, :, :(w + 1) // 2].mean(axis=(1, 2)), fmap[:, :, w // 2:].mean(axis=(1, 2))], -1)

@@ -147,26 +147,28 @@ def door_approaches(b: Building) -> tuple:
     return tuple((r.aisle_a, (r.door_x - hw, y0, r.door_x + hw, y1)) for r in b.rooms)
 
 
-def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
-    """(3,) pose -> index into SRM_NAMES, or -1 where no lane state is defined."""
-    pose = np.asarray(pose, np.float64)
-    best, best_err = None, tol.max_heading
-    for lane in lanes(b):
-        if not _inside(lane.rect(), pose[:2]):
+def _nearest_heading_frame(strips, pose, max_heading):
+    """strips: (lane, rect, reach) candidates. Among those whose rect holds the pose, the lane and
+    direction nearest the pose's yaw (within max_heading) -> (lane, e, phi), or None when there is
+    none or its offset |e| exceeds its reach."""
+    best, best_err = None, max_heading
+    for lane, rect, reach in strips:
+        if not _inside(rect, pose[:2]):
             continue
         for reverse in (False, True):
             e, phi = lane_frame(lane, pose, reverse)
             if abs(phi) <= best_err:
-                best, best_err = (lane, e, phi), abs(phi)
-    if best is not None and abs(best[1]) > best[0].half_width:
-        best = None
+                best, best_err = (lane, e, phi, reach), abs(phi)
+    return None if best is None or abs(best[1]) > best[3] else best[:3]
+
+
+def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
+    """(3,) pose -> index into SRM_NAMES, or -1 where no lane state is defined."""
+    pose = np.asarray(pose, np.float64)
+    best = _nearest_heading_frame([(lane, lane.rect(), lane.half_width) for lane in lanes(b)], pose, tol.max_heading)
     if best is None:  # beside a door axis in the corridor (a turn started early or late)?
-        for lane, rect in door_approaches(b):
-            if _inside(rect, pose[:2]):
-                for reverse in (False, True):
-                    e, phi = lane_frame(lane, pose, reverse)
-                    if abs(phi) <= tol.max_heading:
-                        best = (lane, e, phi)
+        approaches = [(lane, rect, b.corridor.half_width) for lane, rect in door_approaches(b)]
+        best = _nearest_heading_frame(approaches, pose, tol.max_heading)
     if best is None:
         return -1
     lane, e, phi = best
