@@ -12,7 +12,7 @@ normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
 - The layer: "parallel" (the paper's): X + Z_se(X) + Z_sp(X); "sequential" (Guan et al.'s):
   Y = X + Z_se(X), then Y + Z_sp(Y); with one module only, X + Z.
 
-`relationship_layer(...)` returns a `rsmp_jax.nn.unet.BlockHook`; its aux holds, when SeGRM is
+`relationship_layer(...)` returns a `rsmp_jax.nn.layers.BlockHook`; its aux holds, when SeGRM is
 present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationship loss needs.
 The layer keeps no state ({}). Hard ("majority") M_p selects the exact class-pooled propagation.
 """
@@ -20,13 +20,12 @@ The layer keeps no state ({}). Hard ("majority") M_p selects the exact class-poo
 import math
 
 import jax
-import jax.numpy as jnp
 
 from rsmp_jax.graph.pooling import pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.nn import init as initializers
+from rsmp_jax.nn.layers import BlockHook
 from rsmp_jax.nn.norm import layer_norm, layer_norm_apply
-from rsmp_jax.nn.unet import BlockHook
 
 AGGREGATIONS = ("parallel", "sequential")
 _theta_init = initializers.glorot_uniform()

@@ -4,7 +4,6 @@
     rsmp accumulate RECORDING.mcap --out DIR [--protocol cpu] [--mpcat40] [--depth-topic ...]
 """
 
-from pathlib import Path
 
 
 def register(subparsers) -> None:
@@ -42,18 +41,9 @@ def add_topic_arguments(parser) -> None:
 
 
 def load_protocol(name: str, path=None) -> dict:
-    from rsmp_jax.train.config import load_module
+    from rsmp_jax.configs import experiments_file, load_config
 
-    if path is None:
-        here = Path("experiments/datasets.py")
-        path = here if here.is_file() else Path(__file__).resolve().parents[2] / "experiments" / "datasets.py"
-    get_config = load_module(str(path), "get_config")
-    try:
-        return get_config(name)
-    except KeyError as err:
-        from rsmp_jax.errors import UserError
-
-        raise UserError(f"--protocol: {err.args[0]}") from None
+    return load_config(f"{path or experiments_file('datasets.py')}:{name}", where="--protocol")
 
 
 def run_build_dataset(args) -> None:

@@ -8,7 +8,6 @@ last one ("full", at the map's resolution, so M_p is the hard input map and the 
 ground truth itself): loss = lambda CE + (1 - lambda) relation_bce.
 """
 
-import jax
 
 from rsmp_jax.graph.pooling import pool_labels
 from rsmp_jax.graph.reasoning import relationship_layer

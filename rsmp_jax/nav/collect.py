@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_npz
 from rsmp_jax.nav import efficientnet, regions
 from rsmp_jax.nav.building import Building, lanes
 from rsmp_jax.nav.regions import SRM_NAMES, Tolerances, rotation_regions, wrap
@@ -176,9 +177,7 @@ def meta_for(params, pooling: str, camera: dict, b: Building) -> dict:
 
 def save_dataset(path: str, arrays: dict, meta: dict) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp.npz"
-    np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
-    os.replace(tmp, path)
+    write_npz(path, dict(meta=np.array(json.dumps(meta)), **arrays))
 
 
 def load_dataset(path: str, params=None, pooling: str = "mean") -> tuple:

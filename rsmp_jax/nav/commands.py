@@ -8,23 +8,15 @@ controller settings on validation runs (another room, other seeds: validation.md
 writes tables (*.md), trajectory figures (*.png) and results.json to --out.
 """
 
-import json
 import time
 
 DEFAULT_CONFIG = "experiments/nav.py:small"
 
 
 def _config(spec: str) -> dict:
-    from rsmp_jax.errors import UserError
-    from rsmp_jax.train.config import load_module
+    from rsmp_jax.configs import load_config
 
-    path, _, arg = spec.partition(":")
-    get_config = load_module(path, "get_config")
-    try:
-        cfg = get_config(arg or "small")
-    except KeyError as err:
-        raise UserError(f"{spec}: {err.args[0]}") from None
-    return json.loads(json.dumps(cfg))
+    return load_config(spec, default_arg="small")
 
 
 def _run(args) -> int:

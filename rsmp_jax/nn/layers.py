@@ -5,6 +5,8 @@ A `Module` carries mutable statistics (batch norm's running mean and variance), 
 `out_shape, params, state = module.init(key, in_shape)`,
 `y, new_state = module.apply(params, state, x, train=True)`.
 `lift(layer)` turns a Layer into a Module with state {}; `sequential` chains Modules by name.
+A `BlockHook` runs on a block's output with the network input beside it:
+`x, new_state, aux = hook.apply(params, state, x, inputs, train=...)`.
 
 Shapes passed to `init` are per example, without the batch axis: (H, W, C) for images (NHWC
 layout), (D,) for vectors. `apply` takes a batch: (B, H, W, C) or (B, D). Params are named dicts
@@ -27,6 +29,13 @@ class Layer(NamedTuple):
 class Module(NamedTuple):
     init: Callable   # (key, in_shape) -> (out_shape, params, state)
     apply: Callable  # (params, state, x, *, train: bool) -> (y, new_state)
+
+
+class BlockHook(NamedTuple):
+    """A layer a network runs on one block's output, with the network input beside it (the
+    Relationship Reasoning Layers are such hooks, rsmp_jax.graph.reasoning)."""
+    init: Callable   # (key, feature_shape, input_shape) -> (params, state)
+    apply: Callable  # (params, state, x, inputs, *, train: bool) -> (x, new_state, aux)
 
 
 def _pair(value) -> tuple[int, int]:

@@ -31,12 +31,12 @@ state likewise ({"encoder": ..., "hooks": ...}); aux is {block: hook_aux} for th
 is not empty.
 """
 
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
 
-from rsmp_jax.nn.layers import Layer, Module, conv2d
+from rsmp_jax.nn.layers import BlockHook, Layer, Module, conv2d
 from rsmp_jax.nn.resize import resize_bilinear
 from rsmp_jax.nn.resnet import resnet18_stages, scaled
 
@@ -46,11 +46,6 @@ DECODER_BLOCKS = ("up3", "up2", "up1", "up0", "full")
 _UP = {"up3": ("layer3", 512), "up2": ("layer2", 256), "up1": ("layer1", 256), "up0": ("layer0", 128)}
 _LATERAL = {"layer0": 64, "layer1": 64, "layer2": 128, "layer3": 256, "layer4": 512}
 DOWNSAMPLING = 32
-
-
-class BlockHook(NamedTuple):
-    init: Callable   # (key, feature_shape, input_shape) -> (params, state)
-    apply: Callable  # (params, state, x, inputs, *, train: bool) -> (x, new_state, aux)
 
 
 def conv_relu(features: int, kernel: int, padding: int) -> Layer:

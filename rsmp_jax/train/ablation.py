@@ -13,7 +13,8 @@ from pathlib import Path
 
 from rsmp_jax.eval.run import evaluate_run, metrics_path
 from rsmp_jax.eval.tables import SPLIT, write_tables
-from rsmp_jax.train.config import load_config, load_module
+from rsmp_jax.configs import load_attribute
+from rsmp_jax.train.config import load_config
 from rsmp_jax.train.loop import train
 
 
@@ -21,7 +22,7 @@ def run_ablation(protocol: str, runs_root, *, experiments="experiments", out_dir
                  progress: bool = True) -> list:
     """-> the table files written."""
     spec_file = f"{experiments}/map_prediction.py"
-    variants = load_module(spec_file, "ABLATION")
+    variants = load_attribute(spec_file, "ABLATION")
     for number, variant in enumerate(variants, start=1):
         config = load_config(f"{experiments}/{protocol}.py:{variant}")
         run_dir = Path(runs_root) / f"{protocol}-{variant}"
@@ -32,4 +33,4 @@ def run_ablation(protocol: str, runs_root, *, experiments="experiments", out_dir
             result = evaluate_run(run_dir, SPLIT, progress=progress)
             print(f"    {SPLIT}: mIoU {100 * result['all']['mIoU']:.2f}  mF1 {result['all']['mF1']:.4f}  "
                   f"mAcc {100 * result['all']['mAcc']:.2f}", flush=True)
-    return write_tables(load_module(spec_file, "TABLES"), runs_root, protocol, out_dir)
+    return write_tables(load_attribute(spec_file, "TABLES"), runs_root, protocol, out_dir)

@@ -101,9 +101,9 @@ def run_predict(args) -> None:
 
 def run_tables(args) -> None:
     from rsmp_jax.eval.tables import write_tables
-    from rsmp_jax.train.config import load_module
+    from rsmp_jax.configs import load_attribute
 
-    for path in write_tables(load_module(args.tables, "TABLES"), args.runs, args.protocol, args.out):
+    for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, args.out):
         print(f"wrote {path}")
 
 

@@ -1,8 +1,7 @@
 """Experiment configs: `FILE.py:ARG` -> plain nested dict, checked against the known keys.
 
-A config file in experiments/ defines `get_config(arg)` returning plain data (dicts, lists, str,
-int, float, bool). The file is run with its own folder on `sys.path`, so configs can share a
-module beside them (experiments/map_prediction.py). A training config reads:
+A config file in experiments/ defines `get_config(arg)` returning plain data, loaded by
+`rsmp_jax.configs`. A training config reads:
 
     {"name": "cpu.py:m5",                       # what made it, for tables and run-dir checks
      "protocol": "cpu", "variant": "m5",
@@ -15,11 +14,9 @@ module beside them (experiments/map_prediction.py). A training config reads:
 Unknown sections or keys (outside "model", whose keys the model registry checks) raise UserError.
 """
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
+from rsmp_jax import configs
 from rsmp_jax.errors import UserError
 
 SCHEMA = {
@@ -31,33 +28,11 @@ SCHEMA = {
 }
 
 
-def load_module(path: str, function: str):
-    """Run the Python file `path` (its folder on sys.path) -> its attribute `function`."""
-    file = Path(path)
-    if file.suffix != ".py" or not file.is_file():
-        raise UserError(f"{path}: no such config file (expected experiments/NAME.py[:VARIANT])")
-    module_spec = importlib.util.spec_from_file_location(f"rsmp_config_{file.stem}", file)
-    module = importlib.util.module_from_spec(module_spec)
-    sys.path.insert(0, str(file.parent.resolve()))
-    try:
-        module_spec.loader.exec_module(module)
-    finally:
-        sys.path.pop(0)
-    if not hasattr(module, function):
-        raise UserError(f"{path}: defines no {function}")
-    return getattr(module, function)
-
-
 def load_config(spec: str) -> dict:
-    """'experiments/cpu.py:m5' (or a file with no ':ARG', meaning get_config(None)) -> config dict."""
-    path, _, arg = spec.partition(":")
-    get_config = load_module(path, "get_config")
-    try:
-        config = get_config(arg or None)
-    except (KeyError, ValueError) as err:
-        raise UserError(f"{spec}: {err.args[0] if err.args else err}") from None
+    """'experiments/cpu.py:m5' (or a file with no ':ARG', meaning get_config(None)) -> checked config dict."""
+    config = configs.load_config(spec)
     check_config(config, spec)
-    return json.loads(json.dumps(config))  # plain data: tuples become lists, as in config.json
+    return config
 
 
 def check_config(config: dict, where: str) -> None:

@@ -1,0 +1,57 @@
+"""Config files: Python files that return plain data, `FILE.py:ARG` -> dict.
+
+A config file (experiments/*.py) defines `get_config(arg)` (or another named attribute) and is run
+with its own folder on `sys.path`, so configs can share a module beside them
+(experiments/map_prediction.py). What comes back is plain JSON-able data; tuples become lists, as in
+a run directory's config.json. A missing file or attribute, or a KeyError / ValueError raised by
+get_config (an unknown name), is a UserError naming the spec.
+"""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+from rsmp_jax.errors import UserError
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+
+
+def load_attribute(path, name: str):
+    """Run the Python file `path` (its folder on sys.path) -> its attribute `name`."""
+    file = Path(path)
+    if file.suffix != ".py" or not file.is_file():
+        raise UserError(f"{path}: no such config file (expected experiments/NAME.py[:VARIANT])")
+    module_spec = importlib.util.spec_from_file_location(f"rsmp_config_{file.stem}", file)
+    module = importlib.util.module_from_spec(module_spec)
+    sys.path.insert(0, str(file.parent.resolve()))
+    try:
+        module_spec.loader.exec_module(module)
+    finally:
+        sys.path.pop(0)
+    if not hasattr(module, name):
+        raise UserError(f"{path}: defines no {name}")
+    return getattr(module, name)
+
+
+def load_config(spec: str, default_arg=None, where=None):
+    """'experiments/cpu.py:m5' -> get_config('m5') as plain data; no ':ARG' calls get_config(default_arg).
+
+    `where` prefixes the message of an unknown name (default: the spec itself).
+    """
+    path, _, arg = str(spec).partition(":")
+    get_config = load_attribute(path, "get_config")
+    try:
+        config = get_config(arg or default_arg)
+    except (KeyError, ValueError) as err:
+        raise UserError(f"{where or spec}: {err.args[0] if err.args else err}") from None
+    try:
+        return json.loads(json.dumps(config))
+    except (TypeError, ValueError) as err:
+        raise UserError(f"{spec}: get_config must return plain data (dict, list, str, number, bool): {err}") from None
+
+
+def experiments_file(name: str) -> Path:
+    """experiments/NAME in the working directory if there is one, else the repository's own."""
+    here = Path("experiments") / name
+    return here if here.is_file() else REPOSITORY / "experiments" / name

@@ -1,0 +1,77 @@
+"""Atomic writes of every file the package produces: text, JSON, npz, PNG and matplotlib figures.
+
+Each writer puts its bytes under a temporary name in the target's own folder
+(`.NAME.tmpPID`, hidden and named by the writing process) and moves it into place with
+os.replace, so a kill leaves either the old file or the new one, never half of either; on any
+error the temporary is removed. Paths are `str` or `pathlib.Path`; the parent folder must exist
+unless a writer says otherwise.
+"""
+
+import contextlib
+import json
+import os
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def atomic_path(path, fsync: bool = False):
+    """Yield a temporary path beside `path`; on a clean exit it replaces `path`.
+
+    With fsync=True the temporary's contents are flushed to disk before the rename (checkpoints).
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        yield tmp
+        if fsync:
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_text(path, text: str) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def write_bytes(path, data: bytes, fsync: bool = False) -> None:
+    with atomic_path(path, fsync=fsync) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_json(path, data, indent: int = 1, sort_keys: bool = False) -> None:
+    """JSON with a trailing newline."""
+    write_text(path, json.dumps(data, indent=indent, sort_keys=sort_keys) + "\n")
+
+
+def write_npz(path, arrays: dict, compressed: bool = False, fsync: bool = False) -> None:
+    """numpy .npz of `arrays` (name -> array); read back with np.load(path, allow_pickle=False)."""
+    import numpy as np
+
+    save = np.savez_compressed if compressed else np.savez
+    with atomic_path(path, fsync=fsync) as tmp:
+        with open(tmp, "wb") as f:  # a file object: numpy would append ".npz" to a bare name
+            save(f, **arrays)
+
+
+def write_image(path, rgb) -> None:
+    """An (H, W, 3) uint8 RGB image (or (H, W) grey) as PNG, through OpenCV."""
+    import cv2
+    import numpy as np
+
+    image = np.asarray(rgb)
+    ok, encoded = cv2.imencode(".png", image[:, :, ::-1] if image.ndim == 3 else image)
+    if not ok:
+        raise ValueError(f"{path}: OpenCV could not encode an image of shape {image.shape}")
+    write_bytes(path, encoded.tobytes())
+
+
+def save_figure(fig, path, **savefig_kwargs) -> None:
+    """A matplotlib figure, in the format of `path`'s suffix (png by default)."""
+    path = Path(path)
+    savefig_kwargs.setdefault("format", path.suffix.lstrip(".") or "png")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **savefig_kwargs)
