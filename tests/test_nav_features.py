@@ -109,8 +109,10 @@ def test_fixed_input_matches_stored_features(params, features_224):
 
 def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, features_224):
     """An independent forward pass in torch (its own loader, F.conv2d with groups for the
-    depthwise layers, batch norm unfolded) on the original state dict. Torch is not a dependency:
-    skipped where it is not installed (as on the project's CI machine)."""
+    depthwise layers, batch norm unfolded) on the original state dict, on the stored fixture's input:
+    JAX, torch and the fixture agree. Torch is never a runtime dependency: the dev-only extra
+    `pip install -e '.[torch-check]'` (torch 2.13.0) enables it; skipped elsewhere. `-s` prints the
+    measured differences (experiments/results/nav/torch_crosscheck.md)."""
     torch = pytest.importorskip("torch")
     import torch.nn.functional as F
 
@@ -126,7 +128,8 @@ def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, fea
         return F.batch_norm(x, sd[f"{name}.running_mean"], sd[f"{name}.running_var"], sd[f"{name}.weight"],
                             sd[f"{name}.bias"], training=False, eps=efficientnet.BN_EPS)
 
-    x = np.random.default_rng(3).integers(0, 256, (1, 224, 224, 3), dtype=np.uint8)
+    ref = np.load(FIXTURE, allow_pickle=False)
+    x = np.random.default_rng(int(ref["input_seed"])).integers(0, 256, tuple(ref["input_shape"]), dtype=np.uint8)
     y = F.relu6(bn(conv((torch.from_numpy(x).float().permute(0, 3, 1, 2) - 127.0) / 128.0, "_conv_stem", 2), "_bn0"))
     for i, (k, s, e, cin, cout) in enumerate(efficientnet.block_specs()):
         pre, inputs = f"_blocks.{i}", y
@@ -137,7 +140,11 @@ def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, fea
         if s == 1 and cin == cout:
             y = y + inputs
     want = F.relu6(bn(conv(y, "_conv_head", 1), "_bn1")).mean((2, 3)).numpy()
-    np.testing.assert_allclose(np.asarray(features_224(params, x)), want, rtol=1e-3, atol=1e-3)
+    got = np.asarray(features_224(params, x))
+    print(f"\ntorch {torch.__version__}: max |jax - torch| = {np.abs(got - want).max():.3g}, max |fixture - torch| = "
+          f"{np.abs(ref['features'] - want).max():.3g}, max |feature| = {np.abs(want).max():.3g}")
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)  # measured: 6.6e-6 at most (torch 2.13.0, CPU)
+    np.testing.assert_allclose(ref["features"], want, rtol=1e-4, atol=1e-4)
 
 
 def test_imagenet_class_of_a_classic_test_image(params, features_224):

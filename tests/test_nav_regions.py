@@ -77,12 +77,42 @@ def test_planner_on_the_paper_graph():
     assert len(g.edges) == 20 and set(g.nodes) == set(prm_names(B))
     assert topology.fewest_regions_path(g, "R1A", "R2A") == ("R1A", "C", "R2A")
     assert topology.fewest_regions_path(g, "R3B", "R1B") == ("R3B", "R3A", "C", "R1A", "R1B")
-    plan = topology.make_plan(B, "R1A", "R2A")  # Figure 10's first task: exit left, enter right
+    plan = topology.make_plan(g, "R1A", "R2A")  # Figure 10's first task: exit left, enter right
     assert plan.legs[0].expect == {"RR13": +1} and plan.legs[1].expect == {"RR22": -1} and plan.legs[2].expect == {}
-    plan = topology.make_plan(B, "C", "R2A")    # from the corridor the direction is unknown: both entrances
+    plan = topology.make_plan(g, "C", "R2A")    # from the corridor the direction is unknown: both entrances
     assert plan.legs[0].expect == {"RR21": +1, "RR22": -1}
     with pytest.raises(UserError, match="unknown region 'R9A'"):
-        topology.make_plan(B, "C", "R9A")
+        topology.make_plan(g, "C", "R9A")
+
+
+def test_topology_file_gives_the_same_plans_and_refuses_bad_values(tmp_path):
+    g = topology.build_graph(B)
+    path = tmp_path / "building.json"
+    path.write_text(topology.topology_json(g))
+    h = topology.load_topology(str(path))
+    assert h.nodes == g.nodes and h.edges == g.edges and topology.rrm_class_names(h) == rrm_names(B)
+    for start in ("C",) + g.nodes[:-1]:
+        for goal in g.nodes[:-1]:
+            if goal != start:
+                assert topology.make_plan(h, start, goal) == topology.make_plan(g, start, goal), (start, goal)
+    # a hand-written two-room building: doors left and right, one corner
+    spec = {"corridor": "hall", "regions": ["lab", "lab_back", "office", "hall"],
+            "doors": [{"room": "office", "along_m": 2.0, "side": "left"}, {"room": "lab", "along_m": 9.0, "side": "right"}],
+            "corners": [{"from": "lab", "to": "lab_back", "turn": "left"}]}
+    plan = topology.make_plan(topology.graph_from_spec(spec), "office", "lab_back")
+    # out of the office (door on the left = north) facing south, towards larger along_m: turn left;
+    # enter the lab (door on the right) travelling towards larger along_m: turn right
+    assert plan.regions == ("office", "hall", "lab", "lab_back")
+    assert [leg.expect for leg in plan.legs] == [{"RR13": 1}, {"RR21": -1}, {"L11": 1}, {}]
+    for bad, match in ((dict(spec, doors=[{"room": "office", "along_m": 2.0, "side": "up"}]), "doors\\[0\\].side 'up'"),
+                       (dict(spec, regions=["hall", "lab"]), "must end with the corridor"),
+                       (dict(spec, corners=[{"from": "lab", "to": "attic", "turn": "left"}]), "'attic'")):
+        with pytest.raises(UserError, match=match):
+            topology.graph_from_spec(bad)
+    bad_file = tmp_path / "bad.json"
+    bad_file.write_text("{")
+    with pytest.raises(UserError, match="bad.json: not a readable topology"):
+        topology.load_topology(str(bad_file))
 
 
 @pytest.mark.parametrize("state", SRM_NAMES)
@@ -132,7 +162,7 @@ def test_short_closed_loop_run_reaches_its_goal():
     assert not bad["success"]
 
 
-def test_collection_protocols_and_position_splits():
+def test_collection_protocols():
     rng = np.random.default_rng(0)
     poses, protocol = collect.collect_poses(B, WORLD, CFG["collect"], CFG["jitter"], 0)
     assert set(np.unique(protocol)) == {0, 1, 2}
@@ -143,11 +173,33 @@ def test_collection_protocols_and_position_splits():
     srm = collect.srm_poses(B, 4.0, 1, regions.Tolerances(), CFG["robot"]["radius"], rng)
     states = np.array([regions.pose_state(B, p) for p in srm])
     assert (states >= 0).mean() > 0.9 and len(np.unique(states[states >= 0])) == 9
-    split = collect.split_by_position(poses, (0.8, 0.1), 0)
-    cells = np.floor(poses[:, :2] / collect.SPLIT_CELL).astype(int)
-    for cell in np.unique(cells, axis=0)[:50]:  # a floor cell never straddles two splits
-        assert len(np.unique(split[(cells == cell).all(1)])) == 1
-    assert 0.6 < (split == 0).mean() < 0.95
+
+
+def test_splits_are_spatially_disjoint_with_a_gap():
+    """No test (or val) image lies within 0.5 m and 15 degrees of a training image of the same head;
+    PRM and SRM hold out whole 1 m blocks (stations), the 3RM blocks x 45 degree yaw sectors."""
+    poses, protocol = collect.collect_poses(B, WORLD, CFG["collect"], CFG["jitter"], 0)
+    arrays = dict(poses=poses, protocol=protocol, **collect.label_poses(B, poses))
+    splits = collect.head_splits(arrays, CFG["split"], CFG["heads"]["protocols"])
+    for head, split in splits.items():
+        assert set(np.unique(split)) <= {-1, 0, 1, 2} and (split == 0).sum() > 0 and (split == 2).sum() > 0, head
+        assert (split[arrays[head] < 0] == -1).all()
+        assert (split[~np.isin(protocol, CFG["heads"]["protocols"][head])] == -1).all()
+        train, held = poses[split == 0], poses[split >= 1]
+        d = np.linalg.norm(held[:, None, :2] - train[None, :, :2], axis=-1)
+        dyaw = np.abs(regions.wrap(held[:, None, 2] - train[None, :, 2]))
+        assert not ((d < 0.5) & (dyaw < np.deg2rad(15.0))).any(), head
+        sectors = CFG["split"]["sectors"][head]
+        units = collect.split_units(poses, CFG["split"]["block"], sectors)
+        for u in np.unique(units[split >= 1]):  # a held-out unit is held out whole (its used images)
+            assert len(np.unique(split[(units == u) & (split >= 0)])) == 1
+    block = np.floor(poses[:, :2] / CFG["split"]["block"]).astype(int)
+    prm = splits["prm"]
+    for cell in np.unique(block[prm == 2], axis=0):  # a PRM test block has no image in training
+        assert not (prm[(block == cell).all(1)] == 0).any()
+    # the near-duplicate check itself, on hand-made poses
+    a = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.9, 0.0, 0.0]])
+    assert collect.near_any(a, np.array([[0.3, 0.0, 0.1]]), 0.5, 15.0).tolist() == [True, False, False]
 
 
 def test_building_variants_differ_and_stay_valid():

@@ -12,7 +12,8 @@ stands in the goal region; an episode succeeds when all its goals are reached wi
     perceive = image_perception(env["render"], models, cfg)   # or oracle_perception(building)
     results = run(tasks, env, perceive, names, cfg)            # one result dict per task
 
-`env`: {"building", "world", "render"}; `models`: {"features": efficientnet params, "heads":
+`env`: {"building", "world", "render", optionally "graph": the topology the planner uses
+(topology.load_topology of a user's file; default: built from the building)}; `models`: {"features": efficientnet params, "heads":
 {"prm", "rrm", "srm"} head params}; `names`: the heads' class names. A perception maps poses
 (n, 3) to {"prm", "rrm", "srm"} (n, C) probabilities: `image_perception` renders the camera at
 those poses and runs the network (it never passes the pose on), `oracle_perception` returns the
@@ -26,10 +27,11 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
+from rsmp_jax.errors import UserError
 from rsmp_jax.nav import controller, heads, robot
 from rsmp_jax.nav.collect import extract_features
 from rsmp_jax.nav.regions import prm_names, semantic_region
-from rsmp_jax.nav.topology import make_plan
+from rsmp_jax.nav.topology import build_graph, make_plan, rrm_class_names
 
 
 @dataclass(frozen=True)
@@ -100,7 +102,11 @@ def run(tasks, env: dict, perceive, names: dict, cfg: dict, desc: str = None) ->
     b, world = env["building"], env["world"]
     region_names = prm_names(b)
     ctrl_cfg = dict(cfg["control"], dt=cfg["robot"]["dt"])
-    plan_fn = lambda start, goal: make_plan(b, start, goal)
+    graph = env.get("graph") or build_graph(b)
+    if tuple(graph.nodes) != tuple(names["prm"]) or rrm_class_names(graph) != tuple(names["rrm"]):
+        raise UserError(f"topology: regions {list(graph.nodes)} / rotation regions {list(rrm_class_names(graph))} are not "
+                        f"the heads' classes {names['prm']} / {names['rrm']}")
+    plan_fn = lambda start, goal: make_plan(graph, start, goal)
     n = len(tasks)
     rngs = [np.random.default_rng(t.seed) for t in tasks]
     robots = [robot.init(t.start) for t in tasks]

@@ -12,12 +12,13 @@ PRM and 3RM poses get Gaussian jitter (`jitter`: xy m, yaw degrees); poses where
 disc would touch an obstacle are dropped. Every image is labelled by all three label functions
 (regions.py), so each head trains on every image where its label is defined (-1 = undefined).
 
-Splits are by position, never by frame: the floor is cut into `SPLIT_CELL` m cells and whole
-cells go to train / val / test (80/10/10 of the cells, seeded), so near-duplicate frames of one
-spot never straddle splits.
+Splits are spatially disjoint, never by frame (`head_splits`, per head): whole units go to train /
+val / test, a unit being a 1 m floor block (the PRM and SRM: whole stations and corridor segments)
+or a floor block and a 90 degree yaw sector (the 3RM, whose classes are single places); then every
+training pose within 0.5 m and 15 degrees of a held-out pose is dropped (the gap).
 
 A dataset is an .npz: features (N, F) float32 (F = 1280, 2560 or 5632: efficientnet.features), poses (N, 3), prm / rrm / srm (N,) int labels,
-protocol (N,) int (0 PRM, 1 3RM, 2 SRM), split (N,) int (0 train, 1 val, 2 test), and "meta", a
+protocol (N,) int (0 PRM, 1 3RM, 2 SRM), and "meta", a
 JSON string with the feature network's fingerprint and weights digest, the camera and the class
 names. `load_dataset` refuses a cache made by another network or weights with a UserError.
 """
@@ -35,7 +36,6 @@ from rsmp_jax.nav import efficientnet, regions
 from rsmp_jax.nav.building import Building, lanes
 from rsmp_jax.nav.regions import SRM_NAMES, Tolerances, rotation_regions, wrap
 
-SPLIT_CELL = 0.25
 _features = jax.jit(efficientnet.features, static_argnames="pooling")
 
 
@@ -127,16 +127,76 @@ def jitter(poses: np.ndarray, xy: float, yaw_deg: float, rng) -> np.ndarray:
     return out
 
 
-def split_by_position(poses: np.ndarray, fractions: tuple, seed: int) -> np.ndarray:
-    """(N,) split ids (0 train, 1 val, 2 test): whole SPLIT_CELL cells, shuffled with `seed`."""
-    cells = np.floor(poses[:, :2] / SPLIT_CELL).astype(np.int64)
-    unique, inverse = np.unique(cells, axis=0, return_inverse=True)
-    order = np.random.default_rng(seed).permutation(len(unique))
-    rank = np.empty(len(unique), np.int64)
-    rank[order] = np.arange(len(unique))
-    frac = rank / len(unique)
-    cell_split = np.where(frac < fractions[0], 0, np.where(frac < fractions[0] + fractions[1], 1, 2))
-    return cell_split[inverse.reshape(-1)]
+def split_units(poses: np.ndarray, block: float, sectors: int) -> np.ndarray:
+    """(N,) unit ids: the (x, y) floor block of `block` m and the yaw sector (`sectors` per turn,
+    boundaries at yaw 0, 2 pi / sectors, ...: with 4, each recognition window's +-25 degrees
+    straddles two sectors) a pose lies in. sectors = 1: whole stations and corridor segments."""
+    ij = np.floor(poses[:, :2] / block).astype(np.int64)
+    sector = np.floor(np.mod(poses[:, 2], 2 * np.pi) / (2 * np.pi / sectors)).astype(np.int64) % sectors
+    return np.unique(np.column_stack([ij, sector]), axis=0, return_inverse=True)[1].reshape(-1)
+
+
+def grouped_split(units: np.ndarray, labels: np.ndarray, fractions: tuple, seed: int, background: int = -1) -> np.ndarray:
+    """(N,) split ids (0 train, 1 val, 2 test) assigning whole units, stratified: a unit's key is
+    its most frequent label other than `background` (background if it holds nothing else); per key
+    the units are shuffled and cut by `fractions` (train, val), with at least one test unit where
+    a key has 2 units and one val unit where it has 4 or more."""
+    n_units = units.max() + 1
+    counts = np.zeros((n_units, labels.max() + 2), np.int64)
+    np.add.at(counts, (units, labels + 1), 1)  # column 0: undefined labels (-1)
+    counts[:, 0] = 0
+    keyed = counts.copy()
+    if background >= 0:
+        keyed[:, background + 1] = np.where(keyed.sum(1) > keyed[:, background + 1], 0, keyed[:, background + 1])
+    key = keyed.argmax(1)
+    rng = np.random.default_rng(seed)
+    unit_split = np.zeros(n_units, np.int64)
+    for k in np.unique(key):
+        members = rng.permutation(np.flatnonzero(key == k))
+        n = len(members)
+        n_test = max(1, int(round((1 - fractions[0] - fractions[1]) * n))) if n >= 2 else 0
+        n_val = max(1, int(round(fractions[1] * n))) if n >= 4 else 0
+        unit_split[members[:n_test]] = 2
+        unit_split[members[n_test:n_test + n_val]] = 1
+    return unit_split[units]
+
+
+def near_any(a: np.ndarray, b: np.ndarray, gap_m: float, gap_deg: float, chunk: int = 2048) -> np.ndarray:
+    """(len(a),) bool: pose a[i] lies within `gap_m` m AND `gap_deg` degrees of some pose of `b`."""
+    out = np.zeros(len(a), bool)
+    for i in range(0, len(a) if len(b) else 0, chunk):
+        d = np.linalg.norm(a[i:i + chunk, None, :2] - b[None, :, :2], axis=-1)
+        dyaw = np.abs(wrap(a[i:i + chunk, None, 2] - b[None, :, 2]))
+        out[i:i + chunk] = ((d < gap_m) & (dyaw < np.deg2rad(gap_deg))).any(1)
+    return out
+
+
+def enforce_gap(poses: np.ndarray, split: np.ndarray, gap_m: float, gap_deg: float) -> np.ndarray:
+    """`split` with every training pose within `gap_m` m AND `gap_deg` degrees of a val or test
+    pose set to -1 (unused), so no held-out pose has a near-duplicate in training."""
+    out = split.copy()
+    train = np.flatnonzero(split == 0)
+    out[train[near_any(poses[train], poses[split >= 1], gap_m, gap_deg)]] = -1
+    return out
+
+
+def head_splits(arrays: dict, split_cfg: dict, protocols: dict) -> dict:
+    """{head: (N,) split ids} (0 train, 1 val, 2 test, -1 unused: unlabelled, another protocol
+    or in the gap) from the poses and labels: grouped_split over split_units (split_cfg["block"],
+    split_cfg["sectors"][head]), then enforce_gap (gap_m, gap_deg); only images of the head's
+    `protocols` (0 PRM, 1 3RM, 2 SRM collection) are used. The 3RM's background key is "none"."""
+    out = {}
+    for head in ("prm", "rrm", "srm"):
+        labels = np.where(np.isin(arrays["protocol"], protocols[head]), arrays[head], -1)
+        use = labels >= 0
+        units = split_units(arrays["poses"], split_cfg["block"], split_cfg["sectors"][head])
+        background = int(arrays["rrm"].max()) if head == "rrm" else -1
+        split = grouped_split(units, labels, (split_cfg["train"], split_cfg["val"]), split_cfg["seed"], background)
+        split = np.where(use, split, -1)
+        sub = enforce_gap(arrays["poses"][use], split[use], split_cfg["gap_m"], split_cfg["gap_deg"])
+        split[use] = sub
+        out[head] = split
+    return out
 
 
 def extract_features(params, render_batch, poses: np.ndarray, batch: int, pooling: str, desc: str = None) -> np.ndarray:

@@ -2,7 +2,8 @@
 
     collect(cfg, work)   renders the three protocols in the base building (and a held-out set in
                          each unseen variant), extracts frozen features -> work/dataset.npz, work/variant<k>.npz
-    train(cfg, work)     fits the PRM, 3RM and SRM heads on the train split -> work/heads.npz
+    train(cfg, work)     fits the PRM, 3RM and SRM heads on each head's train split -> work/heads_eval.npz
+                         (Table 3), and on all images -> work/heads.npz (the closed loop)
     validate(cfg, work, out)  controller settings compared on validation runs (another room, other seeds) -> out/validation.md
     run(cfg, work, out)  Table 3 (accuracies), Table 4 (nine corridor starts), Figure 10 (Room
                          1 -> 2 -> 3 -> 4), the same on the variants -> out/*.md, out/*.png, out/results.json
@@ -20,14 +21,15 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_npz, write_text
 from rsmp_jax.nav import building as bld
-from rsmp_jax.nav import closed_loop, collect as col, efficientnet, heads, reports, robot
+from rsmp_jax.nav import closed_loop, collect as col, efficientnet, heads, regions, reports, robot, topology
 from rsmp_jax.nav.reports import HEADS, TITLES
 from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks
 
 
 
 def environment(building_cfg: dict, cfg: dict) -> dict:
-    """Building, its Scene and palette, the robot's world and a batch renderer poses -> RGB."""
+    """Building, its Scene and palette, the robot's world, a batch renderer poses -> RGB and the
+    planner's topology (cfg["topology"], a user's JSON file, or built from the building)."""
     from rsmp_jax.sim.materials import PALETTE
     from rsmp_jax.sim.render import Camera, render_arrays, render_fn
 
@@ -44,7 +46,8 @@ def environment(building_cfg: dict, cfg: dict) -> dict:
     def render_rgb(poses):
         return fn(arrays, jax.numpy.asarray(poses, jax.numpy.float32), lighting, pal)["rgb"]
 
-    return {"building": b, "scene": scene, "grid": bld.rasterise(b), "render": render_rgb,
+    graph = topology.load_topology(cfg["topology"]) if cfg.get("topology") else topology.build_graph(b)
+    return {"building": b, "scene": scene, "grid": bld.rasterise(b), "render": render_rgb, "graph": graph,
             "world": robot.make_world(bld.rasterise(b), cfg["robot"]["radius"])}
 
 
@@ -57,8 +60,7 @@ def _collect_one(env, cfg, params, seed, sizes, desc):
     poses, protocol = col.collect_poses(b, env["world"], sizes, cfg["jitter"], seed)
     labels = col.label_poses(b, poses)
     feats = col.extract_features(params, env["render"], poses, cfg["collect"]["batch"], cfg["features"], desc=desc)
-    split = col.split_by_position(poses, (cfg["split"]["train"], cfg["split"]["val"]), cfg["split"]["seed"])
-    arrays = dict(features=feats, poses=poses, protocol=protocol, split=split, **labels)
+    arrays = dict(features=feats, poses=poses, protocol=protocol, **labels)
     return arrays, col.meta_for(params, cfg["features"], cfg["camera"], b)
 
 
@@ -75,37 +77,62 @@ def collect(cfg: dict, work: str, params=None) -> dict:
     for k, vcfg in enumerate(variant_configs(cfg)):
         venv = environment(vcfg, cfg)
         arrays, meta = _collect_one(venv, cfg, params, cfg["seed"] + 1 + k, small, f"collect variant {k}")
-        arrays["split"] = np.full(len(arrays["poses"]), 2)  # all held out
         col.save_dataset(os.path.join(work, f"variant{k}.npz"), arrays, meta)
         counts[f"variant{k}.npz"] = len(arrays["poses"])
     return counts
 
 
-def _subset(arrays, head, split):
-    keep = (arrays[head] >= 0) & (arrays["split"] == split)
+def _subset(arrays, splits, head, split):
+    keep = splits[head] == split
     return arrays["features"][keep], arrays[head][keep]
 
 
+def _labelled(arrays, head, protocols=(0, 1, 2)):
+    keep = (arrays[head] >= 0) & np.isin(arrays["protocol"], protocols)
+    return arrays["features"][keep], arrays[head][keep]
+
+
+def splits_of(arrays: dict, cfg: dict) -> dict:
+    """The spatially disjoint per-head splits of a dataset (collect.head_splits)."""
+    return col.head_splits(arrays, cfg["split"], cfg["heads"]["protocols"])
+
+
+def _save_heads(path, tree, meta):
+    out = {}
+    for head, p in tree.items():
+        for keys, leaf in jax.tree_util.tree_flatten_with_path(p)[0]:
+            out["/".join([head] + [str(getattr(q, "key", q)) for q in keys])] = np.asarray(leaf)
+    write_npz(path, dict(meta=np.array(json.dumps(meta)), **out))
+
+
 def train(cfg: dict, work: str, params=None) -> dict:
-    """Fit the three heads on the cached features; saves work/heads.npz; returns the logs."""
+    """Fit the three heads on the cached features: work/heads_eval.npz on each head's train split
+    (best validation accuracy; Table 3 tests these), work/heads.npz with the same settings on all
+    of the head's images (the heads the robot drives with). Returns the evaluation fits' logs."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
+    splits = splits_of(arrays, cfg)
     key = jax.random.PRNGKey(cfg["seed"])
-    out, logs = {}, {}
+    evaluation, deployed, logs = {}, {}, {}
     for k, head in enumerate(HEADS):
-        x, y = _subset(arrays, head, 0)
+        x, y = _subset(arrays, splits, head, 0)
         if len(y) == 0:
             raise UserError(f"{work}/dataset.npz: no training images for the {TITLES[head]}")
-        p = heads.init(jax.random.fold_in(key, 2 * k), x, len(meta["names"][head]))
-        p, logs[head] = heads.fit(p, jax.random.fold_in(key, 2 * k + 1), (x, y), _subset(arrays, head, 1), cfg["heads"])
-        for path, leaf in jax.tree_util.tree_flatten_with_path(p)[0]:
-            out["/".join([head] + [str(getattr(q, "key", q)) for q in path])] = np.asarray(leaf)
-    write_npz(os.path.join(work, "heads.npz"), dict(meta=np.array(json.dumps(dict(meta, logs=logs))), **out))
+        n = len(meta["names"][head])
+        evaluation[head], logs[head] = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, n), jax.random.fold_in(key, 2 * k + 1),
+                                                 (x, y), _subset(arrays, splits, head, 1), cfg["heads"])
+        xa, ya = _labelled(arrays, head, cfg["heads"]["protocols"][head])
+        deployed[head], _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), xa, n), jax.random.fold_in(key, 2 * k + 1),
+                                      (xa, ya), (xa[:0], ya[:0]), cfg["heads"])
+    sizes = {h: {name: int((splits[h] == v).sum()) for v, name in ((0, "train"), (1, "val"), (2, "test"), (-1, "unused"))}
+             for h in HEADS}
+    _save_heads(os.path.join(work, "heads_eval.npz"), evaluation, dict(meta, logs=logs, split_sizes=sizes))
+    _save_heads(os.path.join(work, "heads.npz"), deployed, dict(meta, trained_on="all images of each head"))
     return logs
 
 
-def load_heads(work: str, params, pooling: str) -> tuple:
-    path = os.path.join(work, "heads.npz")
+def load_heads(work: str, params, pooling: str, name: str = "heads.npz") -> tuple:
+    path = os.path.join(work, name)
     if not os.path.isfile(path):
         raise UserError(f"{path}: trained heads not found (run `rsmp nav train` first)")
     with np.load(path, allow_pickle=False) as z:
@@ -121,12 +148,28 @@ def load_heads(work: str, params, pooling: str) -> tuple:
     return tree, meta
 
 
-def _accuracy_rows(arrays, head_params, relu_logits, split):
+def table3_rows(arrays, splits, head_params, relu_logits, names, protocols) -> dict:
+    """Per head: images (of its protocols), split sizes and heads.metrics on the test split."""
     rows = {}
     for head in HEADS:
-        x, y = _subset(arrays, head, split)
-        rows[head] = (int((arrays[head] >= 0).sum()), len(y), heads.accuracy(head_params[head], (x, y), relu_logits))
+        x, y = _subset(arrays, splits, head, 2)
+        m = heads.metrics(y, heads.labels(head_params[head], x, relu_logits), _subset(arrays, splits, head, 0)[1], len(names[head]))
+        rows[head] = dict(m, images=len(_labelled(arrays, head, protocols[head])[1]), train=int((splits[head] == 0).sum()),
+                          val=int((splits[head] == 1).sum()))
     return rows
+
+
+def srm_arbitrary_poses(b, arrays, splits, srm_params, relu_logits, split_cfg, protocols) -> dict:
+    """The SRM (trained on its own stations) on the other collections' poses that no SRM training
+    pose lies near (0.5 m and 15 degrees): accuracy near a bin edge (the state changes within 5 cm
+    or 3 degrees) and away from it."""
+    poses = arrays["poses"]
+    idx = np.flatnonzero((arrays["srm"] >= 0) & ~np.isin(arrays["protocol"], protocols))
+    idx = idx[~col.near_any(poses[idx], poses[splits["srm"] == 0], split_cfg["gap_m"], split_cfg["gap_deg"])]
+    edge = regions.near_bin_edge(b, poses[idx])
+    right = heads.labels(srm_params, arrays["features"][idx], relu_logits) == arrays["srm"][idx]
+    return {name: {"images": int(m.sum()), "accuracy": float(right[m].mean()) if m.any() else float("nan")}
+            for name, m in (("near_edge", edge), ("away_from_edge", ~edge), ("all", np.ones_like(edge)))}
 
 
 def _loop_setup(cfg, work, params):
@@ -167,10 +210,16 @@ def run(cfg: dict, work: str, out: str, params=None) -> dict:
     seeds = cfg["collect"]["seeds"]
     summary = {"config": cfg["name"], "table3": {}, "table4": {}, "figure10": {}, "variants": []}
 
-    table3 = _accuracy_rows(arrays, head_params, relu, 2)
-    summary["table3"] = {h: {"images": v[0], "test": v[1], "accuracy": v[2]} for h, v in table3.items()}
-
     env = environment(cfg["building"], cfg)
+    splits = splits_of(arrays, cfg)
+    eval_params, _ = load_heads(work, params, cfg["features"], "heads_eval.npz")
+    summary["table3"] = table3_rows(arrays, splits, eval_params, relu, meta["names"], cfg["heads"]["protocols"])
+    summary["srm_arbitrary"] = srm_arbitrary_poses(env["building"], arrays, splits, eval_params["srm"], relu, cfg["split"],
+                                                   cfg["heads"]["protocols"]["srm"])
+    for head in HEADS:
+        reports.plot_confusion(summary["table3"][head]["confusion"], meta["names"][head], os.path.join(out, f"confusion_{head}.png"),
+                               f"{TITLES[head]} on the test split (config {cfg['name']}), rows: truth, row-normalised")
+
     t4 = table4_tasks(env["building"], cfg, seeds)
     f10 = figure10_tasks(env["building"], cfg, seeds)
     res = closed_loop.run(t4 + f10, env, closed_loop.image_perception(env["render"], models, loop_cfg), meta["names"],
@@ -192,8 +241,10 @@ def run(cfg: dict, work: str, out: str, params=None) -> dict:
     for k, vcfg in enumerate(variant_configs(cfg)):
         path = os.path.join(work, f"variant{k}.npz")
         varrays, _ = col.load_dataset(path, params, cfg["features"])
-        acc = _accuracy_rows(varrays, head_params, relu, 2)
-        row = {"variant": k, "accuracy": {h: v[2] for h, v in acc.items()}, "test_images": {h: v[1] for h, v in acc.items()}}
+        acc = {h: heads.metrics(y, heads.labels(head_params[h], x, relu), y, len(meta["names"][h]))
+               for h in HEADS for x, y in [_labelled(varrays, h)]}
+        row = {"variant": k, "accuracy": {h: v["accuracy"] for h, v in acc.items()},
+               "balanced_accuracy": {h: v["balanced_accuracy"] for h, v in acc.items()}, "test_images": {h: v["test"] for h, v in acc.items()}}
         vres = []
         if cfg["collect"]["variant_loop"]:
             venv = environment(vcfg, cfg)

@@ -98,8 +98,28 @@ def _labels(params, feats, relu_logits):
     return jnp.argmax(logits(params, feats, relu_logits), axis=-1)
 
 
+def labels(params: dict, feats, relu_logits: bool) -> np.ndarray:
+    """(N, F) features -> (N,) predicted class ids."""
+    return np.asarray(_labels(params, jnp.asarray(feats), relu_logits))
+
+
 def accuracy(params: dict, data: tuple, relu_logits: bool) -> float:
     x, y = data
     if len(y) == 0:
         return float("nan")
-    return float(np.mean(np.asarray(_labels(params, jnp.asarray(x), relu_logits)) == np.asarray(y)))
+    return float(np.mean(labels(params, x, relu_logits) == np.asarray(y)))
+
+
+def metrics(y: np.ndarray, pred: np.ndarray, y_train: np.ndarray, n_classes: int) -> dict:
+    """Test labels and predictions -> accuracy, balanced accuracy (mean recall over the classes
+    present in `y`), the majority-class baseline (always answering the most frequent class of
+    `y_train`: its accuracy and balanced accuracy) and the (C, C) confusion matrix (rows: truth)."""
+    y, pred = np.asarray(y), np.asarray(pred)
+    conf = np.zeros((n_classes, n_classes), np.int64)
+    np.add.at(conf, (y, pred), 1)
+    present = conf.sum(1) > 0
+    recall = np.diag(conf)[present] / conf.sum(1)[present]
+    major = int(np.bincount(y_train, minlength=n_classes).argmax())
+    return {"test": int(len(y)), "accuracy": float(np.mean(pred == y)), "balanced_accuracy": float(recall.mean()),
+            "classes_in_test": int(present.sum()), "majority_class": major, "majority_accuracy": float(np.mean(y == major)),
+            "majority_balanced": float(1.0 / present.sum()), "confusion": conf.tolist()}

@@ -176,3 +176,13 @@ def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
     pos = "L" if e > t else ("R" if e < -t else "C")
     ori = "L" if phi > tol.orientation else ("R" if phi < -tol.orientation else "C")
     return SRM_NAMES.index(f"P{pos}O{ori}")
+
+
+def near_bin_edge(b: Building, poses, dxy: float = 0.05, dyaw: float = np.deg2rad(3.0), tol: Tolerances = Tolerances()) -> np.ndarray:
+    """(N, 3) poses -> (N,) bool: the SRM state changes when the pose moves `dxy` m along x or y
+    or turns by `dyaw` rad (either way), i.e. the pose lies near a bin edge of Table 1."""
+    poses = np.asarray(poses, np.float64)
+    shifts = [(dxy, 0, 0), (-dxy, 0, 0), (0, dxy, 0), (0, -dxy, 0), (0, 0, dyaw), (0, 0, -dyaw)]
+    states = lambda ps: np.array([pose_state(b, p, tol) for p in ps])
+    base = states(poses)
+    return np.any([states(poses + np.array(s)) != base for s in shifts], axis=0)

@@ -3,6 +3,7 @@
     summary(results)                        success, path ratio, collisions, steps of closed-loop runs
     plot_trajectories(results, env, path, title, zoom=None)   runs drawn on the building map (PNG)
     start_views(env, tasks, path)           the camera's first image of each start (PNG)
+    plot_confusion(confusion, names, path, title)   a head's confusion matrix (PNG)
     write_reports(cfg, out, summary, r4, r10, variant_rows)   out/table3.md and out/navigation.md
     validation_markdown(cfg, tasks, rows)   out/validation.md's text
 
@@ -71,6 +72,32 @@ def plot_trajectories(results, env, path, title, zoom=None):
     plt.close(fig)
 
 
+def plot_confusion(confusion, names, path, title):
+    """A (C, C) confusion matrix (rows: true class) as a row-normalised heat map with counts (PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conf = np.asarray(confusion, np.float64)
+    norm = conf / np.maximum(conf.sum(1, keepdims=True), 1)
+    n = len(names)
+    fig, ax = plt.subplots(figsize=(2.5 + 0.42 * n, 2 + 0.38 * n))
+    im = ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
+    for i in range(n):
+        for j in range(n):
+            if conf[i, j]:
+                ax.text(j, i, int(conf[i, j]), ha="center", va="center", fontsize=6, color="white" if norm[i, j] > 0.5 else "black")
+    ax.set_xticks(range(n), names, rotation=90, fontsize=7)
+    ax.set_yticks(range(n), names, fontsize=7)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title, fontsize=8)
+    fig.colorbar(im, ax=ax, fraction=0.04)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    plt.close(fig)
+
+
 def start_views(env, tasks, path):
     """Table 4's "images observed by the robot's camera": the first frame of each start state."""
     import cv2
@@ -109,17 +136,34 @@ def failures(results):
 
 
 def write_reports(cfg, out, summary, r4, r10, variant_rows):
-    t3 = summary["table3"]
+    t3, sp = summary["table3"], cfg["split"]
     lines = [f"# Table 3: the three perception heads (config `{cfg['name']}`)", "",
-             "Test split = whole 0.25 m floor cells never seen in training (80/10/10 of the cells).",
+             f"Spatially disjoint split (collect.head_splits): whole {sp['block']} m floor blocks (PRM, SRM: whole stations "
+             f"and corridor segments; 3RM: a floor block and a {360 // sp['sectors']['rrm']} degree yaw sector, since its classes "
+             f"are single places) go to train / val / test ({sp['train']:.0%} / {sp['val']:.0%} / rest of each class's units), "
+             f"then every training image within {sp['gap_m']} m and {sp['gap_deg']} degrees of a val or test image is dropped. "
+             "The SRM trains and is tested on its own stations (the paper's SRM collection). Heads: train split only, the "
+             "epoch of best validation accuracy (work/heads_eval.npz); the closed loop drives with heads fitted the same way on "
+             "all images (work/heads.npz).",
              f"Frozen EfficientNet-Lite0 features, pooling `{cfg['features']}` (mean: 1280-d; halves: left and right "
              "halves pooled apart, 2560-d; layout: halves + column and row means of the stride-16 and stride-8 maps, "
              "5632-d at 128 x 128) here; Inception-V3 (2048-d global pool) in the paper.", "",
-             "| model | output nodes | images (ours) | test images (ours) | accuracy % (ours) | images (paper) | test (paper) | accuracy % (paper) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| model | output nodes | images (train / val / test / in the gap) | test classes | accuracy % | balanced accuracy % "
+             "| majority-class baseline: accuracy / balanced % | images (paper) | test (paper) | accuracy % (paper) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for h in HEADS:
         nodes, pi, pt, pa = PAPER_TABLE3[h]
-        lines.append(f"| {TITLES[h]} | {nodes} | {t3[h]['images']} | {t3[h]['test']} | {100 * t3[h]['accuracy']:.1f} | {pi} | {pt} | {pa} |")
+        r = t3[h]
+        gap = r["images"] - r["train"] - r["val"] - r["test"]
+        lines.append(f"| {TITLES[h]} | {nodes} | {r['train']} / {r['val']} / {r['test']} / {gap} | {r['classes_in_test']} | "
+                     f"{100 * r['accuracy']:.1f} | {100 * r['balanced_accuracy']:.1f} | {100 * r['majority_accuracy']:.1f} / "
+                     f"{100 * r['majority_balanced']:.1f} | {pi} | {pt} | {pa} |")
+    sa = summary["srm_arbitrary"]
+    lines += ["", "SRM on the PRM and 3RM collections' poses (arbitrary poses, none within the gap of an SRM training pose); "
+              "near a bin edge = the Table 1 state changes when the pose moves 5 cm or turns 3 degrees:", "",
+              "| poses | images | SRM accuracy % |", "|---|---|---|"]
+    lines += [f"| {name.replace('_', ' ')} | {v['images']} | {100 * v['accuracy']:.1f} |" for name, v in sa.items()]
+    lines += ["", "Confusion matrices: " + ", ".join(f"`confusion_{h}.png`" for h in HEADS) + "."]
     write_text(os.path.join(out, "table3.md"), "\n".join(lines) + "\n")
 
     s4, s10 = summary["table4"], summary["figure10"]
@@ -146,10 +190,10 @@ def write_reports(cfg, out, summary, r4, r10, variant_rows):
                     f"{v10['path_ratio']:.2f} | {v10['collisions']:.1f} | not run in the paper |")
     if variant_rows:
         text += ["", "Head accuracy on the unseen variants (all their images held out):", "",
-                 "| variant | PRM % | 3RM % | SRM % |", "|---|---|---|---|"]
+                 "| variant | PRM % (balanced) | 3RM % (balanced) | SRM % (balanced) |", "|---|---|---|---|"]
         for row, _ in variant_rows:
-            a = row["accuracy"]
-            text.append(f"| {row['variant']} | {100 * a['prm']:.1f} | {100 * a['rrm']:.1f} | {100 * a['srm']:.1f} |")
+            a, ba = row["accuracy"], row["balanced_accuracy"]
+            text.append(f"| {row['variant']} | " + " | ".join(f"{100 * a[h]:.1f} ({100 * ba[h]:.1f})" for h in HEADS) + " |")
     text += ["", "Figures: `table4_trajectories.png`, `table4_start_views.png` (the camera's first image per start, "
              "the paper's Table 4 column), `figure10_trajectories.png`"
              + "".join(f", `variant{row['variant']}_trajectories.png`" for row, _ in variant_rows if "table4" in row) + ".",

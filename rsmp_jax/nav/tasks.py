@@ -16,10 +16,11 @@ from rsmp_jax.nav.regions import SRM_NAMES
 
 def table4_tasks(b: bld.Building, cfg: dict, seeds: int, room: int = None, seed: int = None) -> list:
     """The nine corridor starts of Table 4 (Table 1 states), facing along the corridor towards the
-    target room's door (default runs.table4_room), `approach` m away, with seeded start jitter."""
+    target room's door (default runs.table4_room), `approach` m away; start jitter and actuation
+    noise from `seed` (default runs.seed, the test seeds: never used while developing)."""
     run = cfg["runs"]
     target = b.room(run["table4_room"] if room is None else room)
-    seed = cfg["seed"] if seed is None else seed
+    seed = run["seed"] if seed is None else seed
     lane = b.corridor
     x0, x1 = lane.start[0] + 0.5, lane.end[0] - 0.5
     from_east = (x1 - target.door_x) >= (target.door_x - x0)
@@ -35,20 +36,20 @@ def table4_tasks(b: bld.Building, cfg: dict, seeds: int, room: int = None, seed:
             jx, jy = rng.normal(0, cfg["start_jitter"]["xy"], 2)
             jyaw = rng.normal(0, np.deg2rad(cfg["start_jitter"]["yaw_deg"]))
             pose = (x + jx, lane.start[1] + normal_y * e + jy, regions.wrap(d_yaw + phi + jyaw))
-            tasks.append(closed_loop.Task(state, tuple(map(float, pose)), (target.aisle_a.name,), 100 * s + len(tasks)))
+            tasks.append(closed_loop.Task(state, tuple(map(float, pose)), (target.aisle_a.name,), int(rng.integers(1 << 31))))
     return tasks
 
 
 def figure10_tasks(b: bld.Building, cfg: dict, seeds: int) -> list:
-    """Room 1 -> 2 -> 3 -> 4: start in Room 1's doorway aisle facing the corridor."""
+    """Room 1 -> 2 -> 3 -> 4: start in Room 1's doorway aisle facing the corridor (seeds from runs.seed)."""
     r1 = b.room(1)
     tasks = []
     for s in range(seeds):
-        rng = np.random.default_rng([cfg["seed"], s, 99])
+        rng = np.random.default_rng([cfg["runs"]["seed"], s, 99])
         jx, jy = rng.normal(0, cfg["start_jitter"]["xy"], 2)
         jyaw = rng.normal(0, np.deg2rad(cfg["start_jitter"]["yaw_deg"]))
         y = r1.door_y + r1.side * cfg["runs"]["room_start_depth"]
         pose = (r1.door_x + jx, y + jy, float(regions.wrap(-r1.side * np.pi / 2 + jyaw)))
         tasks.append(closed_loop.Task("R1->R2->R3->R4", tuple(map(float, pose)),
-                                      tuple(b.room(k).aisle_a.name for k in (2, 3, 4)), 7000 + s))
+                                      tuple(b.room(k).aisle_a.name for k in (2, 3, 4)), int(rng.integers(1 << 31))))
     return tasks
