@@ -34,7 +34,11 @@ RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_de
 # with other seeds (validation.md); the CONTROL above is what these runs chose, never the test runs.
 # Rounds 1-2 (the first heads, docs/navigation.md) chose confirm=2 and arrive_steps=10; round 3 re-asks
 # confirm=2 against 3 with the current heads (layout features, no logit ReLU).
-VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=2), dict(confirm=3)])
+# heads: overrides of the head settings (and the pooling, sliced from the `layout` cache) compared on the
+# validation split (validation_heads.md)
+VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=2), dict(confirm=3)],
+                  heads=[dict(), dict(features="halves"), dict(features="mean"), dict(relu_logits=True),
+                         dict(weight_decay=1e-3), dict(weight_decay=1e-2)])
 
 SIZES = {
     # circle_headings: PRM views per stop; rr_poses: 3RM poses per recognition region;

@@ -26,7 +26,8 @@ def test_smoke_pipeline_writes_consistent_reports(tmp_path):
     arrays, meta = collect.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
     assert counts == {"dataset.npz": len(arrays["poses"])} and len(arrays["poses"]) > 50
     assert arrays["features"].shape[1] == 2560 + 16 * 112 + 32 * 40   # "layout" pooling at 128 x 128
-    assert set(np.unique(arrays["split"])) == {0, 1, 2}
+    splits = experiment.splits_of(arrays, cfg)
+    assert all({0, 2} <= set(np.unique(sp)) for sp in splits.values())
     logs = experiment.train(cfg, work, params)
     assert set(logs) == {"prm", "rrm", "srm"} and all(log[-1]["epoch"] == cfg["heads"]["epochs"] for log in logs.values())
     summary = experiment.run(cfg, work, out, params)
@@ -36,11 +37,19 @@ def test_smoke_pipeline_writes_consistent_reports(tmp_path):
     assert 0 <= summary["table4"]["success"] <= summary["table4"]["episodes"]
     assert summary["oracle"]["table4"]["episodes"] == 9 * cfg["collect"]["seeds"]
     for head, row in summary["table3"].items():
-        assert 0.0 <= row["accuracy"] <= 1.0 and row["test"] == int(((arrays[head] >= 0) & (arrays["split"] == 2)).sum())
-    for name in ("table3.md", "navigation.md", "table4_trajectories.png", "figure10_trajectories.png", "building.png"):
+        assert 0.0 <= row["accuracy"] <= 1.0 and row["test"] == int((splits[head] == 2).sum())
+        assert 0.0 <= row["balanced_accuracy"] <= 1.0 and np.sum(row["confusion"]) == row["test"]
+        assert row["majority_accuracy"] == np.mean(arrays[head][splits[head] == 2] == row["majority_class"])
+    assert summary["srm_arbitrary"]["all"]["images"] == sum(summary["srm_arbitrary"][k]["images"] for k in ("near_edge", "away_from_edge"))
+    for name in ("table3.md", "navigation.md", "table4_trajectories.png", "figure10_trajectories.png", "building.png",
+                 "confusion_prm.png", "confusion_rrm.png", "confusion_srm.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0
     table3 = open(os.path.join(out, "table3.md")).read()
-    assert f"| PRM | 9 | {summary['table3']['prm']['images']} |" in table3 and "96.8" in table3
+    t = summary["table3"]["prm"]
+    assert f"| PRM | 9 | {t['train']} / {t['val']} / {t['test']} / {t['images'] - t['train'] - t['val'] - t['test']} |" in table3
+    assert "96.8" in table3
+    # the evaluation heads (train split) and the deployed heads (all images) are both saved
+    assert experiment.load_heads(work, params, cfg["features"], "heads_eval.npz")[1]["split_sizes"]["prm"]["test"] == t["test"]
     # heads trained on one pooling are refused for another
     with pytest.raises(UserError, match="another network"):
         experiment.load_heads(work, params, "mean")

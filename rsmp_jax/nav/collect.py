@@ -201,7 +201,8 @@ def head_splits(arrays: dict, split_cfg: dict, protocols: dict) -> dict:
 
 def extract_features(params, render_batch, poses: np.ndarray, batch: int, pooling: str, desc: str = None) -> np.ndarray:
     """Render `poses` in batches of `batch` (the last one padded, so one shape compiles) with
-    render_batch(poses) -> (n, h, w, 3) uint8, and return their (N, F) features (efficientnet.features)."""
+    render_batch(poses) -> (n, h, w, 3) uint8, and return their (N, F) features (efficientnet.features).
+    With render_batch = the identity, `poses` may be images (N, h, w, 3) uint8."""
     feats = []
     for i in tqdm(range(0, len(poses), batch), desc=desc, disable=desc is None, unit="batch"):
         chunk = poses[i:i + batch]

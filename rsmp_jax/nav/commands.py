@@ -1,6 +1,9 @@
-"""`rsmp nav collect|train|run|all`: the visual semantic navigation experiments (docs/navigation.md).
+"""`rsmp nav collect|train|validate|run|all|predict|topology`: visual semantic navigation (docs/navigation.md).
 
     rsmp nav all --config experiments/nav.py:small --work data/nav/small --out experiments/results/nav
+    rsmp nav train --images DIR --work W        # heads from a folder-per-class image set (DIR/<head>/<class>/*)
+    rsmp nav predict IMG|DIR|REC.mcap --work W  # each head's top classes and probabilities
+    rsmp nav topology --out FILE.json           # the config building's topology file, to edit for your building
 
 collect renders the paper's three image collections and caches frozen EfficientNet-Lite0 features
 in --work; train fits the PRM / 3RM / SRM heads there; validate compares the config's candidate
@@ -20,16 +23,33 @@ def _config(spec: str) -> dict:
 
 
 def _run(args) -> int:
+    from rsmp_jax.errors import UserError
     from rsmp_jax.nav import efficientnet, experiment
 
+    if args.stage == "predict" and not args.input:
+        raise UserError("rsmp nav predict: give an image, a folder of images or an .mcap recording")
     cfg = _config(args.config)
     if args.weights:
         cfg["weights"] = args.weights
+    if args.topology:
+        cfg["topology"] = args.topology
+    if args.stage == "topology":
+        print(f"topology: {experiment.write_topology(cfg, args.out)}")
+        return 0
     params = efficientnet.load_params(cfg["weights"])
     stages = ("collect", "train", "run") if args.stage == "all" else (args.stage,)
     for stage in stages:
         t0 = time.time()
-        if stage == "collect":
+        if stage == "predict":
+            for name, best in experiment.predict(cfg, args.work, args.input, params, args.top):
+                print(name + ": " + "; ".join(f"{h.upper()} " + ", ".join(f"{c} {p:.2f}" for c, p in top) for h, top in best.items()))
+        elif stage == "train" and args.images:
+            rows = experiment.train_images(cfg, args.images, args.work, params)
+            for h, r in rows.items():
+                print(f"train {h}: {r['classes']} classes, {r['images']} images; test ({r['test']} images, by image) accuracy "
+                      f"{100 * r['accuracy']:.1f} %, balanced {100 * r['balanced_accuracy']:.1f} %")
+            print(f"-> {args.work}/heads.npz, {args.work}/heads_eval.npz ({time.time() - t0:.0f} s)")
+        elif stage == "collect":
             counts = experiment.collect(cfg, args.work, params)
             print(f"collect: {counts} images -> {args.work} ({time.time() - t0:.0f} s)")
         elif stage == "train":
@@ -37,9 +57,10 @@ def _run(args) -> int:
             finals = {h: round(log[-1]["val_acc"], 3) for h, log in logs.items()}
             print(f"train: validation accuracy {finals} -> {args.work}/heads.npz ({time.time() - t0:.0f} s)")
         elif stage == "validate":
-            rows = experiment.validate(cfg, args.work, args.out, params)
-            print(f"validate: {[(over, sm['success'], sm['episodes']) for over, sm in rows]} -> {args.out}/validation.md "
-                  f"({time.time() - t0:.0f} s)")
+            head_rows, rows = experiment.validate_all(cfg, args.work, args.out, params)
+            print(f"validate: heads {[(over, {h: round(100 * v['accuracy'], 1) for h, v in r.items()}) for over, r in head_rows]}; "
+                  f"control {[(over, sm['success'], sm['episodes']) for over, sm in rows]} -> {args.out}/validation_heads.md, "
+                  f"validation.md ({time.time() - t0:.0f} s)")
         else:
             s = experiment.run(cfg, args.work, args.out, params)
             t3 = {h: round(100 * v["accuracy"], 1) for h, v in s["table3"].items()}
@@ -51,10 +72,15 @@ def _run(args) -> int:
 def register(subparsers) -> None:
     parser = subparsers.add_parser("nav", help="visual semantic navigation: collect, train, run",
                                    description=__doc__.splitlines()[0])
-    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all"),
-                        help="all = collect, train, run; validate compares controller settings on validation runs")
+    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all", "predict", "topology"),
+                        help="all = collect, train, run; validate compares settings on validation data and runs; "
+                             "predict: the heads on INPUT; topology: write the building's topology file to --out")
+    parser.add_argument("input", nargs="?", help="predict: an image, a folder of images or an .mcap recording")
+    parser.add_argument("--images", default=None, help="train: a folder-per-class image set DIR/<prm|rrm|srm>/<class>/*")
+    parser.add_argument("--topology", default=None, help="a building/topology JSON file for the planner (docs/navigation.md)")
+    parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")
-    parser.add_argument("--out", default="experiments/results/nav", help="results folder (default %(default)s)")
+    parser.add_argument("--out", default="experiments/results/nav", help="results folder, or the topology file (default %(default)s)")
     parser.add_argument("--weights", default=None, help="EfficientNet-Lite0 .pth (default: the pip package's file)")
     parser.set_defaults(run=_run)

@@ -131,6 +131,69 @@ def train(cfg: dict, work: str, params=None) -> dict:
     return logs
 
 
+def train_images(cfg: dict, root: str, work: str, params=None) -> dict:
+    """Heads from a folder-per-class image set (images.image_folder), resized to cfg["camera"]'s
+    size: per head a seeded stratified split of the images (train / val / test by cfg["split"]
+    fractions; there are no poses, so no gap: hold whole places out yourself by keeping them out
+    of the folder), work/heads_eval.npz fitted on train (selected on val), work/heads.npz on all
+    images. Returns {head: {"classes", "images", "test", "accuracy", "balanced_accuracy"}}."""
+    from rsmp_jax.nav import images
+
+    params = params or efficientnet.load_params(cfg.get("weights"))
+    cam = cfg["camera"]
+    sets = images.image_folder(root, (cam["width"], cam["height"]))
+    key = jax.random.PRNGKey(cfg["seed"])
+    meta = {"network": efficientnet.fingerprint(cfg["features"]), "weights": efficientnet.weights_digest(params),
+            "camera": cam, "names": {}, "images": root}
+    evaluation, deployed, rows = {}, {}, {}
+    rng = np.random.default_rng(cfg["split"]["seed"])
+    for k, (head, (imgs, y, names, _)) in enumerate(sets.items()):
+        x = col.extract_features(params, lambda batch: batch, imgs, cfg["collect"]["batch"], cfg["features"], desc=f"features {head}")
+        u = rng.random(len(y))  # stratified: the rank of each image within its class
+        frac = np.empty(len(y))
+        for c in np.unique(y):
+            members = np.flatnonzero(y == c)
+            frac[members[np.argsort(u[members])]] = (np.arange(len(members)) + 0.5) / len(members)
+        split = np.where(frac < cfg["split"]["train"], 0, np.where(frac < cfg["split"]["train"] + cfg["split"]["val"], 1, 2))
+        meta["names"][head] = names
+        init = lambda xs: heads.init(jax.random.fold_in(key, 2 * k), xs, len(names))
+        evaluation[head], _ = heads.fit(init(x[split == 0]), jax.random.fold_in(key, 2 * k + 1), (x[split == 0], y[split == 0]),
+                                        (x[split == 1], y[split == 1]), cfg["heads"])
+        deployed[head], _ = heads.fit(init(x), jax.random.fold_in(key, 2 * k + 1), (x, y), (x[:0], y[:0]), cfg["heads"])
+        m = heads.metrics(y[split == 2], heads.labels(evaluation[head], x[split == 2], cfg["heads"]["relu_logits"]),
+                          y[split == 0], len(names))
+        rows[head] = {"classes": len(names), "images": len(y), "test": m["test"], "accuracy": m["accuracy"],
+                      "balanced_accuracy": m["balanced_accuracy"]}
+    os.makedirs(work, exist_ok=True)
+    _save_heads(os.path.join(work, "heads_eval.npz"), evaluation, dict(meta, test=rows))
+    _save_heads(os.path.join(work, "heads.npz"), deployed, dict(meta, trained_on="all images of each head"))
+    return rows
+
+
+def write_topology(cfg: dict, path: str) -> str:
+    """The config building's topology as a user-editable JSON file (topology.topology_json) -> path."""
+    write_text(path, topology.topology_json(topology.build_graph(bld.make_building(cfg["building"]))))
+    return path
+
+
+def predict(cfg: dict, work: str, path: str, params=None, top: int = 3) -> list:
+    """Each head's `top` classes and probabilities for an image, a folder of images or an .mcap
+    recording (images.read_inputs), with work/heads.npz -> [(input name, {head: [(class, p), ...]})]."""
+    from rsmp_jax.nav import images
+
+    params = params or efficientnet.load_params(cfg.get("weights"))
+    tree, meta = load_heads(work, params, cfg["features"])
+    cam = meta.get("camera", cfg["camera"])
+    names, imgs = images.read_inputs(path, (cam["width"], cam["height"]))
+    x = col.extract_features(params, lambda batch: batch, imgs, cfg["collect"]["batch"], cfg["features"])
+    probs = {h: np.asarray(heads.predict(p, x, cfg["heads"]["relu_logits"])) for h, p in tree.items()}
+    out = []
+    for i, name in enumerate(names):
+        best = {h: [(meta["names"][h][c], float(p[i, c])) for c in np.argsort(-p[i])[:top]] for h, p in probs.items()}
+        out.append((name, best))
+    return out
+
+
 def load_heads(work: str, params, pooling: str, name: str = "heads.npz") -> tuple:
     path = os.path.join(work, name)
     if not os.path.isfile(path):
@@ -180,6 +243,44 @@ def _loop_setup(cfg, work, params):
     return models, meta, loop_cfg
 
 
+def pooled_view(feats: np.ndarray, pooling: str) -> np.ndarray:
+    """"layout" features (N, 5632 at 128 x 128) -> the same images' "halves" (their first 2560) or
+    "mean" features (the two halves' average: the global mean when the final map's width is even,
+    as at 128 x 128, where it is 4 x 4)."""
+    d = efficientnet.FEATURE_DIM
+    if pooling == "layout":
+        return feats
+    halves = feats[:, :2 * d]
+    return halves if pooling == "halves" else (halves[:, :d] + halves[:, d:]) / 2
+
+
+def validate_heads(cfg: dict, work: str, params=None) -> list:
+    """Head settings compared on each head's validation split only (the test split is never
+    read): per override of cfg["heads"] / cfg["features"] in cfg["validation"]["heads"], the
+    validation accuracy and balanced accuracy of heads fitted on the train split."""
+    params = params or efficientnet.load_params(cfg.get("weights"))
+    arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
+    if cfg["features"] != "layout":
+        raise UserError(f"{work}/dataset.npz: the pooling comparison needs a `layout` feature cache (this one: {cfg['features']})")
+    splits = splits_of(arrays, cfg)
+    key = jax.random.PRNGKey(cfg["seed"])
+    rows = []
+    for over in cfg["validation"]["heads"]:
+        hcfg = dict(cfg["heads"], **{k: v for k, v in over.items() if k != "features"})
+        feats = pooled_view(arrays["features"], over.get("features", cfg["features"]))
+        view = dict(arrays, features=feats)
+        row = {}
+        for k, head in enumerate(HEADS):
+            x, y = _subset(view, splits, head, 0)
+            xv, yv = _subset(view, splits, head, 1)
+            p, _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, len(meta["names"][head])),
+                             jax.random.fold_in(key, 2 * k + 1), (x, y), (xv, yv), hcfg)
+            m = heads.metrics(yv, heads.labels(p, xv, hcfg["relu_logits"]), y, len(meta["names"][head]))
+            row[head] = {"val": m["test"], "accuracy": m["accuracy"], "balanced_accuracy": m["balanced_accuracy"]}
+        rows.append((over, row))
+    return rows
+
+
 def validate(cfg: dict, work: str, out: str, params=None) -> list:
     """Choose controller settings on validation runs, never on the test runs: the Table 4 protocol
     towards other rooms (cfg["validation"]["rooms"]) with other seeds, once per candidate override
@@ -198,6 +299,16 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.md"), reports.validation_markdown(cfg, tasks, rows))
     return [(over, sm) for over, sm, _ in rows]
+
+
+def validate_all(cfg: dict, work: str, out: str, params=None) -> tuple:
+    """`rsmp nav validate`: head settings on the validation split (out/validation_heads.md), then
+    controller settings on validation runs (out/validation.md)."""
+    params = params or efficientnet.load_params(cfg.get("weights"))
+    head_rows = validate_heads(cfg, work, params)
+    os.makedirs(out, exist_ok=True)
+    write_text(os.path.join(out, "validation_heads.md"), reports.validation_heads_markdown(cfg, head_rows))
+    return head_rows, validate(cfg, work, out, params)
 
 
 def run(cfg: dict, work: str, out: str, params=None) -> dict:

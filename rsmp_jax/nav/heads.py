@@ -46,28 +46,31 @@ def _loss(fc, norm, x, y, relu_logits, weight_decay):
     return ce + weight_decay * jnp.sum(fc["w"] ** 2)
 
 
-@functools.partial(jax.jit, static_argnames=("epochs", "batch", "lr", "relu_logits", "weight_decay"))
-def _train(fc, norm, x, y, x_val, y_val, key, *, epochs, batch, lr, relu_logits, weight_decay):
-    """All epochs in one compiled scan; keeps the FC parameters of the best validation accuracy."""
+@functools.partial(jax.jit, static_argnames=("epochs", "batch", "lr", "relu_logits", "weight_decay", "select"))
+def _train(fc, norm, x, y, x_val, y_val, key, *, epochs, batch, lr, relu_logits, weight_decay, select):
+    """All epochs in one compiled scan; with `select`, keeps the FC parameters of the best
+    validation accuracy, else the last ones. Per epoch: the mean minibatch loss, the val accuracy."""
     n = y.shape[0]
     steps = n // batch
     opt = adam(lr)
-    grad = jax.grad(_loss)
+    grad = jax.value_and_grad(_loss)
 
     def one(carry, idx):
         fc, s = carry
-        updates, s = opt.update(grad(fc, norm, x[idx], y[idx], relu_logits, weight_decay), s, fc)
-        return (apply_updates(fc, updates), s), None
+        loss, g = grad(fc, norm, x[idx], y[idx], relu_logits, weight_decay)
+        updates, s = opt.update(g, s, fc)
+        return (apply_updates(fc, updates), s), loss
 
     def epoch(carry, e):
         fc, s, best, best_acc = carry
         order = jax.random.permutation(jax.random.fold_in(key, e), n)[:steps * batch].reshape(steps, batch)
-        (fc, s), _ = jax.lax.scan(one, (fc, s), order)
-        pred = jnp.argmax(logits({"norm": norm, "fc": fc}, x_val, relu_logits), axis=-1)
-        acc = jnp.mean(pred == y_val)
+        (fc, s), losses = jax.lax.scan(one, (fc, s), order)
+        if not select:
+            return (fc, s, fc, best_acc), (losses.mean(), best_acc)
+        acc = jnp.mean(jnp.argmax(logits({"norm": norm, "fc": fc}, x_val, relu_logits), axis=-1) == y_val)
         better = acc > best_acc
         best = jax.tree.map(lambda new, old: jnp.where(better, new, old), fc, best)
-        return (fc, s, best, jnp.maximum(acc, best_acc)), (_loss(fc, norm, x, y, relu_logits, weight_decay), acc)
+        return (fc, s, best, jnp.maximum(acc, best_acc)), (losses.mean(), acc)
 
     carry = (fc, opt.init(fc), fc, jnp.float32(-1.0))
     (_, _, best, _), (losses, accs) = jax.lax.scan(epoch, carry, jnp.arange(epochs))
@@ -77,14 +80,14 @@ def _train(fc, norm, x, y, x_val, y_val, key, *, epochs, batch, lr, relu_logits,
 def fit(params: dict, key, train: tuple, val: tuple, cfg: dict):
     """Adam (rsmp_jax.train.optim) on the FC layer for cfg["epochs"] epochs of shuffled minibatches
     of cfg["batch"]; keeps the parameters of the best validation accuracy (the last ones without
-    a validation set). Returns (params, log), log = [{"epoch", "loss", "val_acc"}] every 10 epochs."""
+    a validation set). Returns (params, log), log = [{"epoch", "loss" (mean minibatch loss),
+    "val_acc" (-1 without a validation set)}] every 10 epochs."""
     x, y = jnp.asarray(train[0]), jnp.asarray(train[1], jnp.int32)
-    if not len(val[1]):  # no validation set: select on the training accuracy
-        val = train
-    xv, yv = jnp.asarray(val[0]), jnp.asarray(val[1], jnp.int32)
+    select = bool(len(val[1]))
+    xv, yv = (jnp.asarray(val[0]), jnp.asarray(val[1], jnp.int32)) if select else (x[:1], y[:1])
     fc, losses, accs = _train(params["fc"], params["norm"], x, y, xv, yv, key, epochs=int(cfg["epochs"]),
                               batch=int(min(cfg["batch"], len(train[1]))), lr=float(cfg["lr"]),
-                              relu_logits=bool(cfg["relu_logits"]), weight_decay=float(cfg["weight_decay"]))
+                              relu_logits=bool(cfg["relu_logits"]), weight_decay=float(cfg["weight_decay"]), select=select)
     losses, accs = np.asarray(losses), np.asarray(accs)
     if not np.all(np.isfinite(losses)):
         raise FloatingPointError(f"head training diverged (loss {losses[~np.isfinite(losses)][0]})")

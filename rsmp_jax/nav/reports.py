@@ -216,3 +216,17 @@ def validation_markdown(cfg: dict, tasks: list, rows: list) -> str:
         text.append(f"| {over} | {sm['success']}/{sm['episodes']} | {sm['path_ratio']:.2f} | {sm['collisions']:.1f} | {short} |")
     text += ["", "## Failures", "", failures([r for _, _, res in rows for r in res]) or "none"]
     return "\n".join(text) + "\n"
+
+
+def validation_heads_markdown(cfg: dict, rows: list) -> str:
+    """rows: [(override, {head: {"val", "accuracy", "balanced_accuracy"}})] of `experiment.validate_heads`."""
+    text = [f"# Head settings chosen on the validation split (config `{cfg['name']}`)", "",
+            "Heads fitted on each head's train split, scored on its validation split (spatially disjoint, "
+            "collect.head_splits); the test split is not read. Defaults: "
+            f"features `{cfg['features']}`, relu_logits {cfg['heads']['relu_logits']}, weight_decay {cfg['heads']['weight_decay']}.", "",
+            "| override | " + " | ".join(f"{TITLES[h]} val accuracy % (balanced)" for h in HEADS) + " |",
+            "|---|" + "---|" * len(HEADS)]
+    for over, row in rows:
+        text.append(f"| {over or 'defaults'} | " + " | ".join(
+            f"{100 * row[h]['accuracy']:.1f} ({100 * row[h]['balanced_accuracy']:.1f}), n = {row[h]['val']}" for h in HEADS) + " |")
+    return "\n".join(text) + "\n"

@@ -15,7 +15,7 @@ building's own file: `topology_json(build_graph(b))`, written by `rsmp nav topol
      "corners": [{"from": "R1A", "to": "R1B", "turn": "left"}, ...]}
 
 `doors` in 3RM class order (door k gives RR{k}1, RR{k}2, RR{k}3): "room" is the room region the
-door opens into, "along_m" the door's position along the corridor (m from the corridor's start:
+door opens into, "along_m" the door's position along the corridor (metres, any origin:
 only their order and differences matter), "side" which side of the corridor the door is on when
 walking towards larger along_m. `corners` (corner k gives L{k}1 from -> to and L{k}2 back) say
 which way the robot turns at the end of region "from" into region "to". With the paper's 3RM
