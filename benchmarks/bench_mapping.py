@@ -74,7 +74,7 @@ def bench_loader(data) -> list:
 
     if data is None or not (Path(data) / "manifest.json").is_file():
         from rsmp_jax.data.build import build_dataset
-        from rsmp_jax.mapping.commands import load_protocol
+        from rsmp_jax.data.plan import load_protocol
 
         data = tempfile.mkdtemp(prefix="bench-maps-")
         build_dataset(load_protocol("smoke"), data)

@@ -97,8 +97,9 @@ def bench_steady(scene_count, per_scene):
     """In-process, after compilation: per scene, generate it and simulate + write `per_scene`
     episodes (what each worker does for a large dataset). -> (episodes / s, episodes / CPU-second)."""
     from rsmp_jax.data.mcap_io import write_episode
-    from rsmp_jax.sim.episode import simulate_episode
-    from rsmp_jax.sim.scene import generate_scene, scene_seeds
+    from rsmp_jax.sim.simulate import simulate_episode
+    from rsmp_jax.sim.generate import generate_scene
+    from rsmp_jax.sim.scene import scene_seeds
 
     seeds = scene_seeds("test", scene_count + 1)
     simulate_episode(generate_scene(seeds[-1]), 0)  # compile
@@ -114,7 +115,8 @@ def bench_steady(scene_count, per_scene):
 
 
 def main():
-    from rsmp_jax.sim.scene import generate_scene, scene_seeds
+    from rsmp_jax.sim.generate import generate_scene
+    from rsmp_jax.sim.scene import scene_seeds
 
     quick = "--quick" in sys.argv
     scenes = [generate_scene(s) for s in scene_seeds("train", 2 if quick else 4)]

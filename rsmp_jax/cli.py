@@ -1,8 +1,15 @@
-"""The `rsmp` command line: one sub-command module per stage, each exposing `register(subparsers)`.
+"""rsmp: semantic map prediction (RSMPNet) and visual semantic navigation, from simulation to tables.
 
-A sub-command module adds its parsers with `parser.set_defaults(run=fn)`; `fn(args)` returns an exit
-code (or None for 0). Heavy imports (jax) happen inside `fn`, so `rsmp --help` is quick.
-Bad input raises `rsmp_jax.errors.UserError`, printed here as one line with exit code 2.
+The stages, in the order data flows through them (each command's --help says more):
+
+  simulate, preview            houses, an RGB-D-semantic camera and episodes as MCAP recordings
+  build-dataset, accumulate    accumulated partial semantic maps + ground truth (or your own recording's maps)
+  train                        a map predictor: RSMPNet M0-M5 or a baseline, chosen by a config
+  eval, predict                scores on a split (mIoU, mF1, mAcc); predictions for maps or a recording
+  ablation, tables             every run of the paper's Tables 1-3, and the tables
+  nav                          the navigation system: collect images, train heads, run closed loop
+
+Bad input is reported in one line, exit code 2. Docs: docs/*.md of the repository.
 """
 
 import argparse
@@ -11,16 +18,23 @@ import sys
 
 from rsmp_jax.errors import UserError
 
+# One module a stage, each exposing `register(subparsers)`: it adds its parsers with
+# `parser.set_defaults(run=fn)`, and `fn(args)` returns an exit code (or None for 0). Heavy imports
+# (jax) happen inside `fn`, so `rsmp --help` is quick.
 COMMAND_MODULES = (
     "rsmp_jax.sim.commands",
+    "rsmp_jax.data.commands",
     "rsmp_jax.train.commands",
-    "rsmp_jax.mapping.commands",
+    "rsmp_jax.eval.commands",
+    "rsmp_jax.campaign.commands",
     "rsmp_jax.nav.commands",
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rsmp", description=__doc__.splitlines()[0])
+    summary, _, stages = __doc__.partition("\n\n")
+    parser = argparse.ArgumentParser(prog="rsmp", description=summary + "\n\n" + stages,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)

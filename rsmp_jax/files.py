@@ -4,13 +4,16 @@ Each writer puts its bytes under a temporary name in the target's own folder
 (`.NAME.tmpPID`, hidden and named by the writing process) and moves it into place with
 os.replace, so a kill leaves either the old file or the new one, never half of either; on any
 error the temporary is removed. Paths are `str` or `pathlib.Path`; the parent folder must exist
-unless a writer says otherwise.
+unless a writer says otherwise. `check_writable` tests a destination before long work starts.
 """
 
 import contextlib
 import json
 import os
+import tempfile
 from pathlib import Path
+
+from rsmp_jax.errors import UserError
 
 
 @contextlib.contextmanager
@@ -75,3 +78,33 @@ def save_figure(fig, path, **savefig_kwargs) -> None:
     savefig_kwargs.setdefault("format", path.suffix.lstrip(".") or "png")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, **savefig_kwargs)
+
+
+def check_writable(path, what: str, folder: bool) -> None:
+    """Raise UserError unless `path` (a folder, or a file's folder) can be created or written.
+
+    `what` names the option in the message (e.g. "--out"). Call it before long work, so nothing
+    computes for minutes and then fails on its first write.
+    """
+    target = os.path.abspath(path)
+    if folder and os.path.exists(target) and not os.path.isdir(target):
+        raise UserError(f"{what} {path}: exists and is not a folder")
+    if not folder and os.path.isdir(target):
+        raise UserError(f"{what} {path}: is a folder")
+    probe = target if folder else os.path.dirname(target)
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    try:  # the only honest test (permissions, read-only mounts, root): create and drop a file
+        if not os.path.isdir(probe):
+            raise NotADirectoryError(probe)
+        tempfile.TemporaryFile(dir=probe).close()
+    except OSError:
+        raise UserError(f"{what} {path}: not writable ({probe} does not accept new files)") from None
+
+
+def make_folder(path, what: str = "--out") -> None:
+    """os.makedirs(path, exist_ok=True), failures as one-line UserErrors."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"{what} {path}: cannot create the folder ({err.strerror})") from None

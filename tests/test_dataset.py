@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from rsmp_jax.classes import NUM_CLASSES
-from rsmp_jax.data.build import make_manifest, shard_record, write_json
+from rsmp_jax.data.manifest import make_manifest, shard_record
+from rsmp_jax.files import write_json
 from rsmp_jax.data.dataset import open_split
 from rsmp_jax.data.mpcat40 import to_27
 from rsmp_jax.data.shards import sha256, write_shard

@@ -2,6 +2,7 @@
 the accumulated maps with the ground truth on observed cells, determinism and resuming."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ import pytest
 from rsmp_jax.data.build import build_dataset
 from rsmp_jax.data.dataset import open_split
 from rsmp_jax.errors import UserError
-from rsmp_jax.mapping.commands import load_protocol
+from rsmp_jax.data.plan import load_protocol
 
 
 @pytest.fixture(scope="module")
@@ -48,3 +49,21 @@ def test_rebuild_resumes_and_is_deterministic(smoke):
     assert json.dumps(again["splits"]) == json.dumps(manifest["splits"])
     with pytest.raises(UserError, match="another protocol"):
         build_dataset({**protocol, "maps": {"train": 4, "val": 2, "test": 2}}, out)
+
+
+def test_code_fingerprint_counts_code_not_docs(tmp_path):
+    import shutil
+
+    from rsmp_jax.data.build import SAMPLE_CODE, code_fingerprint
+
+    package = Path(__file__).resolve().parents[1] / "rsmp_jax"
+    for name in SAMPLE_CODE:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(package / name, tmp_path / name)
+    assert code_fingerprint(tmp_path) == code_fingerprint()
+    agent = tmp_path / "sim" / "agent.py"
+    source = agent.read_text()
+    agent.write_text(source.replace('"""', '"""A reworded docstring. ', 1) + "\n# a comment\n")
+    assert code_fingerprint(tmp_path) == code_fingerprint()
+    agent.write_text(source + "\nEXTRA = 1\n")
+    assert code_fingerprint(tmp_path) != code_fingerprint()

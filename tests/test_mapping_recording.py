@@ -8,7 +8,7 @@ from rsmp_jax.cli import main
 from rsmp_jax.data.mcap_io import write_episode
 from rsmp_jax.mapping import MapConfig
 from rsmp_jax.mapping.episodes import accumulate
-from rsmp_jax.mapping.recording import trajectory_canvas
+from rsmp_jax.data.recording import trajectory_canvas
 from rsmp_jax.sim.episode import Episode
 
 

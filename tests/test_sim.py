@@ -13,9 +13,10 @@ from rsmp_jax.cli import main
 from rsmp_jax.errors import UserError
 from rsmp_jax.sim.agent import navigable
 from rsmp_jax.sim.checks import scene_problems
-from rsmp_jax.sim.episode import SimConfig, simulate_episode
+from rsmp_jax.sim.simulate import SimConfig, simulate_episode
 from rsmp_jax.sim.render import Camera, render
-from rsmp_jax.sim.scene import generate_scene, scene_seeds
+from rsmp_jax.sim.generate import generate_scene
+from rsmp_jax.sim.scene import scene_seeds
 
 CAMERA = Camera(width=40, height=40)  # the CLI test's --size 40 reuses its compiled renderer
 CONFIG = SimConfig(camera=CAMERA, steps=6)
@@ -60,7 +61,7 @@ def test_scenes_pass_checks_and_cover_all_classes_and_room_types(scenes):
 
 
 def test_generation_gives_up_after_bounded_retries_naming_seed_and_reasons(monkeypatch):
-    import rsmp_jax.sim.house as house
+    import rsmp_jax.sim.generate as house
 
     calls = []
 

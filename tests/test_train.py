@@ -211,7 +211,7 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, monkeypatch, capsys):
     from rsmp_jax import cli
     from rsmp_jax.train.loop import build_model, train
 
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("rsmp_jax.train.commands",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("rsmp_jax.eval.commands",))
     assert cli.main(["eval", "--run-dir", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not a run directory" in err

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from rsmp_jax.classes import NUM_CLASSES
-from rsmp_jax.data.build import FORMAT
+from rsmp_jax.data.manifest import FORMAT
 from rsmp_jax.data.shards import check_shard_header, read_shard, sha256
 from rsmp_jax.errors import UserError
 

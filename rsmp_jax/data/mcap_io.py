@@ -16,7 +16,7 @@ The reader keys frames on the depth images and takes the other messages nearest 
 `max_skew_s` (default 10 ms), so recordings of unsynchronised sensors read too. The file's
 metadata "rsmp_episode" holds the seeds.
 
-`write_episode(path, episode, topics)` writes atomically (temporary name, then os.replace).
+`write_episode(path, episode, topics)` writes atomically (rsmp_jax.files).
 `iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
 `read_episode(path, topics, max_skew_s)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
@@ -25,12 +25,13 @@ the file and the problem.
 """
 
 import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import atomic_path
+from rsmp_jax.sim.episode import Episode
 
 _SEP = "=" * 80 + "\n"
 _DEFS = {
@@ -126,10 +127,8 @@ def write_episode(path: str, episode, topics: Topics = Topics(), pose_message: s
         raise ValueError(f"pose_message must be 'tf' or 'pose_stamped', got {pose_message!r}")
     from mcap_ros2.writer import Writer
 
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".mcap", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as stream:
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as stream:
             writer = Writer(stream)
             schemas = {name: writer.register_msgdef(schema_name(name), msgdef(name))
                        for name in ("sensor_msgs/Image", "sensor_msgs/CameraInfo", "tf2_msgs/TFMessage",
@@ -169,11 +168,6 @@ def write_episode(path: str, episode, topics: Topics = Topics(), pose_message: s
             writer.add_metadata("rsmp_episode", {"scene_seed": str(episode.scene_seed),
                                                  "episode_seed": str(episode.episode_seed)})
             writer.finish()
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
 
 
 # ---------------------------------------------------------------- reading
@@ -321,8 +315,6 @@ def _extrinsics_matrix(transform) -> np.ndarray:
 
 
 def read_episode(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
-    from rsmp_jax.sim.episode import Episode
-
     frames = list(iter_frames(path, topics, max_skew_s))
     shapes = {f["depth"].shape for f in frames}
     if len(shapes) > 1:

@@ -12,20 +12,20 @@ A shard holds N samples (N may differ between shards):
 
 Storage: float16 + zip deflate (np.savez_compressed). Unobserved cells are exactly uniform and
 compress to almost nothing, so a shard costs roughly the observed fraction of its raw float16
-size. `write_shard` writes `<name>.tmp.npz` in the same folder, then os.replace: a kill leaves
+size. `write_shard` writes atomically (rsmp_jax.files): a kill leaves
 either the old state or the whole shard. `read_shard` checks keys, shapes and dtypes and raises
 UserError naming the file; `check_shard_header` checks the same from the .npy headers only (cheap,
 for `open_split`). `sha256(path)` is the manifest's checksum.
 """
 
 import hashlib
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_npz
 
 DTYPES = {"map": np.float16, "labels": np.uint8, "observed": np.bool_, "episode": np.int32, "step": np.int16,
           "scene_seed": np.int64}
@@ -35,9 +35,7 @@ def write_shard(path, arrays: dict) -> None:
     path = Path(path)
     if set(arrays) != set(DTYPES):
         raise ValueError(f"shard keys {sorted(arrays)} != {sorted(DTYPES)}")
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, **{k: np.asarray(v, DTYPES[k]) for k, v in arrays.items()})
-    os.replace(tmp, path)
+    write_npz(path, {k: np.asarray(v, DTYPES[k]) for k, v in arrays.items()}, compressed=True)
 
 
 def _check_layout(path, found: dict, n: int, map_shape: tuple) -> None:

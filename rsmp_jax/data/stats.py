@@ -12,12 +12,12 @@
 (both also used by `rsmp accumulate`).
 """
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from rsmp_jax.classes import COLORS, NAMES, NUM_CLASSES, colorize
+from rsmp_jax.files import save_figure, write_text
 
 SPLITS = ("train", "val", "test")
 
@@ -53,9 +53,7 @@ def stats_markdown(manifest: dict) -> str:
 
 def save_png(fig, path: Path) -> None:
     """Save a matplotlib figure to `path` atomically."""
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
+    save_figure(fig, path, format="png", dpi=110, bbox_inches="tight")
 
 
 def stats_figure(manifest: dict):
@@ -127,9 +125,7 @@ def write_reports(out, manifest: dict) -> None:
     import matplotlib.pyplot as plt
 
     out = Path(out)
-    tmp = out / "stats.md.tmp"
-    tmp.write_text(stats_markdown(manifest))
-    os.replace(tmp, out / "stats.md")
+    write_text(out / "stats.md", stats_markdown(manifest))
     for name, fig in (("stats.png", stats_figure(manifest)), ("preview.png", preview_figure(preview_samples(out, manifest)))):
         save_png(fig, out / name)
         plt.close(fig)

@@ -1,4 +1,4 @@
-"""`rsmp predict`: PNG panels of input map, prediction and ground truth, in rsmp_jax.classes.COLORS.
+"""Figures of predictions: PNG panels of input map, prediction and ground truth (rsmp_jax.classes.COLORS), per-class bars.
 
     maps = read_maps("shard.npz")    # {"map": (N, H, W, C) float32, "labels"?: (N, H, W), "observed"?: (N, H, W)}
     save_panels(path, maps["map"], pred, labels=..., observed=...)
@@ -7,13 +7,13 @@ One row per map; columns: the input (argmax of the partial map, unobserved cells
 prediction (argmax of the logits), the ground truth when known; a legend of the classes shown.
 """
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from rsmp_jax.classes import COLORS, NAMES, colorize
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import save_figure
 
 UNOBSERVED = np.array([0, 0, 0], np.uint8)  # no class is black
 
@@ -66,10 +66,8 @@ def save_panels(path, maps, pred, *, labels=None, observed=None) -> None:
     fig.tight_layout(rect=(0, 0, 1 - 1.6 / fig.get_figwidth(), 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def save_per_class_bars(path, series: dict, metric: str, title: str) -> None:
@@ -91,8 +89,5 @@ def save_per_class_bars(path, series: dict, metric: str, title: str) -> None:
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
-    os.replace(tmp, path)

@@ -6,13 +6,12 @@ result = {"config", "split", "step", "maps", "all": scores, "unobserved": scores
 rsmp_jax.eval.metrics. A model with nothing to train (no_prediction) needs only config.json.
 """
 
-import json
 from pathlib import Path
 
 from rsmp_jax.eval.evaluator import Evaluator
 from rsmp_jax.eval.report import per_class_table
+from rsmp_jax.files import write_json, write_text
 from rsmp_jax.train.loop import load_trained, open_checked_split
-from rsmp_jax.train.rundir import write_text_atomic
 
 
 def metrics_path(run_dir, split: str) -> Path:
@@ -26,6 +25,6 @@ def evaluate_run(run_dir, split: str, *, batch_size=None, progress: bool = True)
     result = {"config": config["name"], "split": split, "step": step,
               **evaluator.run(params, state, progress=progress)}
     path = metrics_path(run_dir, split)
-    write_text_atomic(path, json.dumps(result, indent=1) + "\n")
-    write_text_atomic(path.with_suffix(".md"), per_class_table(result, f"{config['name']} on {split}"))
+    write_json(path, result)
+    write_text(path.with_suffix(".md"), per_class_table(result, f"{config['name']} on {split}"))
     return result

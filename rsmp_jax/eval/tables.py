@@ -17,7 +17,8 @@ from pathlib import Path
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import save_per_class_bars
 from rsmp_jax.eval.report import fmt
-from rsmp_jax.train.rundir import read_config, write_text_atomic
+from rsmp_jax.files import write_text
+from rsmp_jax.train.rundir import read_config
 
 SPLIT = "test"
 METRIC_NAMES = {"iou": "IoU", "f1": "F1", "acc": "Acc"}
@@ -68,7 +69,7 @@ def write_tables(tables: dict, runs_root, protocol: str, out_dir) -> list:
     written = []
     for name, table in tables.items():
         path = out_dir / f"{name}.md"
-        write_text_atomic(path, table_markdown(table, runs, protocol, out_dir))
+        write_text(path, table_markdown(table, runs, protocol, out_dir))
         written.append(path)
         for metric in table.get("figures", ()):
             series = {label: runs[variant][1]["all"][metric] for label, variant, _, _ in table["rows"] if variant in runs}

@@ -1,4 +1,4 @@
-"""The navigation experiments end to end: collect -> train -> run, and their reports.
+"""The navigation experiments end to end: collect -> train -> validate -> run (reports: nav/reports.py).
 
     collect(cfg, work)   renders the three protocols in the base building (and a held-out set in
                          each unseen variant), extracts frozen features -> work/dataset.npz, work/variant<k>.npz
@@ -20,10 +20,10 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_npz, write_text
 from rsmp_jax.nav import building as bld
-from rsmp_jax.nav import closed_loop, collect as col, efficientnet, heads, reports, robot
+from rsmp_jax.nav import closed_loop, efficientnet, heads, reports, robot
+from rsmp_jax.nav import collect as col
 from rsmp_jax.nav.reports import HEADS, TITLES
 from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks
-
 
 
 def environment(building_cfg: dict, cfg: dict) -> dict:

@@ -1,18 +1,16 @@
 """Preview figure: a scene's semantic map with an episode's trajectory, and a strip of its frames.
 
-`write_preview(path, scene, episode, max_frames=5)` writes a PNG atomically (temporary name in the
-same folder, then os.replace): top, the scene map in `rsmp_jax.classes.COLORS` with the body
+`write_preview(path, scene, episode, max_frames=5)` writes a PNG atomically (rsmp_jax.files): top, the scene map in `rsmp_jax.classes.COLORS` with the body
 poses (dots and heading ticks, start in black) and a legend of the classes present; below, for
 up to `max_frames` evenly spaced steps, the RGB, depth (metres) and semantic images.
 `scene` may be None (a recording without a scene): the map panel then shows the trajectory only.
 """
 
-import os
-import tempfile
 
 import numpy as np
 
 from rsmp_jax.classes import COLORS, NAMES, colorize
+from rsmp_jax.files import save_figure
 
 
 def write_preview(path: str, scene, episode, max_frames: int = 5) -> None:
@@ -57,13 +55,7 @@ def write_preview(path: str, scene, episode, max_frames: int = 5) -> None:
             if row == 1:
                 sub.set_title(f"step {t}", fontsize=8)
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
-    os.close(fd)
     try:
-        fig.savefig(tmp)
-        os.replace(tmp, path)
+        save_figure(fig, path)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)

@@ -21,8 +21,8 @@ the floor shows beneath it. The floor of a cell looks like `floor_material`.
 | seed | int | the scene seed (-1 for hand-built scenes) |
 
 The arrays are private read-only copies, so derived data may be cached per scene.
-`generate_scene(seed)` builds a procedural house (`rsmp_jax.sim.house`), checks it and retries a
-bounded number of times; `scene_seeds(split, count)` gives disjoint seeds per split.
+`rsmp_jax.sim.generate.generate_scene(seed)` builds one procedurally; `scene_seeds(split, count)`
+gives disjoint seeds per split.
 """
 
 from dataclasses import dataclass
@@ -109,26 +109,3 @@ def split_of_seed(seed: int) -> str:
         if base <= seed < base + _SPLIT_SIZE:
             return split
     raise ValueError(f"seed {seed} belongs to no split")
-
-
-def generate_scene(seed: int, max_attempts: int = 8) -> Scene:
-    """A checked procedural house, deterministic in `seed`. Each attempt uses its own random
-    stream; after `max_attempts` failed checks raises UserError naming the seed and the reasons."""
-    from rsmp_jax.sim.house import build_house
-    from rsmp_jax.sim.checks import scene_problems
-
-    reasons = []
-    for attempt in range(max_attempts):
-        rng = np.random.default_rng([int(seed), attempt])
-        built = build_house(rng)
-        problems = built["problems"]
-        if not problems:
-            scene = Scene(labels=built["labels"], heights=built["heights"], bottoms=built["bottoms"],
-                          material=built["material"], floor_material=built["floor_material"],
-                          resolution=built["resolution"], ceiling_height=built["ceiling_height"],
-                          rooms=built["rooms"], seed=int(seed))
-            problems = scene_problems(scene)
-            if not problems:
-                return scene
-        reasons.append(f"attempt {attempt}: {'; '.join(problems)}")
-    raise UserError(f"scene seed {seed}: no valid house after {max_attempts} attempts ({' | '.join(reasons)})")

@@ -6,24 +6,17 @@
     DIR/metrics-SPLIT.json   `rsmp eval` output: scores on all and on unobserved cells
     DIR/metrics-SPLIT.md     the same as a per-class Markdown table
 
-Every file is written to a temporary name in DIR and moved into place with os.replace.
+Every file is written atomically (rsmp_jax.files).
 """
 
 import json
-import os
 from pathlib import Path
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_text
 from rsmp_jax.train.config import canonical
 
 CONFIG, LOG, CHECKPOINT = "config.json", "log.jsonl", "checkpoint.npz"
-
-
-def write_text_atomic(path, text: str) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _first_difference(a, b, prefix=""):
@@ -40,7 +33,7 @@ def claim(run_dir, config: dict) -> Path:
     existing = read_config(run_dir, required=False)
     if existing is None:
         run_dir.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(run_dir / CONFIG, json.dumps(config, indent=2, sort_keys=True) + "\n")
+        write_text(run_dir / CONFIG, json.dumps(config, indent=2, sort_keys=True) + "\n")
     elif canonical(existing) != canonical(config):
         raise UserError(f"{run_dir}: run directory of a different config ({existing.get('name')}; "
                         f"{_first_difference(existing, config)}); choose another --run-dir")
@@ -79,4 +72,4 @@ def truncate_log(run_dir, step: int) -> None:
     records = read_log(run_dir)
     kept = [r for r in records if r["step"] <= step]
     if len(kept) != len(records):
-        write_text_atomic(Path(run_dir) / LOG, "".join(json.dumps(r) + "\n" for r in kept))
+        write_text(Path(run_dir) / LOG, "".join(json.dumps(r) + "\n" for r in kept))

@@ -11,9 +11,9 @@ tables come from experiments/map_prediction.py; the configs from experiments/<pr
 import json
 from pathlib import Path
 
+from rsmp_jax.configs import load_attribute
 from rsmp_jax.eval.run import evaluate_run, metrics_path
 from rsmp_jax.eval.tables import SPLIT, write_tables
-from rsmp_jax.configs import load_attribute
 from rsmp_jax.train.config import load_config
 from rsmp_jax.train.loop import train
 

@@ -17,12 +17,17 @@
 
 import dataclasses
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
+from rsmp_jax.data.mcap_io import Topics, read_episode
+from rsmp_jax.data.mpcat40 import to_27
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_npz
+from rsmp_jax.mapping.config import MapConfig
+from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
+from rsmp_jax.sim.generate import generate_scene
 
 MAX_ROWS = 16
 
@@ -36,18 +41,12 @@ def trajectory_canvas(config, poses) -> int:
 def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: bool = False):
     """An MCAP recording -> (arrays, summary): the accumulated maps of every `stride`-th frame
     ("map", "observed", "poses", "stamps", and "labels" when the recording names a scene seed)."""
-    from rsmp_jax.data.mcap_io import Topics, read_episode
-    from rsmp_jax.mapping.config import MapConfig
-    from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
-
     if stride < 1:
         raise UserError(f"--stride must be >= 1, got {stride}")
     episode = read_episode(str(path), topics or Topics())
     keep = slice(None, None, stride)
     semantic = episode.semantic[keep]
     if mpcat40:
-        from rsmp_jax.data.mpcat40 import to_27
-
         try:
             semantic = to_27(semantic)
         except ValueError as err:
@@ -62,8 +61,6 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
     summary = {"steps": episode.steps, "canvas_size": config.canvas_size,
                "observed_fraction_last": float(observed[-1].mean())}
     if episode.scene_seed >= 0:
-        from rsmp_jax.sim.scene import generate_scene
-
         scene = generate_scene(episode.scene_seed)
         arrays["labels"] = ground_truth(scene.labels, scene.resolution, episode.poses, config).astype(np.uint8)
         agree = (maps.argmax(-1) == arrays["labels"])[observed]
@@ -86,9 +83,7 @@ def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, 
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "maps.tmp.npz"
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, out / "maps.npz")
+    write_npz(out / "maps.npz", arrays, compressed=True)
     labels = arrays.get("labels")
     steps = list(range(0, steps_total, every))[-MAX_ROWS:]
     for name, chosen in (("maps.png", steps), ("final.png", [steps_total - 1])):

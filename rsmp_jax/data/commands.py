@@ -5,7 +5,6 @@
 """
 
 
-
 def register(subparsers) -> None:
     p = subparsers.add_parser("build-dataset", help="episodes -> accumulated maps + ground truth, sharded per split")
     p.add_argument("--protocol", required=True, help="a protocol of --protocols: smoke, cpu or paper")
@@ -40,16 +39,11 @@ def add_topic_arguments(parser) -> None:
 
 
 
-def load_protocol(name: str, path=None) -> dict:
-    from rsmp_jax.configs import experiments_file, load_config
-
-    return load_config(f"{path or experiments_file('datasets.py')}:{name}", where="--protocol")
-
-
 def run_build_dataset(args) -> None:
     import time
 
     from rsmp_jax.data.build import build_dataset
+    from rsmp_jax.data.plan import load_protocol
     from rsmp_jax.errors import UserError
 
     if args.workers < 1:
@@ -66,7 +60,8 @@ def run_accumulate(args) -> None:
     import dataclasses
 
     from rsmp_jax.data.mcap_io import Topics
-    from rsmp_jax.mapping.recording import accumulate_recording
+    from rsmp_jax.data.plan import load_protocol
+    from rsmp_jax.data.recording import accumulate_recording
 
     topics = Topics(**{f.name: getattr(args, f"topic_{f.name}") for f in dataclasses.fields(Topics)})
     protocol = load_protocol(args.protocol, args.protocols)
