@@ -104,6 +104,9 @@ def test_fixed_input_matches_stored_features(params, features_224):
     layout = np.asarray(collect._features(params, x, "layout"))
     assert layout.shape == (1, 2560 + 28 * 112 + 56 * 40)
     np.testing.assert_allclose(layout, np.concatenate([halves, strips(maps[16]), strips(maps[8])], -1), rtol=1e-4, atol=1e-5)
+    layout4 = np.asarray(collect._features(params, x, "layout4"))
+    assert maps[4].shape == (1, 56, 56, 24) and layout4.shape == (1, layout.shape[1] + 112 * 24)
+    np.testing.assert_allclose(layout4, np.concatenate([layout, strips(maps[4])], -1), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(maps[32].mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
 
 

@@ -38,7 +38,7 @@ FEATURE_DIM = 1280
 # (repeats, kernel, stride, expand ratio, in channels, out channels) of the seven stages.
 STAGES = ((1, 3, 1, 1, 32, 16), (2, 3, 2, 6, 16, 24), (2, 5, 2, 6, 24, 40), (3, 3, 2, 6, 40, 80),
           (3, 5, 1, 6, 80, 112), (4, 5, 2, 6, 112, 192), (1, 3, 1, 6, 192, 320))
-POOLINGS = ("mean", "halves", "layout")
+POOLINGS = ("mean", "halves", "layout", "layout4")
 
 
 def fingerprint(pooling: str) -> str:
@@ -148,14 +148,14 @@ def normalise(images):
 
 def feature_maps(params: dict, images) -> dict:
     """(N, H, W, 3) uint8 RGB -> {output stride: activations}: the last block output at strides
-    8 (40 channels) and 16 (112 channels), and 32: the (N, ceil(H/32), ceil(W/32), 1280) head."""
+    4 (24 channels), 8 (40) and 16 (112), and 32: the (N, ceil(H/32), ceil(W/32), 1280) head."""
     x = jax.nn.relu6(_conv(normalise(images), params["stem"], stride=2))
     out, stride = {}, 2
     for (k, s, e, cin, cout), name in zip(block_specs(), sorted(params["blocks"])):
         x = _mbconv(x, params["blocks"][name], s)
         stride *= s
         out[stride] = x
-    return {8: out[8], 16: out[16], 32: jax.nn.relu6(_conv(x, params["head"]))}
+    return {4: out[4], 8: out[8], 16: out[16], 32: jax.nn.relu6(_conv(x, params["head"]))}
 
 
 def _halves(fmap):
@@ -174,7 +174,8 @@ def features(params: dict, images, pooling: str = "mean") -> jax.Array:
     "mean": (N, 1280), the global pooled bottleneck;
     "halves": (N, 2560) = [left half mean, right half mean] of the bottleneck;
     "layout": halves + column and row means of the stride-16 and stride-8 maps, (N, 5632) at
-    128 x 128 (2560 + 16 * 112 + 32 * 40)."""
+    128 x 128 (2560 + 16 * 112 + 32 * 40); "layout4": layout + those of the stride-4 map (finer
+    strips), (N, 7168) at 128 x 128 (+ 64 * 24)."""
     if pooling not in POOLINGS:
         raise UserError(f"features: unknown pooling {pooling!r} (known: {', '.join(POOLINGS)})")
     maps = feature_maps(params, images)
@@ -182,7 +183,8 @@ def features(params: dict, images, pooling: str = "mean") -> jax.Array:
         return maps[32].mean(axis=(1, 2))
     if pooling == "halves":
         return _halves(maps[32])
-    return jnp.concatenate([_halves(maps[32]), _strips(maps[16]), _strips(maps[8])], -1)
+    finer = [_strips(maps[4])] if pooling == "layout4" else []
+    return jnp.concatenate([_halves(maps[32]), _strips(maps[16]), _strips(maps[8])] + finer, -1)
 
 
 def imagenet_logits(params: dict, feats) -> jax.Array:

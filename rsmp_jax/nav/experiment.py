@@ -243,31 +243,37 @@ def _loop_setup(cfg, work, params):
     return models, meta, loop_cfg
 
 
-def pooled_view(feats: np.ndarray, pooling: str) -> np.ndarray:
-    """"layout" features (N, 5632 at 128 x 128) -> the same images' "halves" (their first 2560) or
-    "mean" features (the two halves' average: the global mean when the final map's width is even,
-    as at 128 x 128, where it is 4 x 4)."""
+def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128, 128)) -> np.ndarray:
+    """Features of pooling `source` ("layout" or "layout4", efficientnet.features) -> the same
+    images' features of a pooling they contain: "layout" (the first 5632 of layout4 at 128 x 128),
+    "halves" (the first 2560) or "mean" (the two halves' average: the global mean when the final
+    map's width is even, as at 128 x 128, where it is 4 x 4). size: the images' (width, height)."""
     d = efficientnet.FEATURE_DIM
-    if pooling == "layout":
+    if pooling == source:
         return feats
+    if pooling == "layout":
+        w8, h8, w16, h16 = (-(-size[0] // 8), -(-size[1] // 8), -(-size[0] // 16), -(-size[1] // 16))
+        return feats[:, :2 * d + (w16 + h16) * 112 + (w8 + h8) * 40]
     halves = feats[:, :2 * d]
     return halves if pooling == "halves" else (halves[:, :d] + halves[:, d:]) / 2
 
 
 def validate_heads(cfg: dict, work: str, params=None) -> list:
     """Head settings compared on each head's validation split only (the test split is never
-    read): per override of cfg["heads"] / cfg["features"] in cfg["validation"]["heads"], the
+    read): per override of cfg["heads"] / cfg["features"] (a pooling the cache's contains) in cfg["validation"]["heads"], the
     validation accuracy and balanced accuracy of heads fitted on the train split."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
-    if cfg["features"] != "layout":
-        raise UserError(f"{work}/dataset.npz: the pooling comparison needs a `layout` feature cache (this one: {cfg['features']})")
+    if cfg["features"] not in ("layout", "layout4"):
+        raise UserError(f"{work}/dataset.npz: the pooling comparison needs a `layout` or `layout4` feature cache "
+                        f"(this one: {cfg['features']})")
     splits = splits_of(arrays, cfg)
     key = jax.random.PRNGKey(cfg["seed"])
     rows = []
     for over in cfg["validation"]["heads"]:
         hcfg = dict(cfg["heads"], **{k: v for k, v in over.items() if k != "features"})
-        feats = pooled_view(arrays["features"], over.get("features", cfg["features"]))
+        feats = pooled_view(arrays["features"], cfg["features"], over.get("features", cfg["features"]),
+                            (cfg["camera"]["width"], cfg["camera"]["height"]))
         view = dict(arrays, features=feats)
         row = {}
         for k, head in enumerate(HEADS):
