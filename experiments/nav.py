@@ -1,6 +1,6 @@
 """Visual semantic navigation (second seed paper): building, data collection, heads, closed loop.
 
-    rsmp nav all --config experiments/nav.py:small     # `make nav`: collect + train + run, ~4 min on 2 CPU cores
+    rsmp nav all --config experiments/nav.py:small     # `make nav`: collect + train + run, 21 min at load ~9 on 2 cores
     rsmp nav all --config experiments/nav.py:medium --work data/nav/medium --out experiments/results/nav/medium
     rsmp nav all --config experiments/nav.py:full --work data/nav/full --out experiments/results/nav/full
     rsmp nav all --config experiments/nav.py:smoke     # seconds; what the tests run
@@ -47,7 +47,7 @@ SIZES = {
     # and closed loop: one compiled shape; small, so few live episodes waste little padding); variant: the
     # collection sizes of each unseen building variant's (all held-out) test set; variant_loop: also run
     # Table 4 and Figure 10 in closed loop on each variant (else accuracy only).
-    # `small` is `make nav` (~4 min on 2 cores): ~5,700 images, two seeds, the variant's accuracy only.
+    # `small` is `make nav` (21 min at load ~9 on 2 cores; not timed quiet): ~7,600 images, five seeds, the variant's accuracy only.
     "small": dict(prm_spacing=0.5, circle_headings=12, rr_poses=60, none_poses=600, srm_spacing=0.5, srm_per_state=2,
                   epochs=300, seeds=5, variants=1, variant_loop=False, max_steps=300, batch=8,
                   variant=dict(prm_spacing=2.0, circle_headings=8, rr_poses=8, none_poses=60, srm_spacing=3.0, srm_per_state=1)),
@@ -59,6 +59,10 @@ SIZES = {
     "full": dict(prm_spacing=0.5, circle_headings=36, rr_poses=120, none_poses=1800, srm_spacing=0.5, srm_per_state=4,
                  epochs=300, seeds=5, variants=3, variant_loop=True, max_steps=400, batch=8,
                  variant=dict(prm_spacing=1.0, circle_headings=12, rr_poses=20, none_poses=200, srm_spacing=1.0, srm_per_state=1)),
+    # `srm`: experiments/results/nav/srm, the SRM's own collection at twice the stations (every 0.25 m), with
+    # token PRM / 3RM sets, `layout4` features (finer strips) and one seed: does the SRM reach the paper's level?
+    "srm": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.25, srm_per_state=2,
+                epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
     "smoke": dict(prm_spacing=4.0, circle_headings=4, rr_poses=2, none_poses=16, srm_spacing=4.0, srm_per_state=1,
                   epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }
@@ -85,6 +89,6 @@ def get_config(arg: str = "small") -> dict:
         # "mean" (the paper's 1280-d global pool), "halves" (2560-d, left/right halves pooled apart) or
         # "layout" (halves + column/row means of the stride-16 and stride-8 maps, 5632-d): on the
         # `medium` set's SRM images the SRM head reached 68.9% (halves) vs 77.6% (layout) test accuracy
-        features="layout",
+        features="layout4" if arg == "srm" else "layout",
         seed=0,
     )

@@ -57,7 +57,7 @@ def _run(args) -> int:
             finals = {h: round(log[-1]["val_acc"], 3) for h, log in logs.items()}
             print(f"train: validation accuracy {finals} -> {args.work}/heads.npz ({time.time() - t0:.0f} s)")
         elif stage == "validate":
-            head_rows, rows = experiment.validate_all(cfg, args.work, args.out, params)
+            head_rows, rows = experiment.validate_all(cfg, args.work, args.out, params, control=not args.heads_only)
             print(f"validate: heads {[(over, {h: round(100 * v['accuracy'], 1) for h, v in r.items()}) for over, r in head_rows]}; "
                   f"control {[(over, sm['success'], sm['episodes']) for over, sm in rows]} -> {args.out}/validation_heads.md, "
                   f"validation.md ({time.time() - t0:.0f} s)")
@@ -78,6 +78,7 @@ def register(subparsers) -> None:
     parser.add_argument("input", nargs="?", help="predict: an image, a folder of images or an .mcap recording")
     parser.add_argument("--images", default=None, help="train: a folder-per-class image set DIR/<prm|rrm|srm>/<class>/*")
     parser.add_argument("--topology", default=None, help="a building/topology JSON file for the planner (docs/navigation.md)")
+    parser.add_argument("--heads-only", action="store_true", help="validate: only the head settings (no closed-loop runs)")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")

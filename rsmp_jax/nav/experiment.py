@@ -307,14 +307,14 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
     return [(over, sm) for over, sm, _ in rows]
 
 
-def validate_all(cfg: dict, work: str, out: str, params=None) -> tuple:
+def validate_all(cfg: dict, work: str, out: str, params=None, control: bool = True) -> tuple:
     """`rsmp nav validate`: head settings on the validation split (out/validation_heads.md), then
-    controller settings on validation runs (out/validation.md)."""
+    (with `control`) controller settings on validation runs (out/validation.md)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     head_rows = validate_heads(cfg, work, params)
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation_heads.md"), reports.validation_heads_markdown(cfg, head_rows))
-    return head_rows, validate(cfg, work, out, params)
+    return head_rows, validate(cfg, work, out, params) if control else []
 
 
 def run(cfg: dict, work: str, out: str, params=None) -> dict:
