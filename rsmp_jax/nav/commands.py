@@ -25,6 +25,7 @@ def _config(spec: str) -> dict:
 def _run(args) -> int:
     from rsmp_jax.errors import UserError
     from rsmp_jax.nav import efficientnet, experiment
+    from rsmp_jax.nav.reports import TITLES
 
     if args.stage == "predict" and not args.input:
         raise UserError("rsmp nav predict: give an image, a folder of images or an .mcap recording")
@@ -42,7 +43,7 @@ def _run(args) -> int:
         t0 = time.time()
         if stage == "predict":
             for name, best in experiment.predict(cfg, args.work, args.input, params, args.top):
-                print(name + ": " + "; ".join(f"{h.upper()} " + ", ".join(f"{c} {p:.2f}" for c, p in top) for h, top in best.items()))
+                print(name + ": " + "; ".join(f"{TITLES[h]} " + ", ".join(f"{c} {p:.2f}" for c, p in top) for h, top in best.items()))
         elif stage == "train" and args.images:
             rows = experiment.train_images(cfg, args.images, args.work, params)
             for h, r in rows.items():
