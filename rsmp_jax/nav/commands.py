@@ -63,8 +63,11 @@ def _run(args) -> int:
                   f"control {[(over, sm['success'], sm['episodes']) for over, sm in rows]} -> {args.out}/validation_heads.md, "
                   f"validation.md ({time.time() - t0:.0f} s)")
         else:
-            s = experiment.run(cfg, args.work, args.out, params)
+            s = experiment.run(cfg, args.work, args.out, params, closed=not args.table3_only)
             t3 = {h: round(100 * v["accuracy"], 1) for h, v in s["table3"].items()}
+            if args.table3_only:
+                print(f"run: test accuracy % {t3} -> {args.out}/table3.md ({time.time() - t0:.0f} s)")
+                continue
             print(f"run: test accuracy % {t3}; Table 4 success {s['table4']['success']}/{s['table4']['episodes']}, "
                   f"Figure 10 success {s['figure10']['success']}/{s['figure10']['episodes']} -> {args.out} ({time.time() - t0:.0f} s)")
     return 0
@@ -79,6 +82,7 @@ def register(subparsers) -> None:
     parser.add_argument("input", nargs="?", help="predict: an image, a folder of images or an .mcap recording")
     parser.add_argument("--images", default=None, help="train: a folder-per-class image set DIR/<prm|rrm|srm>/<class>/*")
     parser.add_argument("--topology", default=None, help="a building/topology JSON file for the planner (docs/navigation.md)")
+    parser.add_argument("--table3-only", action="store_true", help="run: Table 3 only (no closed-loop runs)")
     parser.add_argument("--heads-only", action="store_true", help="validate: only the head settings (no closed-loop runs)")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")

@@ -317,8 +317,9 @@ def validate_all(cfg: dict, work: str, out: str, params=None, control: bool = Tr
     return head_rows, validate(cfg, work, out, params) if control else []
 
 
-def run(cfg: dict, work: str, out: str, params=None) -> dict:
-    """Closed-loop experiments and all reports; returns the summary dict (also out/results.json)."""
+def run(cfg: dict, work: str, out: str, params=None, closed: bool = True) -> dict:
+    """Closed-loop experiments and all reports; returns the summary dict (also out/results.json).
+    closed=False: Table 3 only (out/table3.md, the confusion PNGs, out/results.json)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     models, meta, loop_cfg = _loop_setup(cfg, work, params)
     head_params, relu = models["heads"], cfg["heads"]["relu_logits"]
@@ -336,6 +337,10 @@ def run(cfg: dict, work: str, out: str, params=None) -> dict:
     for head in HEADS:
         reports.plot_confusion(summary["table3"][head]["confusion"], meta["names"][head], os.path.join(out, f"confusion_{head}.png"),
                                f"{TITLES[head]} on the test split (config {cfg['name']}), rows: truth, row-normalised")
+    if not closed:
+        reports.write_table3(cfg, out, summary)
+        write_text(os.path.join(out, "results.json"), json.dumps(summary, indent=1, default=float))
+        return summary
 
     t4 = table4_tasks(env["building"], cfg, seeds)
     f10 = figure10_tasks(env["building"], cfg, seeds)

@@ -5,6 +5,7 @@
     start_views(env, tasks, path)           the camera's first image of each start (PNG)
     plot_confusion(confusion, names, path, title)   a head's confusion matrix (PNG)
     write_reports(cfg, out, summary, r4, r10, variant_rows)   out/table3.md and out/navigation.md
+    write_table3(cfg, out, summary)         out/table3.md only
     validation_markdown(cfg, tasks, rows)   out/validation.md's text
 
 `results` are the dicts of `closed_loop.run`; `env` is `experiment.environment(...)`. Every file is
@@ -135,7 +136,8 @@ def failures(results):
     return "\n".join(out)
 
 
-def write_reports(cfg, out, summary, r4, r10, variant_rows):
+def write_table3(cfg, out, summary):
+    """out/table3.md from summary["table3"] and summary["srm_arbitrary"]."""
     t3, sp = summary["table3"], cfg["split"]
     lines = [f"# Table 3: the three perception heads (config `{cfg['name']}`)", "",
              f"Spatially disjoint split (collect.head_splits): whole {sp['block']} m floor blocks (PRM, SRM: whole stations "
@@ -166,6 +168,10 @@ def write_reports(cfg, out, summary, r4, r10, variant_rows):
     lines += ["", "Confusion matrices: " + ", ".join(f"`confusion_{h}.png`" for h in HEADS) + "."]
     write_text(os.path.join(out, "table3.md"), "\n".join(lines) + "\n")
 
+
+def write_reports(cfg, out, summary, r4, r10, variant_rows):
+    """out/table3.md and out/navigation.md."""
+    write_table3(cfg, out, summary)
     s4, s10 = summary["table4"], summary["figure10"]
     text = [f"# Closed-loop navigation (config `{cfg['name']}`)", "",
             "The controller sees only the camera image (three heads on frozen features); actuation noise "
