@@ -30,9 +30,14 @@ demo: setup
 test: setup
 	$(PY) -m pytest
 
-# train/eval/ablation/tables (docs/training.md): PROTOCOL is the config file's name (cpu, smoke, paper)
+# train/eval/ablation/tables (docs/training.md): PROTOCOL is the config file's name (cpu, smoke, paper).
+# The campaign runs in parts: `make ablation SEEDS=0,1,2 VARIANTS=m0,m5`; each finished run's record goes
+# to RECORDS (committed), and `make tables` rebuilds the tables from RECORDS alone.
 PROTOCOL ?= $(basename $(notdir $(firstword $(subst :, ,$(CONFIG)))))
 RUNS     ?= runs
+RECORDS  ?= experiments/results/runs
+SEEDS    ?= 0
+VARIANTS ?=
 .PHONY: ablation tables
 
 train: setup
@@ -44,10 +49,10 @@ eval: setup
 
 ablation: setup
 	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
-	$(RSMP) ablation --protocol $(PROTOCOL) --runs $(RUNS)
+	$(RSMP) ablation --protocol $(PROTOCOL) --runs $(RUNS) --records $(RECORDS) --seeds $(SEEDS) --variants "$(VARIANTS)"
 
 tables: setup
-	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RUNS)
+	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
 
 nav: setup
 	$(RSMP) nav all

@@ -6,8 +6,9 @@
 
 A protocol: `maps` per split (exact counts), how episodes are made (`sim`: SimConfig fields;
 `episodes_per_scene`: episodes sharing one generated scene), which steps become samples
-(`sampling`: "end" = the last step of each episode, "step" = every step, so an episode of T
-steps gives T maps; the last episode of a split is cut to hit the count), `mapping`
+(`sampling`: "end" = the last step of each episode, "last" = its last `last_steps` steps (the
+authors' loader feeds the last 4), "step" = every step, so an episode of T steps gives T maps; the
+last episode of a split is cut to hit the count), `mapping`
 (MapConfig fields, rsmp_jax/mapping/config.py), and `episodes_per_shard` (what a kill can lose).
 The paper's counts are its section 4.1: 39,256 / 5,100 / 5,404 accumulated maps.
 """
@@ -23,8 +24,11 @@ BASE = {
 PROTOCOLS = {
     "paper": {"maps": {"train": 39256, "val": 5100, "test": 5404}, "episodes_per_scene": 16,
               "episodes_per_shard": 32},
-    # Sized so that building it takes a few minutes on 2 cores and training on it about an hour.
-    "cpu": {"maps": {"train": 2000, "val": 300, "test": 300}},
+    # Many houses, few maps each (issue 11): 400 / 60 / 100 houses of 3 episodes, the last 4 steps
+    # of each episode as samples (steps 6-9 of 10, as the authors' loader), so test holds 1,200
+    # maps from 100 houses. Building it: about half an hour with 2 workers on 2 cores.
+    "cpu": {"maps": {"train": 4800, "val": 720, "test": 1200}, "episodes_per_scene": 3, "sampling": "last",
+            "last_steps": 4},
     "smoke": {"maps": {"train": 24, "val": 8, "test": 8}, "sim": {"steps": 4}, "episodes_per_scene": 2,
               "episodes_per_shard": 2},
 }

@@ -75,6 +75,10 @@ TABLES = {
             ("M4", "m4", "+ SeGRM, SpGRM sequential + sem. loss", (26.11, 0.4008, 34.52)),
             ("M5", "m5", "+ SeGRM, SpGRM parallel + sem. loss", (26.33, 0.4048, 35.21)),
         ],
+        # the paper's claims about Table 1, each judged by `rsmp tables` over seeds
+        "orderings": [("M5 > M0 (RSMPNet beats its UNet)", [("m5", "m0")]),
+                      ("parallel > sequential (M5 > M4)", [("m5", "m4")]),
+                      ("each module helps (M1, M2 > M0; M3 > M1)", [("m1", "m0"), ("m2", "m0"), ("m3", "m1")])],
     },
     "lambda": {
         "title": "Loss weight lambda_M on M5 (paper Table 2)",
@@ -85,6 +89,7 @@ TABLES = {
             ("0.7", "m5_lambda0.7", "", (26.24, 0.4028, 34.92)),
             ("0.9", "m5_lambda0.9", "", (25.87, 0.3983, 34.64)),
         ],
+        "orderings": [("lambda 0.3 best", [("m5", f"m5_lambda{lam}") for lam in (0.1, 0.5, 0.7, 0.9)])],
     },
     "comparison": {
         "title": "Comparison (paper Table 3)",
@@ -95,6 +100,9 @@ TABLES = {
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],
+        "orderings": [("RSMPNet > L2M > SSCNav > No Prediction",
+                       [("m5", "m0"), ("m0", "sscnav"), ("sscnav", "no_prediction")])],
+        "deterministic": ("no_prediction",),
     },
 }
 

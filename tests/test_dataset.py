@@ -139,3 +139,22 @@ def test_a_shard_of_the_wrong_shape_is_refused_at_open(dataset):
     write_json(dataset / "manifest.json", manifest)
     with pytest.raises(UserError, match="shard-00000.npz: map is float16\\[5, 8, 8, 20\\], expected float16\\[5, 8, 8, 27\\]"):
         open_split(str(dataset), "val")
+
+
+def test_sampled_steps_and_the_cpu_protocol_sizes():
+    from rsmp_jax.data.plan import load_protocol, sampled_steps, sim_plan
+
+    base = {"name": "t", "sampling": "step"}
+    assert sampled_steps(base, 5) == [0, 1, 2, 3, 4]
+    assert sampled_steps({**base, "sampling": "end"}, 5) == [4]
+    assert sampled_steps({**base, "sampling": "last", "last_steps": 4}, 10) == [6, 7, 8, 9]
+    assert sampled_steps({**base, "sampling": "last", "last_steps": 4}, 2) == [0, 1]
+    with pytest.raises(UserError, match="last_steps"):
+        sampled_steps({**base, "sampling": "last"}, 10)
+    with pytest.raises(UserError, match="sampling must be one of"):
+        sampled_steps({**base, "sampling": "first"}, 10)
+    cpu = load_protocol("cpu")  # issue 11: many houses, >= 1,000 test maps, later steps only
+    houses = {split: len({e["scene_seed"] for task in sim_plan(cpu, split) for e in task})
+              for split in ("train", "val", "test")}
+    assert houses["train"] >= 400 and houses["val"] >= 60 and houses["test"] >= 100
+    assert cpu["maps"]["test"] >= 1000 and sampled_steps(cpu, cpu["sim"]["steps"]) == [6, 7, 8, 9]

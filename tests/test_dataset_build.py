@@ -67,3 +67,35 @@ def test_code_fingerprint_counts_code_not_docs(tmp_path):
     assert code_fingerprint(tmp_path) == code_fingerprint()
     agent.write_text(source + "\nEXTRA = 1\n")
     assert code_fingerprint(tmp_path) != code_fingerprint()
+
+
+def test_ablation_in_parts_writes_records_that_rebuild_the_tables(smoke, tmp_path):
+    from rsmp_jax.campaign.ablation import plan_runs, run_ablation
+    from rsmp_jax.configs import load_attribute
+    from rsmp_jax.eval.tables import write_tables
+
+    out, _, _ = smoke
+    repo = Path(__file__).resolve().parents[1] / "experiments"
+    experiments = tmp_path / "experiments"
+    experiments.mkdir()
+    (experiments / "map_prediction.py").write_text(  # the real tables and variants, data in the fixture's dataset
+        f"exec(open({str(repo / 'map_prediction.py')!r}).read())\nPROTOCOLS['smoke']['data'] = {str(out)!r}\n")
+    (experiments / "smoke.py").write_text((repo / "smoke.py").read_text())
+    planned = plan_runs("smoke", experiments, (0, 1), ("m0", "no_prediction"))
+    assert [(v, s) for v, s, _ in planned] == [("m0", 0), ("m0", 1), ("no_prediction", 0)]
+    assert [c["train"]["seed"] for _, _, c in planned] == [0, 1, 0]
+    with pytest.raises(UserError, match="--variants: unknown m9"):
+        plan_runs("smoke", experiments, (0,), ("m9",))
+    with pytest.raises(UserError, match="--seeds"):
+        plan_runs("smoke", experiments, (), None)
+    records, results = tmp_path / "records", tmp_path / "results"
+    written = run_ablation("smoke", tmp_path / "runs", experiments=experiments, out_dir=results, records=records,
+                           seeds=(0, 1), variants=("no_prediction",), progress=False)
+    assert sorted(p.name for p in (records / "smoke-no_prediction-s0").iterdir()) == [
+        "config.json", "metrics-test.json", "metrics-test.md"]
+    comparison = (results / "comparison.md").read_text()
+    assert "[smoke-no_prediction-s0](runs/" not in comparison and "../records/smoke-no_prediction-s0" in comparison
+    assert "- RSMPNet > L2M > SSCNav > No Prediction: not run (m0, m5, sscnav missing)" in comparison
+    before = {p.name: p.read_bytes() for p in written}
+    again = write_tables(load_attribute(experiments / "map_prediction.py", "TABLES"), records, "smoke", results)
+    assert {p.name: p.read_bytes() for p in again} == before

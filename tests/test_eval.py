@@ -42,11 +42,13 @@ def test_evaluator_equals_a_numpy_loop_on_all_and_unobserved_cells():
     assert result["maps"] == 7 and result["all"]["cells"] == 7 * 8 * 8
 
 
-def fake_run(root, name, protocol, variant, miou):
+def fake_run(root, name, protocol, variant, miou, seed=None):
     run = root / name
     run.mkdir()
-    (run / "config.json").write_text(json.dumps({"name": f"{protocol}.py:{variant}", "protocol": protocol,
-                                                 "variant": variant}))
+    config = {"name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant}
+    if seed is not None:
+        config["train"] = {"seed": seed}
+    (run / "config.json").write_text(json.dumps(config))
     confusion = np.diag(np.arange(27) + 1)
     confusion[0, 1] = 1
     result = {"config": variant, "split": "test", "step": 12, "maps": 3, "all": scores(confusion),
@@ -74,3 +76,34 @@ def test_tables_come_from_run_directories(tmp_path):
     fake_run(runs, "cpu-m0-again", "cpu", "m0", 0.2)
     with pytest.raises(UserError, match="two runs of cpu.py:m0"):
         write_tables(tables, runs, "cpu", tmp_path / "out")
+
+
+def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
+    from rsmp_jax.eval.tables import collect_runs, verdict
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for seed, (m0, m5, m1) in enumerate([(0.10, 0.20, 0.11), (0.12, 0.21, 0.09), (0.11, 0.22, 0.10)]):
+        fake_run(runs, f"cpu-m0-s{seed}", "cpu", "m0", m0, seed)
+        fake_run(runs, f"cpu-m5-s{seed}", "cpu", "m5", m5, seed)
+        fake_run(runs, f"cpu-m1-s{seed}", "cpu", "m1", m1, seed)
+    fake_run(runs, "cpu-np", "cpu", "no_prediction", 0.05)
+    fake_run(runs, "cpu-m2-s0", "cpu", "m2", 0.3, 0)
+    tables = {"t": {"title": "T", "rows": [("M0", "m0", "", (1, 0.1, 1)), ("M5", "m5", "", (2, 0.2, 2))],
+                    "orderings": [("M5 > M0", [("m5", "m0")]), ("M0 > M5", [("m0", "m5")]),
+                                  ("M1 > M0", [("m1", "m0")]), ("M3 > M0", [("m3", "m0")]),
+                                  ("M2 > M0", [("m2", "m0")]), ("M0 > NP", [("m0", "no_prediction")])],
+                    "deterministic": ("no_prediction",)}}
+    [path] = write_tables(tables, runs, "cpu", tmp_path / "out")
+    text = path.read_text()
+    m0 = next(line for line in text.splitlines() if line.startswith("| M0 "))
+    assert "| 3 | 11.00 ± 1.00 |" in m0 and m0.count("[cpu-m0-s") == 3
+    found = collect_runs(runs, "cpu")
+    assert [seed for _, _, seed in found["m0"]] == [0, 1, 2]
+    assert "- M5 > M0: holds" in text
+    assert "- M0 > M5: reversed: m0 - m5 = -10.00" in text
+    assert "- M1 > M0: not resolved: m1 - m0 = -1.00" in text
+    assert "- M3 > M0: not run (m3 missing)" in text
+    assert "- M2 > M0: not resolved: m2 - m0 = +19.00 with n = 1, 3" in text  # one seed is not enough
+    assert verdict(found, [("m0", "no_prediction")], ("no_prediction",)) == "holds"
+    assert verdict(found, [("m0", "no_prediction")]).startswith("not resolved")

@@ -1,36 +1,70 @@
-"""`rsmp ablation`: every run the map-prediction tables need, one after another, then the tables.
+"""`rsmp ablation`: the runs the map-prediction tables need, one after another, then the tables.
 
-    run_ablation("cpu", runs_root="runs")   # runs/cpu-<variant> for each variant in ABLATION
+    run_ablation("cpu", runs_root="runs", seeds=(0, 1, 2), variants=("m0", "m5"))
+        # runs/cpu-<variant>-s<seed> for each chosen variant and seed; returns the table files written
 
-Restartable at any point: a finished run is skipped (its checkpoint is at the last step), an
-unfinished one resumes from its checkpoint, and a run is (re-)evaluated on the test split only
-when its metrics-test.json is missing or older than its checkpoint. Variants, protocols and
-tables come from experiments/map_prediction.py; the configs from experiments/<protocol>.py.
+Restartable at any point and runnable in parts: a finished run is skipped (its checkpoint is at the
+last step), an unfinished one resumes from its checkpoint, and a run is (re-)evaluated on the test
+split only when its metrics-test.json is missing or older than its checkpoint. Each finished run's
+record (config.json, log.jsonl, metrics-test.json/.md; no checkpoint) is copied to `records`, where
+the committed tables link and from where `rsmp tables` rebuilds them. Variants without anything to
+train (no_prediction) run once, as seed 0. Variants, protocols and tables come from
+experiments/map_prediction.py; the configs from experiments/<protocol>.py; the seed is the
+config's train.seed.
 """
 
 import json
 from pathlib import Path
 
 from rsmp_jax.configs import load_attribute
+from rsmp_jax.errors import UserError
 from rsmp_jax.eval.run import evaluate_run, metrics_path
 from rsmp_jax.eval.tables import SPLIT, write_tables
+from rsmp_jax.files import write_text
 from rsmp_jax.train.config import load_config
 from rsmp_jax.train.loop import train
+from rsmp_jax.train.rundir import CONFIG, LOG
+
+RECORD_FILES = (CONFIG, LOG, f"metrics-{SPLIT}.json", f"metrics-{SPLIT}.md")
+
+
+def plan_runs(protocol: str, experiments, seeds, variants=None) -> list:
+    """[(variant, seed, config)] in order: each variant over its seeds, the lambda sweep last."""
+    known = load_attribute(f"{experiments}/map_prediction.py", "ABLATION")
+    chosen = tuple(variants) if variants else known
+    unknown = [v for v in chosen if v not in known]
+    if unknown:
+        raise UserError(f"--variants: unknown {', '.join(unknown)} (known: {', '.join(known)})")
+    if not seeds or any(not isinstance(s, int) or s < 0 for s in seeds):
+        raise UserError(f"--seeds: expected non-negative integers, got {list(seeds)}")
+    runs = []
+    for variant in chosen:
+        config = load_config(f"{experiments}/{protocol}.py:{variant}")
+        for seed in (seeds if config["model"]["name"] != "no_prediction" else (0,)):
+            runs.append((variant, seed, {**config, "train": {**config["train"], "seed": seed}}))
+    return runs
+
+
+def copy_record(run_dir: Path, records: Path) -> None:
+    target = records / run_dir.name
+    target.mkdir(parents=True, exist_ok=True)
+    for name in RECORD_FILES:
+        if (run_dir / name).is_file():
+            write_text(target / name, (run_dir / name).read_text())
 
 
 def run_ablation(protocol: str, runs_root, *, experiments="experiments", out_dir="experiments/results",
-                 progress: bool = True) -> list:
-    """-> the table files written."""
-    spec_file = f"{experiments}/map_prediction.py"
-    variants = load_attribute(spec_file, "ABLATION")
-    for number, variant in enumerate(variants, start=1):
-        config = load_config(f"{experiments}/{protocol}.py:{variant}")
-        run_dir = Path(runs_root) / f"{protocol}-{variant}"
-        print(f"[{number}/{len(variants)}] {config['name']} -> {run_dir}", flush=True)
+                 records="experiments/results/runs", seeds=(0,), variants=None, progress: bool = True) -> list:
+    """-> the table files written (from all records of `protocol`, not only this call's runs)."""
+    runs = plan_runs(protocol, experiments, seeds, variants)
+    for number, (variant, seed, config) in enumerate(runs, start=1):
+        run_dir = Path(runs_root) / f"{protocol}-{variant}-s{seed}"
+        print(f"[{number}/{len(runs)}] {config['name']} seed {seed} -> {run_dir}", flush=True)
         summary = train(config, run_dir, progress=progress)
         metrics = metrics_path(run_dir, SPLIT)
         if not metrics.is_file() or json.loads(metrics.read_text())["step"] != summary["step"]:
             result = evaluate_run(run_dir, SPLIT, progress=progress)
             print(f"    {SPLIT}: mIoU {100 * result['all']['mIoU']:.2f}  mF1 {result['all']['mF1']:.4f}  "
                   f"mAcc {100 * result['all']['mAcc']:.2f}", flush=True)
-    return write_tables(load_attribute(spec_file, "TABLES"), runs_root, protocol, out_dir)
+        copy_record(run_dir, Path(records))
+    return write_tables(load_attribute(f"{experiments}/map_prediction.py", "TABLES"), records, protocol, out_dir)

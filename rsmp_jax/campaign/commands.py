@@ -4,7 +4,7 @@ and rsmp_jax.eval.tables."""
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("tables", help="write the paper's Tables 1-3 from run directories")
-    p.add_argument("--runs", default="runs", help="folder of run directories")
+    p.add_argument("--runs", default="experiments/results/runs", help="folder of run directories or their records")
     p.add_argument("--protocol", default="cpu")
     p.add_argument("--tables", default="experiments/map_prediction.py", help="file defining TABLES")
     p.add_argument("--out", default="experiments/results")
@@ -15,6 +15,10 @@ def register(subparsers) -> None:
     p.add_argument("--runs", default="runs")
     p.add_argument("--experiments", default="experiments", help="folder with map_prediction.py and PROTOCOL.py")
     p.add_argument("--out", default="experiments/results")
+    p.add_argument("--records", default="experiments/results/runs",
+                   help="where each finished run's record (config, log, metrics) is copied; the tables read it")
+    p.add_argument("--seeds", default="0", help="comma-separated train seeds, e.g. 0,1,2")
+    p.add_argument("--variants", default="", help="comma-separated variants (default: every variant of the tables)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(run=run_ablation)
 
@@ -29,7 +33,13 @@ def run_tables(args) -> None:
 
 def run_ablation(args) -> None:
     from rsmp_jax.campaign.ablation import run_ablation as run
+    from rsmp_jax.errors import UserError
 
-    for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=args.out,
-                    progress=not args.no_progress):
+    try:
+        seeds = tuple(int(s) for s in args.seeds.split(",") if s.strip())
+    except ValueError:
+        raise UserError(f"--seeds: expected comma-separated integers, got {args.seeds!r}") from None
+    variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
+    for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=args.out, records=args.records,
+                    seeds=seeds, variants=variants, progress=not args.no_progress):
         print(f"wrote {path}")

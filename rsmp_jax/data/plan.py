@@ -20,6 +20,7 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.sim.plan import episode_plan
 
 SPLITS = ("train", "val", "test")
+SAMPLINGS = ("end", "last", "step")
 
 
 def load_protocol(name: str, path=None) -> dict:
@@ -29,11 +30,23 @@ def load_protocol(name: str, path=None) -> dict:
     return load_config(f"{path or experiments_file('datasets.py')}:{name}", where="--protocol")
 
 
+def sampled_steps(protocol: dict, steps: int) -> list:
+    """The steps of a `steps`-step episode that become samples: protocol["sampling"] "end" (the last),
+    "last" (the last protocol["last_steps"], as the authors' loader feeds the last 4), "step" (all)."""
+    sampling = protocol["sampling"]
+    if sampling not in SAMPLINGS:
+        raise UserError(f"protocol {protocol['name']}: sampling must be one of {', '.join(SAMPLINGS)}, got {sampling!r}")
+    if sampling == "step":
+        return list(range(steps))
+    last = protocol.get("last_steps") if sampling == "last" else 1
+    if not isinstance(last, int) or isinstance(last, bool) or last < 1:
+        raise UserError(f"protocol {protocol['name']}: sampling 'last' needs last_steps >= 1, got {last!r}")
+    return list(range(max(0, steps - last), steps))
+
+
 def sim_plan(protocol: dict, split: str) -> list:
     """The split's shards as tasks: lists of {"id", "scene_seed", "episode_seed", "cap"}."""
-    if protocol["sampling"] not in ("end", "step"):
-        raise UserError(f"protocol {protocol['name']}: sampling must be 'end' or 'step', got {protocol['sampling']!r}")
-    per_episode = 1 if protocol["sampling"] == "end" else protocol["sim"]["steps"]
+    per_episode = len(sampled_steps(protocol, protocol["sim"]["steps"]))
     n_maps = protocol["maps"][split]
     n_episodes = math.ceil(n_maps / per_episode)
     # The same episodes as `rsmp simulate --split SPLIT --episodes-per-scene E` writes.

@@ -5,22 +5,18 @@
 
 A task is one shard's list of episode references (rsmp_jax.data.plan). `Sources` simulates an
 episode or reads its MCAP file, and regenerates its scene for the ground truth, caching the last
-scene (consecutive episodes share scenes). Which steps become samples: protocol["sampling"] "end"
-(the last step of each episode) or "step" (every step), at most ref["cap"] of them.
+scene (consecutive episodes share scenes). Which steps become samples: `plan.sampled_steps`
+(the last, the last few, or every step of each episode), at most ref["cap"] of them.
 """
 
 import numpy as np
 
 from rsmp_jax.data.mcap_io import read_episode
+from rsmp_jax.data.plan import sampled_steps
 from rsmp_jax.mapping import MapConfig
 from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
 from rsmp_jax.sim.generate import generate_scene
 from rsmp_jax.sim.simulate import sim_config, simulate_episode
-
-
-def sample_steps(protocol: dict, steps: int, cap: int) -> list:
-    chosen = [steps - 1] if protocol["sampling"] == "end" else list(range(steps))
-    return chosen[:cap]
 
 
 class Sources:
@@ -51,7 +47,7 @@ def shard_samples(protocol: dict, task: list, sources: Sources) -> dict:
         episode, scene, where = sources.episode(ref)
         validate_episode(episode, where)
         cap = episode.steps if ref["cap"] is None else ref["cap"]
-        steps = np.array(sample_steps(protocol, episode.steps, cap))
+        steps = np.array(sampled_steps(protocol, episode.steps)[:cap])
         maps, observed = accumulate(episode, config)
         labels = ground_truth(scene.labels, scene.resolution, episode.poses[steps], config)
         parts["map"].append(maps[steps])

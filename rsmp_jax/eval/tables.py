@@ -3,9 +3,12 @@
     write_tables(TABLES, runs_root, protocol, out_dir)   # -> [written paths]
 
 TABLES (experiments/map_prediction.py) maps a table name to {"title", "rows": [(label, variant,
-description, (paper mIoU %, paper mF1, paper mAcc %))]}. A run directory under `runs_root` fills
-the row of its config's variant when its config's protocol is `protocol` and it holds
-metrics-test.json; a row without such a run says "not run". Our numbers are never typed in.
+description, (paper mIoU %, paper mF1, paper mAcc %))], "orderings": [(claim, [(better, worse)
+variant pairs])], "deterministic": variants without seed noise}. The run directories under
+`runs_root` fill the row of their config's variant, one per seed (train.seed), when their
+config's protocol is `protocol` and they hold metrics-test.json; a row prints mean ± sample std
+and n, and each claimed ordering gets a verdict (`verdict`); a row without runs says "not run".
+Our numbers are never typed in.
 A table with "figures": ("iou", "acc") also gets <name>-iou.png, <name>-acc.png: per-class bars of
 its runs, like the paper's Figs. 6-7.
 """
@@ -13,6 +16,8 @@ its runs, like the paper's Figs. 6-7.
 import json
 import os
 from pathlib import Path
+
+import numpy as np
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import save_per_class_bars
@@ -25,7 +30,7 @@ METRIC_NAMES = {"iou": "IoU", "f1": "F1", "acc": "Acc"}
 
 
 def collect_runs(runs_root, protocol: str) -> dict:
-    """-> {variant: (run_dir, eval result)} for the finished-and-evaluated runs of `protocol`."""
+    """-> {variant: [(run_dir, eval result, seed), ...] by seed} for the evaluated runs of `protocol`."""
     found = {}
     for config_path in sorted(Path(runs_root).glob("*/config.json")):
         run_dir = config_path.parent
@@ -33,32 +38,83 @@ def collect_runs(runs_root, protocol: str) -> dict:
         metrics = run_dir / f"metrics-{SPLIT}.json"
         if config.get("protocol") != protocol or not metrics.is_file():
             continue
-        variant = config["variant"]
-        if variant in found:
-            raise UserError(f"{runs_root}: two runs of {protocol}.py:{variant} ({found[variant][0]} and {run_dir}); "
-                            "move one away")
-        found[variant] = (run_dir, json.loads(metrics.read_text()))
-    return found
+        variant, seed = config["variant"], config.get("train", {}).get("seed")
+        runs = found.setdefault(variant, [])
+        twin = next((r for r in runs if r[2] == seed), None)
+        if twin is not None:
+            raise UserError(f"{runs_root}: two runs of {protocol}.py:{variant} with seed {seed} ({twin[0]} and "
+                            f"{run_dir}); move one away")
+        runs.append((run_dir, json.loads(metrics.read_text()), seed))
+    return {variant: sorted(runs, key=lambda r: (r[2] is None, r[2])) for variant, runs in found.items()}
+
+
+def summary(runs: list, subset: str, key: str) -> tuple:
+    """(mean, sample standard deviation or None for one run, n) of a metric over seeds."""
+    values = np.array([result[subset][key] for _, result, _ in runs], float)
+    return float(values.mean()), (float(values.std(ddof=1)) if len(values) > 1 else None), len(values)
+
+
+def per_class_mean(runs: list, metric: str) -> list:
+    """Per-class `metric` over all cells averaged over seeds; None for a class absent from the truth."""
+    per_run = [result["all"][metric] for _, result, _ in runs]
+    return [None if any(v[c] is None for v in per_run) else float(np.mean([v[c] for v in per_run]))
+            for c in range(len(per_run[0]))]
+
+
+def mean_std(runs: list, subset: str, key: str) -> str:
+    mean, std, _ = summary(runs, subset, key)
+    return fmt(mean, key) + ("" if std is None else f" ± {fmt(std, key)}")
+
+
+def verdict(runs: dict, pairs, deterministic=()) -> str:
+    """Does every (better, worse) pair hold on test mIoU over all cells, by more than 2 standard
+    errors of the difference of means? -> "holds", "reversed: ...", "not resolved: ..." or "not run"."""
+    missing = sorted({v for pair in pairs for v in pair if v not in runs})
+    if missing:
+        return f"not run ({', '.join(missing)} missing)"
+    notes, reversed_ = [], []
+    for better, worse in pairs:
+        (m1, s1, n1), (m2, s2, n2) = summary(runs[better], "all", "mIoU"), summary(runs[worse], "all", "mIoU")
+        spreads = [0.0 if v in deterministic else s for v, s in ((better, s1), (worse, s2))]
+        if None in spreads:
+            notes.append(f"{better} - {worse} = {100 * (m1 - m2):+.2f} with n = {n1}, {n2}")
+            continue
+        se = float(np.sqrt(spreads[0] ** 2 / n1 + spreads[1] ** 2 / n2))
+        gap = f"{better} - {worse} = {100 * (m1 - m2):+.2f} (2 SE = {200 * se:.2f})"
+        if m1 - m2 > 2 * se:
+            continue
+        (reversed_ if m2 - m1 > 2 * se else notes).append(gap)
+    if reversed_:
+        return "reversed: " + "; ".join(reversed_)
+    return "not resolved: " + "; ".join(notes) if notes else "holds"
 
 
 def table_markdown(table: dict, runs: dict, protocol: str, out_dir) -> str:
     lines = [f"# {table['title']}: protocol `{protocol}`", "",
              f"Ours: {SPLIT} split of our simulated dataset (generated by `rsmp tables` from the run "
-             "directories linked below); paper: its MP3D/Habitat dataset, so only the orderings "
-             "compare. mIoU and mAcc in %, mF1 as a fraction; means over the classes present in the "
-             "ground truth; 'all' counts every cell, 'unobs.' only cells unobserved in the input.", "",
-             "| method | | mIoU all | mF1 all | mAcc all | mIoU unobs. | mF1 unobs. | mAcc unobs. "
-             "| paper mIoU | paper mF1 | paper mAcc | run |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "directories linked below), mean ± sample standard deviation over n seeds; paper: its "
+             "MP3D/Habitat dataset, one run, so only the orderings compare. mIoU and mAcc in %, mF1 as a "
+             "fraction; means over the classes present in the ground truth; 'all' counts every cell, "
+             "'unobs.' only cells unobserved in the input.", "",
+             "| method | | n | mIoU all | mF1 all | mAcc all | mIoU unobs. | mF1 unobs. | mAcc unobs. "
+             "| paper mIoU | paper mF1 | paper mAcc | runs |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, variant, description, paper in table["rows"]:
         if variant in runs:
-            run_dir, result = runs[variant]
-            ours = [fmt(result[subset][key], key) for subset in ("all", "unobserved") for key in ("mIoU", "mF1", "mAcc")]
-            link = f"[{run_dir.name}]({os.path.relpath(run_dir, out_dir)}) (step {result['step']})"
+            seeds = runs[variant]
+            ours = [str(len(seeds))] + [mean_std(seeds, subset, key) for subset in ("all", "unobserved")
+                                        for key in ("mIoU", "mF1", "mAcc")]
+            link = ", ".join(f"[{run_dir.name}]({os.path.relpath(run_dir, out_dir)}) (step {result['step']})"
+                             for run_dir, result, _ in seeds)
         else:
-            ours, link = ["not run"] + [""] * 5, ""
+            ours, link = ["0", "not run"] + [""] * 5, ""
         theirs = [f"{paper[0]:.2f}", f"{paper[1]:.4f}", f"{paper[2]:.2f}"]
         lines.append(f"| {label} | {description} | " + " | ".join(ours + theirs) + f" | {link} |")
+    orderings = table.get("orderings", ())
+    if orderings:
+        lines += ["", "The paper's orderings here (test mIoU, all cells; 'holds' = every gap above 2 standard "
+                  "errors of the difference of the means):", ""]
+        lines += [f"- {claim}: {verdict(runs, pairs, table.get('deterministic', ()))}" for claim, pairs in orderings]
     return "\n".join(lines) + "\n"
 
 
@@ -72,7 +128,8 @@ def write_tables(tables: dict, runs_root, protocol: str, out_dir) -> list:
         write_text(path, table_markdown(table, runs, protocol, out_dir))
         written.append(path)
         for metric in table.get("figures", ()):
-            series = {label: runs[variant][1]["all"][metric] for label, variant, _, _ in table["rows"] if variant in runs}
+            series = {label: per_class_mean(runs[variant], metric) for label, variant, _, _ in table["rows"]
+                      if variant in runs}
             if series:
                 figure = out_dir / f"{name}-{metric}.png"
                 save_per_class_bars(figure, series, METRIC_NAMES[metric],
