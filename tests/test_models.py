@@ -7,6 +7,7 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.dense import relation_bce_dense
+from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model
 
 KEY = jax.random.key(0)
@@ -106,8 +107,9 @@ def m5_step():
         grad_fn = jax.value_and_grad(lambda p: model.loss(p, state, batch, train=True), has_aux=True)
         (loss, (new_state, metrics)), grads = grad_fn(params)
         logits, _, aux = model.apply(params, state, batch["map"], train=True)  # what the loss saw
-        dense_bce = relation_bce_dense(aux["full"]["m"], aux["full"]["a_obj"], batch["labels"])
-        return loss, new_state, metrics, grads, logits, aux["full"]["m"], dense_bce
+        m, a_obj = aux["full"]["m"], aux["full"]["a_obj"]
+        bce = (relation_bce(m, a_obj, batch["labels"], None, True), relation_bce_dense(m, a_obj, batch["labels"]))
+        return loss, new_state, metrics, grads, logits, m, bce
 
     # the same program with LLVM's slow optimisations off: half the compile time of a test that
     # runs it once (the numerics are XLA's either way; the tolerances below are float32's)
@@ -116,11 +118,14 @@ def m5_step():
 
 
 def test_m5_loss_is_lambda_ce_plus_relation_bce(m5_step):
-    model, _, _, _, (loss, _, metrics, _, _, m, dense_bce) = m5_step
+    model, _, _, _, (loss, _, metrics, _, _, m, (fast_bce, dense_bce)) = m5_step
     lam = model.config["lambda"]
     np.testing.assert_allclose(loss, lam * metrics["ce"] + (1 - lam) * metrics["relation_bce"], rtol=1e-6)
-    # the fast relationship loss (hard M_p, class counts) equals the N x N formula
-    np.testing.assert_allclose(metrics["relation_bce"], dense_bce, rtol=1e-5)
+    # the fast relationship loss (hard M_p, class counts) equals the N x N formula on the same aux
+    np.testing.assert_allclose(fast_bce, dense_bce, rtol=1e-5)
+    # the loss's own forward is a second trace of the same network: batch norm over 2 values per
+    # channel at the 1 x 1 bottleneck (layer4, lat4) amplifies float32 rounding between the two
+    np.testing.assert_allclose(metrics["relation_bce"], fast_bce, rtol=1e-3)
     assert 2.0 < float(metrics["ce"]) < 6.0 and np.isfinite(float(loss))
     m = np.asarray(m)  # majority pooling at full resolution: one-hot rows where observed, else zero
     assert set(np.unique(m.sum(-1))) <= {0.0, 1.0} and m.sum() > 0

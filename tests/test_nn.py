@@ -180,10 +180,14 @@ def test_resnet18_stages_strides_and_parameter_count():
 
 
 def test_resnet_unet_parameter_count_equals_l2m():
-    """L2M's PyTorch ResNetUNet(27 in, 27 out) has 17,890,587 parameters (encoder + decoder)."""
+    """L2M's PyTorch ResNetUNet(27 in, 27 out) has 17,895,323 parameters as PyTorch counts them
+    (conv weights and biases, batch-norm gamma and beta; running statistics are buffers): every
+    decoder convrelu is Conv -> BatchNorm2d -> ReLU, 2 x 2,368 BN parameters over the decoder."""
     _, params, state = abstract_init(resnet_unet(27, 1.0), (64, 64, 27))
-    assert _count(params) == 17_890_587
+    assert _count(params) == 17_895_323
+    assert sum(_count(block["bn"]) for name, block in params["decoder"].items() if name != "head") == 2 * 2_368
     assert set(params) == {"encoder", "decoder", "hooks"} and params["hooks"] == {}
+    assert set(state["decoder"]) == set(params["decoder"]) - {"head"}
 
 
 @pytest.mark.parametrize("skips,width,hw", [(True, 0.125, (32, 64)), (False, 0.25, (64, 32))])

@@ -5,9 +5,9 @@
     logits, new_state, aux = net.apply(params, state, x, train=True)  # x (B, H, W, C_in)
 
 Encoder: ResNet-18 stages layer0..layer4 (`rsmp_jax.nn.resnet`), at strides 2, 4, 8, 16, 32.
-Decoder with skips (L2M): lateral 1x1 conv+ReLU on every encoder output; at each scale the
+Decoder with skips (L2M): lateral 1x1 conv-BN-ReLU on every encoder output; at each scale the
 decoder map is upsampled x2 (bilinear, align_corners) and concatenated with the lateral of the
-same resolution, then a 3x3 conv+ReLU:
+same resolution, then a 3x3 conv-BN-ReLU (L2M's convrelu is Conv2d -> BatchNorm2d -> ReLU):
 
 | block | input                                 | out channels (width 1) | resolution |
 |-------|---------------------------------------|------------------------|------------|
@@ -18,7 +18,7 @@ same resolution, then a 3x3 conv+ReLU:
 | full  | up(up0) ++ orig1(orig0(x))            | 64                     | H          |
 | head  | 1x1 conv of full                      | num_classes            | H          |
 
-orig0, orig1 are the full-resolution branch (3x3 conv+ReLU, 64 channels each). With skips=False
+orig0, orig1 are the full-resolution branch (3x3 conv-BN-ReLU, 64 channels each). With skips=False
 (the SSCNav-style encoder-decoder) there are no laterals, no concatenations and no full-resolution
 branch: the same blocks see only the upsampled decoder map.
 
@@ -27,7 +27,7 @@ layer0..layer4, up3..up0, full; a hook is initialised with that block's feature 
 lateral or upsampling): `x, hook_state, hook_aux = hook.apply(params, state, x, inputs, train=...)`
 where `inputs` is the network input. The Relationship Reasoning Layers are such hooks. params read
 {"encoder": {"layer0": ...}, "decoder": {"lat0": ..., "up3": ..., "head": ...}, "hooks": {block: ...}},
-state likewise ({"encoder": ..., "hooks": ...}); aux is {block: hook_aux} for the hooks whose aux
+state likewise ({"encoder": ..., "decoder": {block: batch-norm statistics}, "hooks": ...}); aux is {block: hook_aux} for the hooks whose aux
 is not empty.
 """
 
@@ -36,7 +36,8 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from rsmp_jax.nn.layers import BlockHook, Layer, Module, conv2d
+from rsmp_jax.nn.layers import BlockHook, Module, conv2d
+from rsmp_jax.nn.norm import batch_norm
 from rsmp_jax.nn.resize import resize_bilinear
 from rsmp_jax.nn.resnet import resnet18_stages, scaled
 
@@ -48,10 +49,21 @@ _LATERAL = {"layer0": 64, "layer1": 64, "layer2": 128, "layer3": 256, "layer4": 
 DOWNSAMPLING = 32
 
 
-def conv_relu(features: int, kernel: int, padding: int) -> Layer:
-    """L2M's convrelu: conv (PyTorch's default init) then ReLU."""
-    conv = conv2d(features, kernel, 1, padding)
-    return Layer(conv.init, lambda params, x: jax.nn.relu(conv.apply(params, x)))
+def conv_relu(features: int, kernel: int, padding: int) -> Module:
+    """L2M's convrelu: conv (PyTorch's default init, with bias), batch norm, ReLU.
+    params {"conv": {"w", "b"}, "bn": {"scale", "bias"}}; state: the batch norm's {"mean", "var"}."""
+    conv, bn = conv2d(features, kernel, 1, padding), batch_norm()
+
+    def init(key, in_shape):
+        shape, conv_params = conv.init(key, in_shape)
+        _, bn_params, bn_state = bn.init(None, shape)
+        return shape, {"conv": conv_params, "bn": bn_params}, bn_state
+
+    def apply(params, state, x, *, train: bool):
+        y, new_state = bn.apply(params["bn"], state, conv.apply(params["conv"], x), train=train)
+        return jax.nn.relu(y), new_state
+
+    return Module(init, apply)
 
 
 def _upsample2(x):
@@ -78,7 +90,7 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
             raise ValueError(f"resnet_unet: map size {h}x{w} must be a multiple of {DOWNSAMPLING}")
         keys = iter(jax.random.split(key, 32))
         params = {"encoder": {}, "decoder": {}, "hooks": {}}
-        state = {"encoder": {}, "hooks": {}}
+        state = {"encoder": {}, "decoder": {}, "hooks": {}}
         shapes = {}
 
         def add_hook(name, shape):
@@ -86,7 +98,7 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
                 params["hooks"][name], state["hooks"][name] = hook_of[name].init(next(keys), shape, tuple(in_shape))
 
         def dec(name, shape):
-            shape, params["decoder"][name] = layers[name].init(next(keys), shape)
+            shape, params["decoder"][name], state["decoder"][name] = layers[name].init(next(keys), shape)
             return shape
 
         shape = tuple(in_shape)
@@ -109,7 +121,7 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
         return shape, params, state
 
     def apply(params, state, x, *, train: bool):
-        new_state = {"encoder": {}, "hooks": {}}
+        new_state = {"encoder": {}, "decoder": {}, "hooks": {}}
         aux = {}
 
         def hooked(name, y):
@@ -121,7 +133,11 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
                 aux[name] = hook_aux
             return y
 
-        dec = lambda name, y: layers[name].apply(params["decoder"][name], y)
+        def dec(name, y):
+            y, new_state["decoder"][name] = layers[name].apply(params["decoder"][name], state["decoder"][name],
+                                                               y, train=train)
+            return y
+
         feats, y = {}, x
         for name, stage in encoder:
             y, new_state["encoder"][name] = stage.apply(params["encoder"][name], state["encoder"][name],
