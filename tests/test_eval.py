@@ -89,12 +89,13 @@ def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
         fake_run(runs, f"cpu-m1-s{seed}", "cpu", "m1", m1, seed)
     fake_run(runs, "cpu-np", "cpu", "no_prediction", 0.05)
     fake_run(runs, "cpu-m2-s0", "cpu", "m2", 0.3, 0)
-    tables = {"t": {"title": "T", "rows": [("M0", "m0", "", (1, 0.1, 1)), ("M5", "m5", "", (2, 0.2, 2))],
+    tables = {"t": {"title": "T", "figures": ("iou",), "rows": [("M0", "m0", "", (1, 0.1, 1)), ("M5", "m5", "", (2, 0.2, 2))],
                     "orderings": [("M5 > M0", [("m5", "m0")]), ("M0 > M5", [("m0", "m5")]),
                                   ("M1 > M0", [("m1", "m0")]), ("M3 > M0", [("m3", "m0")]),
                                   ("M2 > M0", [("m2", "m0")]), ("M0 > NP", [("m0", "no_prediction")])],
                     "deterministic": ("no_prediction",)}}
-    [path] = write_tables(tables, runs, "cpu", tmp_path / "out")
+    path, figure = write_tables(tables, runs, "cpu", tmp_path / "out")
+    assert figure.read_bytes()[:4] == b"\x89PNG"  # per-class bars with error bars over the 3 seeds
     text = path.read_text()
     m0 = next(line for line in text.splitlines() if line.startswith("| M0 "))
     assert "| 3 | 11.00 ± 1.00 |" in m0 and m0.count("[cpu-m0-s") == 3

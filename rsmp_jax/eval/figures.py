@@ -70,9 +70,10 @@ def save_panels(path, maps, pred, *, labels=None, observed=None) -> None:
     plt.close(fig)
 
 
-def save_per_class_bars(path, series: dict, metric: str, title: str) -> None:
+def save_per_class_bars(path, series: dict, metric: str, title: str, errors=None) -> None:
     """Grouped bars, one group per class: series = {method: per-class values in [0, 1] or None}
-    (like the paper's Figs. 6-7), values drawn in %."""
+    (like the paper's Figs. 6-7), values drawn in %; errors = {method: per-class standard
+    deviations or None} draws error bars (over seeds)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,7 +84,10 @@ def save_per_class_bars(path, series: dict, metric: str, title: str) -> None:
     fig, ax = plt.subplots(figsize=(14, 4))
     for i, (label, values) in enumerate(series.items()):
         heights = [100 * v if v is not None else 0.0 for v in values]
-        ax.bar(x + (i - (len(series) - 1) / 2) * width, heights, width, label=label)
+        spread = (errors or {}).get(label)
+        yerr = None if spread is None else [100 * e if e is not None else 0.0 for e in spread]
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, heights, width, label=label, yerr=yerr,
+               error_kw={"elinewidth": 0.6, "capsize": 1.5})
     ax.set_xticks(x, NAMES, rotation=60, ha="right", fontsize=8)
     ax.set_ylabel(f"{metric} (%)")
     ax.set_title(title, fontsize=10)

@@ -54,10 +54,11 @@ def summary(runs: list, subset: str, key: str) -> tuple:
     return float(values.mean()), (float(values.std(ddof=1)) if len(values) > 1 else None), len(values)
 
 
-def per_class_mean(runs: list, metric: str) -> list:
-    """Per-class `metric` over all cells averaged over seeds; None for a class absent from the truth."""
+def per_class(runs: list, metric: str, reduce) -> list:
+    """Per-class `metric` over all cells reduced over seeds (np.mean, or a std with ddof=1 for two
+    or more seeds); None for a class absent from the truth."""
     per_run = [result["all"][metric] for _, result, _ in runs]
-    return [None if any(v[c] is None for v in per_run) else float(np.mean([v[c] for v in per_run]))
+    return [None if any(v[c] is None for v in per_run) else float(reduce([v[c] for v in per_run]))
             for c in range(len(per_run[0]))]
 
 
@@ -128,11 +129,14 @@ def write_tables(tables: dict, runs_root, protocol: str, out_dir) -> list:
         write_text(path, table_markdown(table, runs, protocol, out_dir))
         written.append(path)
         for metric in table.get("figures", ()):
-            series = {label: per_class_mean(runs[variant], metric) for label, variant, _, _ in table["rows"]
-                      if variant in runs}
+            rows = [(label, runs[variant]) for label, variant, _, _ in table["rows"] if variant in runs]
+            series = {label: per_class(seeds, metric, np.mean) for label, seeds in rows}
+            errors = {label: per_class(seeds, metric, lambda v: np.std(v, ddof=1)) for label, seeds in rows
+                      if len(seeds) > 1}
             if series:
                 figure = out_dir / f"{name}-{metric}.png"
                 save_per_class_bars(figure, series, METRIC_NAMES[metric],
-                                    f"{table['title']}: per-class {METRIC_NAMES[metric]}, all cells, protocol {protocol}")
+                                    f"{table['title']}: per-class {METRIC_NAMES[metric]}, all cells, protocol {protocol}"
+                                    " (mean over seeds, bars: sample std)", errors)
                 written.append(figure)
     return written
