@@ -108,3 +108,17 @@ def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
     assert "- M2 > M0: not resolved: m2 - m0 = +19.00 with n = 1, 3" in text  # one seed is not enough
     assert verdict(found, [("m0", "no_prediction")], ("no_prediction",)) == "holds"
     assert verdict(found, [("m0", "no_prediction")]).startswith("not resolved")
+
+
+def test_panels_show_several_methods_side_by_side(tmp_path):
+    from rsmp_jax.eval.figures import save_panels
+
+    rng = np.random.default_rng(0)
+    maps = rng.dirichlet(np.ones(27), size=(2, 8, 8)).astype(np.float32)
+    labels = rng.integers(0, 27, size=(2, 8, 8))
+    save_panels(tmp_path / "p.png", maps, {"A": labels, "B": labels[::-1]}, labels=labels, row_titles=["x", "y"])
+    import matplotlib.image
+
+    width = matplotlib.image.imread(tmp_path / "p.png").shape[1]
+    save_panels(tmp_path / "one.png", maps, labels, labels=labels)
+    assert width > matplotlib.image.imread(tmp_path / "one.png").shape[1]  # one more column

@@ -22,6 +22,14 @@ def register(subparsers) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(run=run_ablation)
 
+    p = subparsers.add_parser("figures", help="the paper's Figs. 8-9 from trained runs: methods side by side, "
+                                              "one test episode step by step")
+    p.add_argument("--protocol", default="cpu")
+    p.add_argument("--runs", default="runs", help="folder of the run directories (with checkpoints)")
+    p.add_argument("--seed", type=int, default=0, help="which seed's runs to show")
+    p.add_argument("--out", default="experiments/results")
+    p.set_defaults(run=run_figures)
+
 
 def run_tables(args) -> None:
     from rsmp_jax.configs import load_attribute
@@ -42,4 +50,15 @@ def run_ablation(args) -> None:
     variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
     for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=args.out, records=args.records,
                     seeds=seeds, variants=variants, progress=not args.no_progress):
+        print(f"wrote {path}")
+
+
+def run_figures(args) -> None:
+    from pathlib import Path
+
+    from rsmp_jax.campaign.figures import comparison_figure, episode_figure
+
+    out = Path(args.out)
+    for path in (comparison_figure(args.runs, args.protocol, out / "figure8-comparison.png", seed=args.seed),
+                 episode_figure(args.runs, args.protocol, out / "figure9-episode.png", seed=args.seed)):
         print(f"wrote {path}")

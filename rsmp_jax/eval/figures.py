@@ -38,7 +38,9 @@ def read_maps(path) -> dict:
     return data
 
 
-def save_panels(path, maps, pred, *, labels=None, observed=None) -> None:
+def save_panels(path, maps, pred, *, labels=None, observed=None, row_titles=None) -> None:
+    """One row per map (N, H, W, C): the input, then `pred` (N, H, W) class ids, or one column per
+    entry of a {title: (N, H, W)} dict (several methods side by side), then the ground truth."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -48,7 +50,8 @@ def save_panels(path, maps, pred, *, labels=None, observed=None) -> None:
     if observed is None:  # a never-observed cell is uniform
         observed = maps.max(axis=-1) > 1.0 / maps.shape[-1] + 1e-6
     shown = np.where(observed[..., None], colorize(maps.argmax(axis=-1)), UNOBSERVED)
-    columns = [("input (unobserved black)", shown), ("prediction", colorize(pred))]
+    predictions = pred if isinstance(pred, dict) else {"prediction": pred}
+    columns = [("input (unobserved black)", shown)] + [(title, colorize(p)) for title, p in predictions.items()]
     if labels is not None:
         columns.append(("ground truth", colorize(labels)))
     n = len(maps)
@@ -60,7 +63,10 @@ def save_panels(path, maps, pred, *, labels=None, observed=None) -> None:
             ax.set_xticks([]), ax.set_yticks([])
             if row == 0:
                 ax.set_title(title, fontsize=9)
-    classes = np.unique(np.concatenate([pred.ravel()] + ([labels.ravel()] if labels is not None else [])))
+            if col == 0 and row_titles is not None:
+                ax.set_ylabel(row_titles[row], fontsize=8)
+    shown_ids = [p.ravel() for p in predictions.values()] + ([labels.ravel()] if labels is not None else [])
+    classes = np.unique(np.concatenate(shown_ids))
     fig.legend(handles=[Patch(facecolor=COLORS[c] / 255.0, edgecolor="0.6", linewidth=0.5, label=NAMES[c])
                         for c in classes], loc="center right", fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 1 - 1.6 / fig.get_figwidth(), 1))

@@ -28,8 +28,21 @@ def read_input(path) -> dict:
     return read_maps(path)
 
 
-def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Path:
+def load_predictor(run_dir) -> tuple:
+    """-> (config, predict): predict(maps (N, H, W, C) probabilities) -> (N, H, W, C) logits, jitted."""
     config, model, params, state, _ = load_trained(run_dir)
+    apply = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False)[0])
+    return config, lambda maps: np.asarray(apply(params, state, normalised(maps)))
+
+
+def normalised(maps) -> np.ndarray:
+    """float32 maps whose cells sum to 1 (shards store float16, which rounds each cell's sum)."""
+    maps = np.asarray(maps, np.float32)
+    return maps / maps.sum(axis=-1, keepdims=True)
+
+
+def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Path:
+    config, predict = load_predictor(run_dir)
     data = read_input(path)
     if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
         raise UserError(f"{path}: maps are {list(data['map'].shape[1:])}, the run expects {config['data']['map_shape']}")
@@ -37,9 +50,7 @@ def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Pat
     data = {k: v[chosen] for k, v in data.items()}
     if not len(data["map"]):
         raise UserError(f"{path}: no maps from index {start} (it holds fewer)")
-    maps = data["map"].astype(np.float32)
-    maps /= maps.sum(axis=-1, keepdims=True)
-    logits, _, _ = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False))(params, state, maps)
+    maps = normalised(data["map"])
     out = Path(out) if out else Path(run_dir) / "predictions" / f"{Path(path).stem}.png"
-    save_panels(out, maps, np.asarray(logits).argmax(axis=-1), labels=data.get("labels"), observed=data.get("observed"))
+    save_panels(out, maps, predict(maps).argmax(axis=-1), labels=data.get("labels"), observed=data.get("observed"))
     return out
