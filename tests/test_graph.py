@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
-from rsmp_jax.graph.pooling import pool_labels, pool_map
+from rsmp_jax.graph.pooling import MODES, pool_labels, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.graph.reasoning import relationship_layer
 from rsmp_jax.graph.relation import relation_bce
@@ -17,8 +17,8 @@ ATOL = 2e-5
 
 
 def inputs(h, w, seed=0, b=2):
-    """Soft map, hard map (one-hot or zero rows, ~30% zero), logits table, values, labels (numpy,
-    so that making them compiles nothing)."""
+    """Maps: soft, hard (one-hot or zero rows, ~30% zero), uniform (the hard map with 1/C for its
+    zero rows); logits table, values, labels (numpy, so that making them compiles nothing)."""
     rng = np.random.default_rng(seed)
     logits = 2.0 * rng.normal(size=(b, h, w, C))
     soft = np.exp(logits) / np.exp(logits).sum(-1, keepdims=True)
@@ -27,7 +27,8 @@ def inputs(h, w, seed=0, b=2):
     v = rng.normal(size=(b, h, w, D))
     labels = rng.integers(0, C, (b, h, w)).astype(np.int32)
     f32 = lambda a: a.astype(np.float32)
-    return {"soft": f32(soft), "hard": f32(hard)}, f32(a_obj), f32(v), labels
+    uniform = hard + (1.0 - hard.sum(-1, keepdims=True)) / C
+    return {"soft": f32(soft), "hard": f32(hard), "uniform": f32(uniform)}, f32(a_obj), f32(v), labels
 
 
 def value_and_grads(f, argnums):
@@ -56,55 +57,64 @@ def test_spatial_propagate_equals_dense_with_gradients(h, w, temperature):
                 (v,), (0,))
 
 
-# (map kind, one_hot path, block, h, w) — block None on a small map is the dot_product_attention path
-@pytest.mark.parametrize("kind,one_hot,block,h,w", [
-    ("soft", False, None, 6, 9), ("soft", False, 7, 6, 9), ("soft", False, 16, 8, 8), ("soft", False, 64, 5, 7),
-    ("hard", False, None, 8, 8), ("hard", False, 5, 6, 9), ("hard", True, None, 6, 9), ("hard", True, None, 8, 8)])
-def test_semantic_propagate_equals_dense_with_gradients(kind, one_hot, block, h, w):
+# (map kind, hard rows (the class-pooled path), block, h, w) — block None on a small map is the dense path
+@pytest.mark.parametrize("kind,hard,block,h,w", [
+    ("soft", None, None, 6, 9), ("soft", None, 7, 6, 9), ("soft", None, 16, 8, 8), ("soft", None, 64, 5, 7),
+    ("hard", None, None, 8, 8), ("hard", None, 5, 6, 9), ("hard", "zero", None, 6, 9), ("hard", "zero", None, 8, 8),
+    ("uniform", None, 8, 6, 9), ("uniform", "uniform", None, 6, 9), ("uniform", "uniform", None, 8, 8)])
+def test_semantic_propagate_equals_dense_with_gradients(kind, hard, block, h, w):
     maps, a_obj, v, _ = inputs(h, w, seed=h)
-    argnums = (1, 2) if one_hot else (0, 1, 2)  # the class-pooled path is exact only on hard maps
-    assert_same(lambda *a: semantic_propagate(*a, block=block, one_hot=one_hot), semantic_propagate_dense,
+    argnums = (1, 2) if hard else (0, 1, 2)  # the class-pooled path is exact only on hard maps
+    assert_same(lambda *a: semantic_propagate(*a, block=block, hard=hard), semantic_propagate_dense,
                 (maps[kind], a_obj, v), argnums)
 
 
-def test_class_pooled_path_survives_extreme_logits():
+@pytest.mark.parametrize("kind,hard", [("hard", "zero"), ("uniform", "uniform")])
+def test_class_pooled_path_survives_extreme_logits(kind, hard):
     maps, a_obj, v, _ = inputs(4, 4, seed=7)
     # 60x larger logits overflow exp without the shift; the gradient must stay finite too
-    assert_same(lambda *a: semantic_propagate(*a, one_hot=True), semantic_propagate_dense,
-                (maps["hard"], 60.0 * a_obj, v), (1, 2), atol=1e-4, grad_tol=1e-3)
-    zero = np.zeros_like(maps["hard"])  # every row zero: uniform attention
-    np.testing.assert_allclose(semantic_propagate(zero, a_obj, v, one_hot=True),
+    assert_same(lambda *a: semantic_propagate(*a, hard=hard), semantic_propagate_dense,
+                (maps[kind], 60.0 * a_obj, v), (1, 2), atol=1e-4, grad_tol=1e-3)
+    other = np.zeros_like(maps["hard"]) + (0.0 if hard == "zero" else 1.0 / C)  # no row one-hot: uniform attention
+    np.testing.assert_allclose(semantic_propagate(other, a_obj, v, hard=hard),
                                np.broadcast_to(v.mean((1, 2), keepdims=True), v.shape), atol=1e-5)
 
 
-@pytest.mark.parametrize("kind,one_hot,block,h,w", [
-    ("soft", False, None, 5, 7), ("soft", False, 4, 8, 8), ("soft", False, 13, 5, 7),
-    ("hard", False, 8, 8, 8), ("hard", True, None, 5, 7)])
-def test_relation_bce_equals_dense_with_gradients(kind, one_hot, block, h, w):
+@pytest.mark.parametrize("kind,hard,block,h,w", [
+    ("soft", None, None, 5, 7), ("soft", None, 4, 8, 8), ("soft", None, 13, 5, 7),
+    ("hard", None, 8, 8, 8), ("hard", "zero", None, 5, 7), ("uniform", "uniform", None, 5, 7),
+    ("uniform", None, 6, 5, 7)])
+def test_relation_bce_equals_dense_with_gradients(kind, hard, block, h, w):
     maps, a_obj, _, labels = inputs(h, w, seed=w)
-    argnums = (1,) if one_hot else (0, 1)
-    assert_same(lambda m, a: relation_bce(m, a, labels, block=block, one_hot=one_hot),
+    argnums = (1,) if hard else (0, 1)
+    assert_same(lambda m, a: relation_bce(m, a, labels, block=block, hard=hard),
                 lambda m, a: relation_bce_dense(m, a, labels), (maps[kind], a_obj), argnums,
                 atol=1e-6, grad_tol=1e-5)
 
 
-def test_pool_map_majority_and_average_equal_loops():
+def test_pool_map_modes_equal_loops():
     rng = np.random.default_rng(0)
     fine = rng.dirichlet(np.ones(C) * 0.3, size=(2, 8, 6)).astype(np.float32)
     fine[rng.uniform(size=(2, 8, 6)) < 0.4] = 1.0 / C  # unobserved cells are uniform
     fine[0, :4, :3] = 1.0 / C                          # a coarse cell with nothing observed
     pool = jax.jit(pool_map, static_argnums=(1, 2))
-    hard = np.asarray(pool(fine, (2, 3), "majority"))
-    avg = np.asarray(pool(fine, (2, 3), "average"))
+    got = {mode: np.asarray(pool(fine, (2, 3), mode)) for mode in MODES}
     for b, i, j in np.ndindex(2, 2, 3):
         patch = fine[b, 4 * i:4 * i + 4, 2 * j:2 * j + 2].reshape(-1, C)
         observed = patch.max(1) - patch.min(1) > 1e-4
         votes = np.bincount(patch.argmax(1)[observed], minlength=C)
         want = np.eye(C)[votes.argmax()] if observed.any() else np.zeros(C)
-        np.testing.assert_array_equal(hard[b, i, j], want)
-        np.testing.assert_allclose(avg[b, i, j], patch.mean(0), rtol=1e-6)
-    assert not hard[0, 0, 0].any()
+        np.testing.assert_array_equal(got["majority"][b, i, j], want)
+        np.testing.assert_allclose(got["majority_uniform"][b, i, j], want if observed.any() else np.full(C, 1 / C))
+        np.testing.assert_allclose(got["average"][b, i, j], patch.mean(0), rtol=1e-6)
+        soft = np.exp(patch.astype(np.float64))
+        np.testing.assert_allclose(got["soft_max"][b, i, j], (soft / soft.sum(1, keepdims=True)).max(0), rtol=1e-5)
+    assert not got["majority"][0, 0, 0].any()
+    # with uniform rows for unobserved cells no row is zero, so every pair's logit m_i A m_j^T depends on A
+    assert (got["majority_uniform"].sum(-1) > 0.99).all() and (got["soft_max"].sum(-1) > 0.99).all()
     np.testing.assert_array_equal(pool(fine, (8, 6), "majority").sum(-1), (fine.max(-1) - fine.min(-1) > 1e-4))
+    with pytest.raises(ValueError, match="pooling mode"):
+        pool_map(fine, (2, 3), "max")
 
 
 def test_pool_labels_majority():
@@ -131,11 +141,15 @@ def dense_layer(params, x, m, aggregation, temperature=1.0):
 
 
 @pytest.mark.parametrize("aggregation,pooling", [("parallel", "majority"), ("sequential", "majority"),
-                                                 ("parallel", "average")])
+                                                 ("parallel", "average"), ("parallel", "majority_uniform"),
+                                                 ("parallel", "soft_max")])
 def test_relationship_layer_equals_dense_formula(aggregation, pooling):
     h, w = 4, 6
     rng = np.random.default_rng(1)
-    maps = jnp.asarray(rng.dirichlet(np.ones(C), size=(2, 2 * h, 2 * w)).astype(np.float32))
+    maps = rng.dirichlet(np.ones(C), size=(2, 2 * h, 2 * w)).astype(np.float32)
+    maps[rng.uniform(size=maps.shape[:3]) < 0.5] = 1.0 / C   # unobserved cells,
+    maps[0, :4, :4] = 1.0 / C                                 # some coarse cells with nothing observed
+    maps = jnp.asarray(maps)
     x = jnp.asarray(rng.normal(size=(2, h, w, D)).astype(np.float32))
     layer = relationship_layer(True, True, aggregation, pooling, temperature=1.0)
     params, state = layer.init(jax.random.key(0), (h, w, D), maps.shape[1:])

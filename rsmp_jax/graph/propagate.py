@@ -8,15 +8,17 @@ spatial_propagate(v, temperature=1.0)
     so the row softmax is K_h (h x h) times K_w (w x w), each row-normalised:
     out[a, c] = sum_{b, d} K_h[a, b] K_w[c, d] v[b, d]: two small matrix products, O(N (h + w) D).
 
-semantic_propagate(m, a_obj, v, block=None, one_hot=False)
+semantic_propagate(m, a_obj, v, block=None, hard=None)
     A_se = M A_obj M^T (SeGRM, Eq. 3), m (B, h, w, C) the partial map at this resolution,
     a_obj (B, C, C). softmax_rows(A_se) . V is attention with queries M A_obj, keys M, head size C
     and scale 1. Paths, all exact (float32 rounding):
-    - one_hot=True (every row of m one-hot or zero, e.g. majority-pooled maps): queries and keys
-      take at most C + 1 values, so the sum over keys is a sum over classes: with S = M^T V
-      (C x D), counts n = M^T 1, n_0 zero rows (whose logits are 0) and S_0 their feature sum,
-      a node of class a gets (sum_c e^{A_ac} S_c + S_0) / (sum_c n_c e^{A_ac} + n_0) and a zero
-      row the mean of V: a (C + 1)-row table gathered by class, O(N C D), no blocks.
+    - hard="zero" (every row of m one-hot or zero, majority-pooled maps) or hard="uniform" (every
+      row one-hot or the uniform row 1/C): rows take at most C + 1 values, so queries and keys
+      have C + 1 types (class c, or "other" with row z = 0 or 1/C) and the logit of a pair is
+      L[t_i, t_j] of a (C + 1) x (C + 1) table (`type_logits`: A_obj, A z, z^T A, z^T A z).
+      With S_t the feature sum and n_t the count of the nodes of type t, a node of type q gets
+      sum_t e^{L[q, t]} S_t / sum_t n_t e^{L[q, t]}: a (C + 1)-row table gathered by type,
+      O(N C D), no blocks.
     - block=None and N <= DENSE_MAX_NODES: the N x N logits are small, so one fused dense
       computation: on GPU/TPU jax.nn.dot_product_attention (C and D zero-padded to one multiple of
       8, scale 1); on CPU plain softmax(q k^T) v, which benchmarks/bench_graph.py measures faster
@@ -33,6 +35,7 @@ import jax.numpy as jnp
 
 DENSE_MAX_NODES = 1024
 DEFAULT_BLOCK = 256
+HARD = ("zero", "uniform")
 
 
 def _manhattan_kernel(n: int, temperature: float):
@@ -49,28 +52,37 @@ def spatial_propagate(v, temperature: float = 1.0):
     return jnp.einsum("ab,cd,nbdk->nack", rows, cols, v)
 
 
-def _class_pooled(m, a_obj, v):
-    """Exact softmax(M A M^T) V for one example when every row of m is one-hot or zero.
+def type_logits(m, a_obj, hard: str):
+    """Node types of one example whose rows are one-hot, or else zero (hard="zero") or uniform
+    (hard="uniform"): m (N, C), a_obj (C, C) -> (classes (N, C) one-hot or zero rows, logits
+    (C + 1, C + 1) between types, counts (C + 1,) nodes per type); type C is "other"."""
+    if hard not in HARD:
+        raise ValueError(f"hard rows {hard!r}: expected one of {HARD}")
+    c = m.shape[1]
+    classes = m if hard == "zero" else (m > 0.5 * (1.0 + 1.0 / c)).astype(m.dtype)
+    other = jnp.full((c,), 0.0 if hard == "zero" else 1.0 / c, m.dtype)   # the row z of type C
+    prototypes = jnp.concatenate([jnp.eye(c, dtype=m.dtype), other[None]])  # (C + 1, C)
+    logits = prototypes @ a_obj @ prototypes.T
+    per_class = jnp.sum(classes, 0)
+    counts = jnp.concatenate([per_class, (m.shape[0] - jnp.sum(per_class))[None]])
+    return classes, logits, counts
 
-    m (N, C), a_obj (C, C), v (N, D) -> (N, D). A node's logits depend only on its own class (or
-    its being a zero row) and on the keys' classes, so the result is a (C + 1)-row table
-    gathered by class: O(C^2 D) for the table, O(N C D) for the class sums and the gather.
+
+def _class_pooled(m, a_obj, v, hard):
+    """Exact softmax(M A M^T) V for one example with hard rows; m (N, C), a_obj (C, C), v (N, D) -> (N, D).
+
+    A node's logits depend only on its own type and the keys' types, so the result is a
+    (C + 1)-row table gathered by type: O(C^2 D) for the table, O(N C D) for the sums and the gather.
     """
-    counts = jnp.sum(m, 0)                             # (C,) nodes per class
-    zero_rows = m.shape[0] - jnp.sum(counts)            # nodes whose logits are all 0
-    sums = m.T @ v                                      # (C, D) feature sum per class
-    total = jnp.sum(v, 0)
-    zero_sum = total - jnp.sum(sums, 0)                 # (D,) feature sum of the zero rows
+    classes, logits, counts = type_logits(m, a_obj, hard)
+    class_sums = classes.T @ v                                          # (C, D) feature sum per class
+    sums = jnp.concatenate([class_sums, (jnp.sum(v, 0) - jnp.sum(class_sums, 0))[None]])   # (C + 1, D)
     present = counts > 0
-    # per query class: the largest logit some key attains (over present classes, and 0 if a zero row exists)
-    shift = jnp.max(jnp.where(present, a_obj, -jnp.inf), -1, keepdims=True)
-    shift = jnp.where(zero_rows > 0, jnp.maximum(shift, 0.0), shift)
-    weights = jnp.exp(jnp.where(present, a_obj - shift, -jnp.inf))   # (C, C); absent classes weigh 0
-    # exp(0 - shift) per zero row; when there are none it is multiplied by 0, and the clamp keeps it finite
-    zero_weight = jnp.exp(-jnp.maximum(shift, 0.0))                   # (C, 1)
-    table = (weights @ sums + zero_weight * zero_sum) / (weights @ counts[:, None] + zero_rows * zero_weight)
-    # a zero-row query has all logits 0: the plain mean of v
-    return m @ table + (1.0 - jnp.sum(m, -1, keepdims=True)) * (total / m.shape[0])
+    # per query type, the largest logit some key attains; absent types weigh 0
+    shift = jnp.max(jnp.where(present, logits, -jnp.inf), -1, keepdims=True)
+    weights = jnp.exp(jnp.where(present, logits - shift, -jnp.inf))      # (C + 1, C + 1)
+    table = (weights @ sums) / (weights @ counts[:, None])
+    return classes @ table[:-1] + (1.0 - jnp.sum(classes, -1, keepdims=True)) * table[-1]
 
 
 def _dense_attention(q, k, v):
@@ -149,13 +161,13 @@ def _flash_bwd(block, residuals, d_out):
 _flash_attention.defvjp(_flash_fwd, _flash_bwd)
 
 
-def semantic_propagate(m, a_obj, v, block: int | None = None, one_hot: bool = False):
+def semantic_propagate(m, a_obj, v, block: int | None = None, hard: str | None = None):
     """softmax_rows(M A_obj M^T) . V; m (B, h, w, C), a_obj (B, C, C), v (B, h, w, D) -> (B, h, w, D)."""
     b, h, w, c = m.shape
     keys = m.reshape(b, h * w, c)
     values = v.reshape(b, h * w, v.shape[-1])
-    if one_hot:
-        out = jax.vmap(_class_pooled)(keys, a_obj, values)
+    if hard is not None:
+        out = jax.vmap(lambda k, a, x: _class_pooled(k, a, x, hard))(keys, a_obj, values)
     elif block is None and h * w <= DENSE_MAX_NODES:
         out = _dense_attention(keys @ a_obj, keys, values)
     else:

@@ -14,14 +14,15 @@ normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
 
 `relationship_layer(...)` returns a `rsmp_jax.nn.layers.BlockHook`; its aux holds, when SeGRM is
 present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationship loss needs.
-The layer keeps no state ({}). Hard ("majority") M_p selects the exact class-pooled propagation.
+The layer keeps no state ({}). M_p of a pooling mode with hard rows (HARD_ROWS: "majority",
+"majority_uniform") selects the exact class-pooled propagation; the others the dense / blocked one.
 """
 
 import math
 
 import jax
 
-from rsmp_jax.graph.pooling import pool_map
+from rsmp_jax.graph.pooling import HARD_ROWS, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.nn import init as initializers
 from rsmp_jax.nn.layers import BlockHook
@@ -49,11 +50,11 @@ def segrm_init(key, feature_shape, num_classes: int):
             "w2": initializers.normal(1 / math.sqrt(d))(k2, (d, num_classes))}
 
 
-def segrm(params, x, m, *, block=None, one_hot=False):
+def segrm(params, x, m, *, block=None, hard=None):
     """x (B, h, w, D), m (B, h, w, C) -> (Z_se (B, h, w, D), A_obj (B, C, C))."""
     b, h, w, d = x.shape
     a_obj = params["w1"] @ x.reshape(b, h * w, d) @ params["w2"]
-    z = semantic_propagate(m, a_obj, _gcn_values(params, x), block=block, one_hot=one_hot)
+    z = semantic_propagate(m, a_obj, _gcn_values(params, x), block=block, hard=hard)
     return jax.nn.relu(z), a_obj
 
 
@@ -72,7 +73,7 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         raise ValueError("relationship_layer: needs SeGRM, SpGRM or both")
     if aggregation not in AGGREGATIONS:
         raise ValueError(f"relationship_layer: aggregation {aggregation!r}, expected one of {AGGREGATIONS}")
-    one_hot = pooling == "majority"
+    hard = HARD_ROWS[pooling]
 
     def init(key, feature_shape, input_shape):
         k_se, k_sp = jax.random.split(key)
@@ -88,7 +89,7 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         aux, y = {}, x
         if semantic:
             m = pool_map(inputs, x.shape[1:3], pooling)
-            z_se, a_obj = segrm(params["semantic"], x, m, block=block, one_hot=one_hot)
+            z_se, a_obj = segrm(params["semantic"], x, m, block=block, hard=hard)
             aux = {"m": m, "a_obj": a_obj}
             y = y + z_se
         if spatial:

@@ -1,26 +1,25 @@
 """The semantic relationship loss L_A (Sec. 3.3): binary cross-entropy between sigmoid(A_se) and the
 ground-truth relationship map G G^T, over all N^2 node pairs, without forming N x N matrices.
 
-    relation_bce(m, a_obj, labels, block=None, one_hot=False) -> scalar
+    relation_bce(m, a_obj, labels, block=None, hard=None) -> scalar
     m (B, h, w, C) partial map at the layer's resolution, a_obj (B, C, C), labels (B, h, w) int in [0, C)
 
 With logits l = M A M^T and targets y_ij = [labels_i == labels_j] (= (G G^T)_ij, G one-hot), the
 BCE of sigmoid(l) against y is softplus(l) - y l, so the loss is (sum softplus(l) - sum y l) / N^2,
 averaged over the batch:
 - sum_ij y_ij l_ij = sum_c (M^T g_c)^T A (M^T g_c) = trace(P^T A P), P = M^T G (C x C): closed form.
-- sum_ij softplus(l_ij): one_hot=True (rows of m one-hot or zero): l_ij = A[c_i, c_j], or 0 where
-  a row is zero, so the sum is n^T softplus(A) n + (N^2 - (sum n)^2) log 2 with n = M^T 1 the class
-  counts: O(N C + C^2). Otherwise, for N <= DENSE_MAX_NODES the (N x N) logits directly, else
+- sum_ij softplus(l_ij): with hard rows (hard="zero": one-hot or zero, "uniform": one-hot or
+  1/C) l_ij = L[t_i, t_j] of the (C + 1) x (C + 1) table between node types
+  (`propagate.type_logits`), so the sum is n^T softplus(L) n with n the type counts:
+  O(N C + C^2). Otherwise, for N <= DENSE_MAX_NODES the (N x N) logits directly, else
   blocks of `block` query rows (default DEFAULT_BLOCK) under jax.checkpoint, so neither pass keeps
   more than O(N block) numbers.
 """
 
-import math
-
 import jax
 import jax.numpy as jnp
 
-from rsmp_jax.graph.propagate import DEFAULT_BLOCK, DENSE_MAX_NODES
+from rsmp_jax.graph.propagate import DEFAULT_BLOCK, DENSE_MAX_NODES, type_logits
 
 
 def _softplus_sum_blocked(q, k, block):
@@ -39,15 +38,14 @@ def _softplus_sum_blocked(q, k, block):
     return total
 
 
-def _relation_bce_one(m, a_obj, labels, block, one_hot):
+def _relation_bce_one(m, a_obj, labels, block, hard):
     n, c = m.shape
     g = jax.nn.one_hot(labels, c, dtype=m.dtype)
     p = m.T @ g                                    # (C, C): P[:, c] = sum of m over nodes labelled c
     same_sum = jnp.sum(p * (a_obj @ p))            # trace(P^T A P)
-    if one_hot:
-        counts = jnp.sum(m, 0)
-        nonzero = jnp.sum(counts)
-        softplus_sum = counts @ jax.nn.softplus(a_obj) @ counts + (n * n - nonzero * nonzero) * math.log(2.0)
+    if hard is not None:
+        _, logits, counts = type_logits(m, a_obj, hard)
+        softplus_sum = counts @ jax.nn.softplus(logits) @ counts
     elif block is None and n <= DENSE_MAX_NODES:
         softplus_sum = jnp.sum(jax.nn.softplus(m @ a_obj @ m.T))
     else:
@@ -55,8 +53,8 @@ def _relation_bce_one(m, a_obj, labels, block, one_hot):
     return (softplus_sum - same_sum) / (n * n)
 
 
-def relation_bce(m, a_obj, labels, block: int | None = None, one_hot: bool = False):
+def relation_bce(m, a_obj, labels, block: int | None = None, hard: str | None = None):
     b, h, w, c = m.shape
-    per_example = jax.vmap(lambda mi, ai, li: _relation_bce_one(mi, ai, li, block, one_hot))(
+    per_example = jax.vmap(lambda mi, ai, li: _relation_bce_one(mi, ai, li, block, hard))(
         m.reshape(b, h * w, c), a_obj, labels.reshape(b, h * w))
     return jnp.mean(per_example)

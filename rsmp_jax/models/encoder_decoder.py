@@ -9,7 +9,7 @@ ground truth itself): loss = lambda CE + (1 - lambda) relation_bce.
 """
 
 
-from rsmp_jax.graph.pooling import pool_labels
+from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels
 from rsmp_jax.graph.reasoning import relationship_layer
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models.losses import pixel_cross_entropy, relationship_enhanced
@@ -30,7 +30,7 @@ def build(config: dict, *, skips: bool, semantic: bool = False, spatial: bool = 
                                    config["temperature"], config["block"])
         hooks = lambda block: layer
     net = resnet_unet(classes, config["width"], skips, hooks)
-    one_hot = config["pooling"] == "majority"
+    hard = HARD_ROWS[config["pooling"]]
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
@@ -50,7 +50,7 @@ def build(config: dict, *, skips: bool, semantic: bool = False, spatial: bool = 
         if semantic_loss:
             last = aux[LOSS_BLOCK]
             labels = pool_labels(batch["labels"], last["m"].shape[1:3], classes)
-            l_a = relation_bce(last["m"], last["a_obj"], labels, config["block"], one_hot)
+            l_a = relation_bce(last["m"], last["a_obj"], labels, config["block"], hard)
             total = relationship_enhanced(ce, l_a, config["lambda"])
             metrics["relation_bce"] = l_a
         metrics["loss"] = total
