@@ -1,6 +1,7 @@
 """Graph layers: fast paths against the dense N x N formulas, side by side in one run.
 
     .venv/bin/python benchmarks/bench_graph.py [--sizes 32 64 128] [--out experiments/results/bench/graph.md]
+    .venv/bin/python benchmarks/bench_graph.py --pooling [--out experiments/results/bench/graph-pooling.md]
 
 B = 8 maps, D = 64 channels, C = 27 classes, h = w = size (N = size^2 nodes). For every op and
 path: wall time (after compilation; best of 3 after a warm-up, one run at 128 x 128), XLA's memory estimate of the compiled
@@ -10,6 +11,12 @@ XLA's cost_analysis counts a loop body once, so blocked (scanned) paths are cred
 FLOPs of the dense formula for the same op, the same matrix products they perform block by block.
 A dense formula is skipped (not run, not compiled for memory) where its N x N matrices would not
 fit DENSE_LIMIT_BYTES. "fwd+bwd" rows take the gradient with respect to a_obj and v.
+
+--pooling measures the pooling modes of M_p instead (rsmp_jax.graph.pooling.MODES): M_p pooled by
+each mode from one 64 x 64 partial map (60 % of the cells observed, the rest uniform) to each
+block size, then semantic_propagate and relation_bce fwd+bwd on the path that mode selects
+(class-pooled for hard rows, else the automatic dense / blocked one), and one M5 training
+step (value_and_grad of the loss, width 0.25, B = 8, 64 x 64 maps) per mode.
 """
 
 import argparse
@@ -22,9 +29,13 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
+from rsmp_jax.files import write_text
+
 from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
+from rsmp_jax.graph.pooling import HARD_ROWS, MODES, pool_map
 from rsmp_jax.graph.propagate import fused_attention, semantic_propagate, spatial_propagate
 from rsmp_jax.graph.relation import relation_bce
+from rsmp_jax.models import build_model
 
 B, D, C = 8, 64, 27
 MATMUL_PEAK_GFLOPS = 135.0
@@ -69,13 +80,13 @@ def cases(x):
         ("semantic_propagate (soft M_p)", f"blocked {BLOCK}", lambda m, a, v: se(m, a, v, block=BLOCK), (soft, a, v), True),
         ("semantic_propagate (soft M_p)", "dot_product_attention", dot_product, (soft, a, v), False),
         ("semantic_propagate (soft M_p)", "dense", semantic_propagate_dense, (soft, a, v), False),
-        ("semantic_propagate (hard M_p)", "class-pooled", lambda m, a, v: se(m, a, v, one_hot=True), (hard, a, v), False),
+        ("semantic_propagate (hard M_p)", "class-pooled", lambda m, a, v: se(m, a, v, hard="zero"), (hard, a, v), False),
         ("semantic_propagate (hard M_p)", "dense", semantic_propagate_dense, (hard, a, v), False),
         ("semantic_propagate fwd+bwd (soft)", f"blocked {BLOCK}", sum_grad(lambda m, a, v: se(m, a, v, block=BLOCK)), (soft, a, v), True),
         ("semantic_propagate fwd+bwd (soft)", "dense", sum_grad(semantic_propagate_dense), (soft, a, v), False),
         ("relation_bce (soft M_p)", f"blocked {BLOCK}", lambda m, a, l: rb(m, a, l, block=BLOCK), (soft, a, lab), True),
         ("relation_bce (soft M_p)", "dense", relation_bce_dense, (soft, a, lab), False),
-        ("relation_bce (hard M_p)", "class counts", lambda m, a, l: rb(m, a, l, one_hot=True), (hard, a, lab), False),
+        ("relation_bce (hard M_p)", "class counts", lambda m, a, l: rb(m, a, l, hard="zero"), (hard, a, lab), False),
         ("relation_bce (hard M_p)", "dense", relation_bce_dense, (hard, a, lab), False),
         ("relation_bce fwd+bwd (soft)", f"blocked {BLOCK}", rbce_grad(lambda m, a, l: rb(m, a, l, block=BLOCK)), (soft, a, lab), True),
         ("relation_bce fwd+bwd (soft)", "dense", rbce_grad(relation_bce_dense), (soft, a, lab), False),
@@ -153,25 +164,79 @@ def format_table(rows):
     return "\n".join(lines)
 
 
+def partial_map(size=64, seed=0):
+    """(B, size, size, C) probabilities: the left 60 % of the columns observed (peaked at a random
+    class), the rest uniform; labels (B, size, size)."""
+    rng = np.random.default_rng(seed)
+    labels = rng.integers(0, C, (B, size, size))
+    maps = 0.9 * np.eye(C)[labels] + 0.1 / C
+    maps[:, :, int(0.6 * size):] = 1.0 / C
+    return jnp.asarray(maps, jnp.float32), jnp.asarray(labels, jnp.int32)
+
+
+def pooling_rows(sizes):
+    """Per pooling mode and block size: pool_map, then semantic_propagate and relation_bce fwd+bwd
+    on the path the mode selects; then one M5 training step per mode."""
+    fine, labels = partial_map()
+    rng = np.random.default_rng(1)
+    a = jnp.asarray(rng.normal(size=(B, C, C)), jnp.float32)
+    rows = []
+    with tqdm(total=len(MODES) * (3 * len(sizes) + 1), desc="bench_graph --pooling", file=sys.stderr) as bar:
+        for mode in MODES:
+            hard = HARD_ROWS[mode]
+            for size in sizes:
+                v = jnp.asarray(rng.normal(size=(B, size, size, D)), jnp.float32)
+                lab = labels[:, ::64 // size, ::64 // size]
+                m = pool_map(fine, (size, size), mode)
+                path = "class-pooled" if hard else ("dense" if size * size <= 1024 else f"blocked {BLOCK}")
+                for op, fn, args in (
+                        ("pool_map", lambda f: pool_map(f, (size, size), mode), (fine,)),
+                        ("semantic_propagate fwd+bwd", sum_grad(lambda m, a, v: semantic_propagate(m, a, v, hard=hard)), (m, a, v)),
+                        ("relation_bce fwd+bwd", jax.grad(lambda m, a, l: relation_bce(m, a, l, hard=hard), argnums=1), (m, a, lab))):
+                    bar.set_postfix_str(f"{mode} {size}x{size} {op}")
+                    seconds, peak, _ = measure(fn, args, 3 if size <= 64 else 1)
+                    rows.append({"mode": mode, "size": size, "op": op, "path": "-" if op == "pool_map" else path,
+                                 "ms": 1e3 * seconds, "peak_mb": peak / 2 ** 20})
+                    bar.update()
+            bar.set_postfix_str(f"{mode} M5 step")
+            model = build_model({"name": "m5", "width": 0.25, "pooling": mode})
+            params, state = model.init(jax.random.key(0), (64, 64, C))
+            batch = {"map": fine, "labels": labels, "observed": jnp.zeros(labels.shape, bool)}
+            step = jax.value_and_grad(lambda p, s, b: model.loss(p, s, b, train=True), has_aux=True)
+            seconds, peak, _ = measure(step, (params, state, batch), 3)
+            rows.append({"mode": mode, "size": 64, "op": "M5 loss fwd+bwd (width 0.25)", "path": "as above",
+                         "ms": 1e3 * seconds, "peak_mb": peak / 2 ** 20})
+            bar.update()
+    return rows
+
+
+def format_pooling_table(rows):
+    lines = ["| pooling | M_p size | op | path | time (ms) | peak mem (MB) |", "|---|---|---|---|---:|---:|"]
+    lines += [f"| {r['mode']} | {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['ms']:.2f} | {r['peak_mb']:.1f} |"
+              for r in rows]
+    return "\n".join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[32, 64, 128])
-    parser.add_argument("--out", default="experiments/results/bench/graph.md")
+    parser.add_argument("--sizes", type=int, nargs="+", default=None,
+                        help="map sizes (default 32 64 128; with --pooling, block sizes dividing 64: 8 32 64)")
+    parser.add_argument("--pooling", action="store_true", help="measure the pooling modes of M_p instead")
+    parser.add_argument("--out", default=None,
+                        help="default experiments/results/bench/graph.md (graph-pooling.md with --pooling)")
     args = parser.parse_args(argv)
-    rows = run(args.sizes)
+    out = args.out or f"experiments/results/bench/graph{'-pooling' if args.pooling else ''}.md"
     header = (f"# bench_graph: B={B}, D={D}, C={C}, float32, {jax.devices()[0].platform} "
-              f"({os.cpu_count()} cores); `.venv/bin/python benchmarks/bench_graph.py`\n\n"
+              f"({os.cpu_count()} cores); `.venv/bin/python benchmarks/bench_graph.py{' --pooling' if args.pooling else ''}`\n\n"
               "Peak memory is XLA's estimate for the compiled program (arguments + outputs + temporaries).\n"
               "semantic_propagate's automatic path (block=None) is the dense row up to 1024 nodes on CPU, else blocked 256.\n"
               "Time: best of 3 runs after a warm-up at 32x32 and 64x64, one run at 128x128.\n\n")
-    text = header + format_table(rows) + "\n"
+    if args.pooling:
+        text = header + format_pooling_table(pooling_rows(args.sizes or [8, 32, 64])) + "\n"
+    else:
+        text = header + format_table(run(args.sizes or [32, 64, 128])) + "\n"
     print(text)
-    if args.out:
-        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as f:
-            f.write(text)
-        os.replace(tmp, args.out)
+    write_text(out, text)
 
 
 if __name__ == "__main__":

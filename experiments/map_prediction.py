@@ -6,7 +6,9 @@ Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2)
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
 Protocols:
-- paper: the paper's section 4.2: Adam lr 2e-4, batch 8, 50 epochs, full ResNet-18 widths (a GPU).
+- paper: the paper's section 4.2: Adam lr 2e-4, batch 8, 50 epochs, full ResNet-18 widths (a GPU);
+         with the released code's optimiser settings (jws39/semantic-map-prediction train_options.py):
+         Adam beta1 0.5 and the rate x0.99 after every epoch.
 - cpu:   the whole ablation on a 2-core CPU in about an hour: the "cpu" dataset of
          experiments/datasets.py, channel widths x 0.25, 3 epochs, lr 2e-3 (~4-5 minutes a run).
 - smoke: seconds, for tests and for trying the commands.
@@ -17,7 +19,7 @@ LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
 
 PROTOCOLS = {
     "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
-              "checkpoint_every": 1000, "log_every": 50},
+              "beta1": 0.5, "lr_decay_per_epoch": 0.99, "checkpoint_every": 1000, "log_every": 50},
     # 750 steps instead of the paper's ~245,000, so a 10x larger step size (the paper's batch kept).
     # Measured on m0 (val mIoU, all cells): 4.04 with lr 2e-4 for 3 epochs; 4.39 with 1e-3 and
     # 5.29 with 3e-3 for 1 epoch; 2e-3 stays clear of the instability of the largest.
@@ -29,6 +31,10 @@ PROTOCOLS = {
     "demo": {"width": 0.125, "data": "data/demo/maps", "epochs": 40, "batch_size": 4, "learning_rate": 2e-3,
              "checkpoint_every": 60, "log_every": 10},
 }
+
+# optional train keys (rsmp_jax.train.config.OPTIONAL): a protocol that leaves them out keeps Adam's
+# b1 = 0.9 and a constant rate, and its configs stay as they were
+OPTIONAL_TRAIN_KEYS = ("beta1", "lr_decay_per_epoch")
 
 # variant -> model config without the protocol's width (the model registry checks the keys)
 VARIANTS = {
@@ -59,7 +65,7 @@ def make_config(protocol: str, variant: str) -> dict:
         "data": {"root": p["data"], "map_shape": [64, 64, 27], "train_split": "train", "eval_split": "test"},
         "train": {"batch_size": p["batch_size"], "epochs": p["epochs"], "learning_rate": p["learning_rate"], "seed": 0,
                   "checkpoint_every": p["checkpoint_every"], "log_every": p["log_every"],
-                  "eval_batch_size": 32},
+                  "eval_batch_size": 32, **{k: p[k] for k in OPTIONAL_TRAIN_KEYS if k in p}},
     }
 
 

@@ -3,7 +3,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rsmp_jax.train.optim import adam, apply_updates
+from rsmp_jax.errors import UserError
+from rsmp_jax.train.config import check_config, load_config
+from rsmp_jax.train.optim import adam, apply_updates, epoch_decay, from_train_config
 
 
 def numpy_adam(params, grads_seq, lr, b1=0.9, b2=0.999, eps=1e-8):
@@ -41,3 +43,53 @@ def test_adam_rejects_mismatched_gradient_tree():
     state = opt.init({"a": jnp.zeros(2)})
     with pytest.raises(ValueError, match="does not match"):
         opt.update({"b": jnp.zeros(2)}, state)
+
+
+def test_epoch_decay_schedule_and_beta1_match_numpy_reference():
+    """The paper protocol's optimiser (beta1 0.5, rate x0.99 per epoch) as a config: 3 steps per
+    epoch, 7 steps, so the rate is lr, lr, lr, 0.99 lr, ..., 0.99^2 lr."""
+    rng = np.random.default_rng(1)
+    w0 = rng.normal(size=(5,)).astype(np.float32)
+    grads = [rng.normal(size=(5,)).astype(np.float32) for _ in range(7)]
+    opt = from_train_config({"learning_rate": 1e-2, "beta1": 0.5, "lr_decay_per_epoch": 0.99}, steps_per_epoch=3)
+    schedule = epoch_decay(1e-2, 0.99, 3)
+    np.testing.assert_allclose([float(schedule(jnp.int32(t))) for t in range(7)],
+                               [1e-2 * 0.99 ** (t // 3) for t in range(7)], rtol=1e-6)
+    params, state = jnp.asarray(w0), opt.init(jnp.asarray(w0))
+    for g in grads:
+        updates, state = opt.update(jnp.asarray(g), state)
+        params = apply_updates(params, updates)
+    # numpy: Adam with b1 = 0.5, one step at a time with that step's rate
+    m, v, p = np.zeros(5), np.zeros(5), w0.astype(np.float64)
+    for t, g in enumerate(grads, start=1):
+        m, v = 0.5 * m + 0.5 * g, 0.999 * v + 0.001 * g * g
+        p = p - 1e-2 * 0.99 ** ((t - 1) // 3) * (m / (1 - 0.5 ** t)) / (np.sqrt(v / (1 - 0.999 ** t)) + 1e-8)
+    np.testing.assert_allclose(np.asarray(params), p, rtol=1e-5, atol=1e-6)
+
+
+def test_train_config_without_the_optional_keys_is_todays_adam():
+    rng = np.random.default_rng(2)
+    w0, g = jnp.asarray(rng.normal(size=(4,)), jnp.float32), jnp.asarray(rng.normal(size=(4,)), jnp.float32)
+    a, b = from_train_config({"learning_rate": 3e-3}, steps_per_epoch=1), adam(3e-3)
+    sa, sb = a.init(w0), b.init(w0)
+    for _ in range(3):  # several epochs: a decay would show
+        (ua, sa), (ub, sb) = a.update(g, sa), b.update(g, sb)
+        np.testing.assert_array_equal(np.asarray(ua), np.asarray(ub))
+
+
+@pytest.mark.parametrize("train,message", [
+    ({"beta1": 1.0}, r"'train.beta1' must be a number in \[0, 1\)"),
+    ({"lr_decay_per_epoch": 0}, r"'train.lr_decay_per_epoch' must be a number in \(0, 1\]"),
+    ({"lr_decay": 0.99}, "unknown config key 'train.lr_decay'"),
+])
+def test_optional_train_keys_are_checked(train, message):
+    config = load_config("experiments/cpu.py:m0")
+    config["train"].update(train)
+    with pytest.raises(UserError, match=message):
+        check_config(config, "x.py:m0")
+
+
+def test_paper_protocol_has_the_released_optimiser_and_the_others_do_not():
+    paper, cpu, smoke = (load_config(f"experiments/{p}.py:m5")["train"] for p in ("paper", "cpu", "smoke"))
+    assert paper["beta1"] == 0.5 and paper["lr_decay_per_epoch"] == 0.99
+    assert not {"beta1", "lr_decay_per_epoch"} & (set(cpu) | set(smoke))

@@ -11,7 +11,10 @@ A config file in experiments/ defines `get_config(arg)` returning plain data, lo
      "train": {"batch_size": 8, "epochs": 4, "learning_rate": 2e-4, "seed": 0,
                "checkpoint_every": 100, "log_every": 10, "eval_batch_size": 32}}
 
-Unknown sections or keys (outside "model", whose keys the model registry checks) raise UserError.
+The train section may also hold the optional keys of OPTIONAL ("beta1", "lr_decay_per_epoch";
+rsmp_jax.train.optim: absent means Adam's b1 = 0.9 and a constant rate, as before they existed, so a
+config without them, and its run directory, is unchanged). Unknown sections or keys (outside
+"model", whose keys the model registry checks) and optional values out of range raise UserError.
 """
 
 import json
@@ -25,6 +28,11 @@ SCHEMA = {
     "data": {"root": str, "map_shape": list, "train_split": str, "eval_split": str},
     "train": {"batch_size": int, "epochs": int, "learning_rate": float, "seed": int,
               "checkpoint_every": int, "log_every": int, "eval_batch_size": int},
+}
+# section -> key -> (predicate on the value, what a valid value is); absent keys take optim.TRAIN_DEFAULTS
+OPTIONAL = {
+    "train": {"beta1": (lambda v: 0 <= v < 1, "a number in [0, 1)"),
+              "lr_decay_per_epoch": (lambda v: 0 < v <= 1, "a number in (0, 1]")},
 }
 
 
@@ -43,9 +51,14 @@ def check_config(config: dict, where: str) -> None:
 
 
 def _check_section(section: dict, schema: dict, where: str, prefix: str) -> None:
+    optional = OPTIONAL.get(prefix[:-1], {})
     for key in section:
-        if key not in schema:
-            raise UserError(f"{where}: unknown config key '{prefix}{key}' (known: {', '.join(schema)})")
+        if key not in schema and key not in optional:
+            raise UserError(f"{where}: unknown config key '{prefix}{key}' (known: {', '.join([*schema, *optional])})")
+    for key, (valid, what) in optional.items():
+        value = section.get(key)
+        if key in section and (isinstance(value, bool) or not isinstance(value, (int, float)) or not valid(value)):
+            raise UserError(f"{where}: config key '{prefix}{key}' must be {what}, got {value!r}")
     for key, kind in schema.items():
         if key not in section:
             raise UserError(f"{where}: config misses key '{prefix}{key}'")

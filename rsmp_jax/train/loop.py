@@ -26,7 +26,7 @@ from tqdm import tqdm
 from rsmp_jax.errors import UserError
 from rsmp_jax.train import rundir
 from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
-from rsmp_jax.train.optim import adam
+from rsmp_jax.train.optim import adam, from_train_config
 from rsmp_jax.train.sharding import check_batch_size, data_mesh, put_batch, put_replicated
 from rsmp_jax.train.step import init_train_state, make_train_step
 
@@ -78,7 +78,7 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
     if steps_per_epoch == 0:
         raise UserError(f"{config['data']['root']}: {split.num_maps} training maps, fewer than one batch of {batch_size}")
     total = tc["epochs"] * steps_per_epoch
-    optimizer = adam(tc["learning_rate"])
+    optimizer = from_train_config(tc, steps_per_epoch)
     train_state = init_train_state(model, optimizer, jax.random.PRNGKey(seed), split.map_shape)
     ckpt = run_dir / rundir.CHECKPOINT
     start = 0

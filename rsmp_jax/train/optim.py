@@ -1,15 +1,22 @@
 """Optimisers as (init, update) pairs over pytrees, in the shape of optax, written here.
 
-    opt = adam(2e-4)
+    opt = adam(2e-4)                  # or adam(schedule): learning rate as a function of the update count
     opt_state = opt.init(params)
     updates, opt_state = opt.update(grads, opt_state, params)
     params = apply_updates(params, updates)
+
+    opt = from_train_config(config["train"], steps_per_epoch)   # what `rsmp train` uses
+
+A config's train section may set "beta1" (Adam's b1, default 0.9) and "lr_decay_per_epoch" (the
+rate is multiplied by it after every epoch, PyTorch's ExponentialLR stepped once per epoch; default
+1.0, a constant rate). The paper protocol uses the released code's values, 0.5 and 0.99
+(jws39/semantic-map-prediction: train_options.py, pytorch_utils/base_trainer.py).
 
 Each rule is written for one array and lifted to pytrees with `jax.tree.map`; a gradient tree whose
 structure differs from the state's is an error, never a silent broadcast.
 """
 
-from typing import Callable, NamedTuple
+from typing import Callable, NamedTuple, Union
 
 import jax
 import jax.numpy as jnp
@@ -32,8 +39,24 @@ def _check_same_structure(grads, reference, what: str) -> None:
         raise ValueError(f"gradient tree does not match the {what}: got {got}, expected {want}")
 
 
-def adam(learning_rate: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> GradientTransformation:
-    """Adam (Kingma & Ba 2015, Algorithm 1) with bias correction; updates are to be added to params."""
+TRAIN_DEFAULTS = {"beta1": 0.9, "lr_decay_per_epoch": 1.0}
+
+
+def epoch_decay(learning_rate: float, decay: float, steps_per_epoch: int) -> Callable:
+    """count (updates taken before this one) -> learning_rate * decay ** (count // steps_per_epoch)."""
+
+    def schedule(count):
+        epoch = (count // steps_per_epoch).astype(jnp.float32)
+        return learning_rate * jnp.power(jnp.float32(decay), epoch)
+
+    return schedule
+
+
+def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.999,
+         eps: float = 1e-8) -> GradientTransformation:
+    """Adam (Kingma & Ba 2015, Algorithm 1) with bias correction; updates are to be added to params.
+    learning_rate: a number, or a function of the number of updates taken before this one."""
+    rate = learning_rate if callable(learning_rate) else (lambda count: learning_rate)
 
     def init(params) -> AdamState:
         zeros = lambda p: jnp.zeros_like(p)
@@ -47,13 +70,23 @@ def adam(learning_rate: float, b1: float = 0.9, b2: float = 0.999, eps: float = 
         nu = jax.tree.map(lambda v, g: b2 * v + (1 - b2) * jnp.square(g), state.nu, grads)
         t = count.astype(jnp.float32)
         mu_correction, nu_correction = 1 - b1 ** t, 1 - b2 ** t
+        lr = rate(state.count)
 
         def step(m, v):
-            return -learning_rate * (m / mu_correction) / (jnp.sqrt(v / nu_correction) + eps)
+            return -lr * (m / mu_correction) / (jnp.sqrt(v / nu_correction) + eps)
 
         return jax.tree.map(step, mu, nu), AdamState(count, mu, nu)
 
     return GradientTransformation(init, update)
+
+
+def from_train_config(train: dict, steps_per_epoch: int) -> GradientTransformation:
+    """Adam of a config's train section: "learning_rate", optional "beta1" and "lr_decay_per_epoch"."""
+    options = {**TRAIN_DEFAULTS, **{k: train[k] for k in TRAIN_DEFAULTS if k in train}}
+    rate = train["learning_rate"]
+    if options["lr_decay_per_epoch"] != 1.0:
+        rate = epoch_decay(rate, options["lr_decay_per_epoch"], steps_per_epoch)
+    return adam(rate, b1=options["beta1"])
 
 
 def apply_updates(params, updates):
