@@ -7,7 +7,9 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.evaluator import Evaluator
-from rsmp_jax.eval.metrics import confusion_matrix, scores
+from rsmp_jax.classes import DOOR, FREE_SPACE, STRUCTURE, VOID
+from rsmp_jax.eval.metrics import (calibration_bins, confusion_matrix, expected_calibration_error,
+                                   objects_through_walls, scores)
 from rsmp_jax.eval.report import per_class_table
 from rsmp_jax.eval.tables import write_tables
 from test_train import make_split
@@ -29,16 +31,61 @@ def test_confusion_and_scores_equal_the_hand_computed_ones():
                                [(1 / 3 + 2 / 3 + 1 / 2) / 3, (1 / 2 + 4 / 5 + 2 / 3) / 3, 2 / 3, 4 / 6])
 
 
+def slow_ece(logits, labels, bins=15):
+    """Expected calibration error written out: softmax per cell, then one pass per bin."""
+    logits = np.asarray(logits, np.float64)
+    probs = np.exp(logits - logits.max(-1, keepdims=True))
+    probs /= probs.sum(-1, keepdims=True)
+    confidence, correct = probs.max(-1), probs.argmax(-1) == labels
+    ece = 0.0
+    for k in range(bins):
+        in_bin = (confidence > k / bins) & (confidence <= (k + 1) / bins)
+        if in_bin.any():
+            ece += in_bin.sum() / len(labels) * abs(correct[in_bin].mean() - confidence[in_bin].mean())
+    return ece
+
+
+def slow_objects_through_walls(pred, labels):
+    """Cell by cell: predicted as an object (not void, structure, free space or door), truth a wall or outside."""
+    objects = [p not in (VOID, STRUCTURE, FREE_SPACE, DOOR) for p in pred]
+    on_walls = [o and t in (STRUCTURE, VOID) for o, t in zip(objects, labels)]
+    return sum(on_walls) / sum(objects) if any(objects) else None
+
+
+def test_calibration_and_walls_equal_slow_references():
+    rng = np.random.default_rng(3)
+    logits = (3.0 * rng.normal(size=(500, 27))).astype(np.float32)
+    labels = np.where(rng.uniform(size=500) < 0.5, logits.argmax(-1), rng.integers(0, 27, 500))
+    mask = rng.uniform(size=500) < 0.8
+    bins = calibration_bins(jnp.asarray(logits), jnp.asarray(labels), jnp.asarray(mask))
+    assert bins.shape == (3, 15) and float(bins[0].sum()) == mask.sum()
+    np.testing.assert_allclose(expected_calibration_error(bins), slow_ece(logits[mask], labels[mask]), atol=1e-6)
+    pred = logits.argmax(-1)
+    counts = np.asarray(confusion_matrix(jnp.asarray(pred), jnp.asarray(labels), jnp.asarray(mask), 27))
+    np.testing.assert_allclose(objects_through_walls(counts), slow_objects_through_walls(pred[mask], labels[mask]))
+    assert objects_through_walls(np.diag(np.eye(27)[VOID])) is None  # nothing predicted as an object
+    # perfectly calibrated: every cell 60 % sure and right 60 % of the time -> 0
+    sure = np.log(np.full((10, 27), 0.4 / 26))
+    sure[:, 0] = np.log(0.6)
+    flat = calibration_bins(jnp.asarray(sure), jnp.asarray([0] * 6 + [1] * 4), jnp.ones(10, bool))
+    assert abs(expected_calibration_error(flat)) < 1e-6
+
+
 def test_evaluator_equals_a_numpy_loop_on_all_and_unobserved_cells():
     split = make_split(7, seed=1)  # 7 maps, batches of 3: the last one is padded
     table = np.random.default_rng(2).normal(size=(27, 27)).astype(np.float32)
     model = SimpleNamespace(apply=lambda params, state, maps, train: (maps @ params["w"], state, {}))
     result = Evaluator(split, model, batch_size=3).run({"w": jnp.asarray(table)}, {})
-    pred = (split.maps @ table).argmax(-1)
+    logits = split.maps @ table
+    pred = logits.argmax(-1)
     for name, mask in (("all", np.ones_like(split.observed)), ("unobserved", ~split.observed)):
         expected = np.zeros((27, 27), np.int64)
         np.add.at(expected, (split.labels[mask], pred[mask]), 1)
-        assert result[name] == scores(expected), name
+        got = dict(result[name])
+        ece, walls = got.pop("ece"), got.pop("objects_through_walls")
+        assert got == scores(expected), name
+        np.testing.assert_allclose(ece, slow_ece(logits[mask], split.labels[mask]), atol=1e-5)
+        np.testing.assert_allclose(walls, slow_objects_through_walls(pred[mask], split.labels[mask]))
     assert result["maps"] == 7 and result["all"]["cells"] == 7 * 8 * 8
 
 

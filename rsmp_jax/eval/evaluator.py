@@ -3,11 +3,13 @@
     evaluator = Evaluator(split, model, batch_size=32)
     result = evaluator.run(params, state)   # {"all": scores, "unobserved": scores, "maps": N}
 
-An Evaluator holds the data and one cached jitted function, never parameters. Each batch gives
-two (C, C) confusion matrices (rows = truth, columns = argmax of the model's logits): over all
-cells, and over the cells unobserved in the input map (`batch["observed"]` False). They are summed
-in int64 on the host over the whole split, in order, and scored once (rsmp_jax.eval.metrics). The
-last, short batch is padded to the batch size with masked-out maps, so one compilation serves all.
+An Evaluator holds the data and one cached jitted function, never parameters. Each batch gives,
+over all cells and over the cells unobserved in the input map (`batch["observed"]` False), a
+(C, C) confusion matrix (rows = truth, columns = argmax of the model's logits) and a (3, 15)
+calibration histogram of the top-1 probabilities. They are summed on the host over the whole
+split, in order (the counts in int64, the histograms in float64), and scored once
+(rsmp_jax.eval.metrics): scores(confusion) plus "objects_through_walls" and "ece". The last, short
+batch is padded to the batch size with masked-out maps, so one compilation serves all.
 """
 
 import jax
@@ -15,7 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from rsmp_jax.eval.metrics import confusion_matrix, scores
+from rsmp_jax.eval.metrics import (calibration_bins, confusion_matrix, expected_calibration_error,
+                                   objects_through_walls, scores)
 
 SUBSETS = ("all", "unobserved")
 
@@ -25,29 +28,35 @@ class Evaluator:
         self.split, self.batch_size = split, batch_size
         num_classes = split.map_shape[-1]
 
-        def confusions(params, state, batch, valid):
+        def counts(params, state, batch, valid):
             logits, _, _ = model.apply(params, state, batch["map"], train=False)
             pred = jnp.argmax(logits, axis=-1)
             cells = jnp.broadcast_to(valid[:, None, None], pred.shape)
-            return jnp.stack([confusion_matrix(pred, batch["labels"], cells & mask, num_classes)
-                              for mask in (jnp.ones_like(cells), ~batch["observed"])])
+            masks = [cells & mask for mask in (jnp.ones_like(cells), ~batch["observed"])]
+            return (jnp.stack([confusion_matrix(pred, batch["labels"], m, num_classes) for m in masks]),
+                    jnp.stack([calibration_bins(logits, batch["labels"], m) for m in masks]))
 
-        self._confusions = jax.jit(confusions)
+        self._counts = jax.jit(counts)
 
-    def confusions(self, params, state, *, progress: bool = False) -> np.ndarray:
-        """-> (len(SUBSETS), C, C) int64 over the split."""
+    def counts(self, params, state, *, progress: bool = False) -> tuple:
+        """-> (confusions (len(SUBSETS), C, C) int64, calibration bins (len(SUBSETS), 3, 15) float64)
+        over the split."""
         total = None
         batches = self.split.batches(self.batch_size, seed=0, epoch=0, shuffle=False, drop_last=False)
         steps = -(-self.split.num_maps // self.batch_size)
         for batch in tqdm(batches, total=steps, disable=not progress, desc="eval", unit="batch"):
             batch, valid = pad_batch(batch, self.batch_size)
-            counts = np.asarray(self._confusions(params, state, batch, valid), np.int64)
-            total = counts if total is None else total + counts
+            confusions, bins = self._counts(params, state, batch, valid)
+            found = (np.asarray(confusions, np.int64), np.asarray(bins, np.float64))
+            total = found if total is None else (total[0] + found[0], total[1] + found[1])
         return total
 
     def run(self, params, state, *, progress: bool = False) -> dict:
-        counts = self.confusions(params, state, progress=progress)
-        return {"maps": self.split.num_maps, **{name: scores(c) for name, c in zip(SUBSETS, counts)}}
+        confusions, bins = self.counts(params, state, progress=progress)
+        return {"maps": self.split.num_maps,
+                **{name: {**scores(c), "objects_through_walls": objects_through_walls(c),
+                          "ece": expected_calibration_error(b)}
+                   for name, c, b in zip(SUBSETS, confusions, bins)}}
 
 
 def pad_batch(batch: dict, size: int) -> tuple:

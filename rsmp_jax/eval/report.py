@@ -19,12 +19,16 @@ def per_class_table(result: dict, title: str) -> str:
     lines = [f"# {title}", "",
              f"{result['maps']} maps, step {result['step']}. IoU and Acc in %, F1 as a fraction; means over "
              "the classes present in the split's ground truth; 'unobserved' counts only cells unobserved "
-             "in the input map.", "",
-             "| cells | mIoU | mF1 | mAcc | pixel acc | counted cells |", "|---|---|---|---|---|---|"]
+             "in the input map. Beyond the paper (docs/training.md): objects through walls = % of the "
+             "cells predicted as an object that are structure or void in the truth; ECE = expected "
+             "calibration error of the top-1 probability (15 bins), in %.", "",
+             "| cells | mIoU | mF1 | mAcc | pixel acc | objects through walls | ECE | counted cells |",
+             "|---|---|---|---|---|---|---|---|"]
     for subset in SUBSETS:
         s = result[subset]
         lines.append(f"| {subset} | {fmt(s['mIoU'], 'mIoU')} | {fmt(s['mF1'], 'mF1')} | {fmt(s['mAcc'], 'mAcc')} "
-                     f"| {fmt(s['pixel_acc'], 'acc')} | {s['cells']} |")
+                     f"| {fmt(s['pixel_acc'], 'acc')} | {fmt(s.get('objects_through_walls'), '%')} "
+                     f"| {fmt(s.get('ece'), '%')} | {s['cells']} |")
     lines += ["", "| id | class | GT cells | IoU | F1 | Acc | GT cells unobs. | IoU unobs. | F1 unobs. | Acc unobs. |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for c, name in enumerate(NAMES):
