@@ -230,7 +230,8 @@ def main(argv=None):
               f"({os.cpu_count()} cores); `.venv/bin/python benchmarks/bench_graph.py{' --pooling' if args.pooling else ''}`\n\n"
               "Peak memory is XLA's estimate for the compiled program (arguments + outputs + temporaries).\n"
               "semantic_propagate's automatic path (block=None) is the dense row up to 1024 nodes on CPU, else blocked 256.\n"
-              "Time: best of 3 runs after a warm-up at 32x32 and 64x64, one run at 128x128.\n\n")
+              + ("Time: best of 3 runs after a warm-up.\n\n" if args.pooling else
+                 "Time: best of 3 runs after a warm-up at 32x32 and 64x64, one run at 128x128.\n\n"))
     if args.pooling:
         text = header + format_pooling_table(pooling_rows(args.sizes or [8, 32, 64])) + "\n"
     else:
