@@ -97,7 +97,7 @@ TABLES = {
         "figures": ("iou", "acc"),  # per-class bars, the paper's Figs. 6-7
         "rows": [
             ("No Prediction", "no_prediction", "argmax of the input map", (16.69, 0.2777, 21.48)),
-            ("SSCNav", "sscnav", "ResNet encoder-decoder, no skips", (23.35, 0.3621, 31.37)),
+            ("SSCNav", "sscnav", "SSCNav's completion net, H/8 bottleneck", (23.35, 0.3621, 31.37)),
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],

@@ -7,7 +7,9 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.dense import relation_bce_dense
-from rsmp_jax.models import DEFAULTS, VARIANTS, build_model
+from rsmp_jax.classes import VOID
+from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
+from rsmp_jax.models.sscnav import DOWN, UP, conv_transpose2d, sscnav_network
 
 KEY = jax.random.key(0)
 B, H, W, C = 2, 32, 32, 27
@@ -37,7 +39,7 @@ def test_registry_names_and_defaults():
     ({"name": "m5", "widht": 1.0}, "valid keys: name, width"),
     ({}, "needs a 'name'"),
     ({"name": "m5", "lambda": 1.5}, "lambda=1.5"),
-    ({"name": "m1", "pooling": "max"}, "one of majority, average"),
+    ({"name": "m1", "pooling": "max"}, "one of majority, majority_uniform, average, soft_max"),
     ({"name": "m0", "width": 0}, "width=0"),
     ({"name": "m0", "num_classes": True}, "num_classes=True"),
 ])
@@ -78,7 +80,7 @@ def test_every_variant_shapes(name):
     assert all(set(p) == expected for p in hooks.values())
     assert set(aux) == (set(blocks) if options.get("semantic") else set())
     assert set(metrics) == ({"ce", "loss", "relation_bce"} if options.get("semantic_loss") else {"ce", "loss"})
-    assert ("lat0" in params.get("decoder", {})) == bool(options.get("skips"))
+    assert ("lat0" in params.get("decoder", {})) == (VARIANTS[name].build is encoder_decoder.build)
 
 
 def test_no_prediction_is_the_input_argmax_and_its_cross_entropy():
@@ -140,3 +142,64 @@ def test_m5_training_updates_every_batch_norm_statistic(m5_step):
     moved = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), state, new_state)
     assert all(jax.tree.leaves(moved))
     assert logits.shape == (B, H, W, C) and np.isfinite(np.asarray(logits)).all()
+
+
+def sscnav_torch_parameters(num_classes):
+    """The parameter count of SSCNav's PyTorch ResNet(Bottleneck, DeconvBottleneck, layer_infos) at
+    width 1, module by module as its __init__ builds them (BN: weight and bias; no conv biases)."""
+    count, channels = num_classes * 64 * 7 * 7 + 2 * 64, 64          # conv1, bn1
+    for blocks, out, k, *_ in DOWN:   # downsample conv+bn; first block (k x k); blocks of three 1x1
+        count += channels * out + 2 * out + channels * out + k * k * out * out + out * out + 6 * out
+        count += (blocks - 1) * (3 * out * out + 6 * out)
+        channels = out
+    for blocks, out, k, *_ in UP:     # blocks of three 1x1; upsample conv+bn if the width changes; last block
+        count += (blocks - 1) * (3 * channels * channels + 6 * channels) + (channels * out + 2 * out) * (channels != out)
+        count += channels * out + k * k * out * out + out * out + 6 * out
+        channels = out
+    return count + (64 * 64 + 9 * 64 * 64 + 64 * 64 + 6 * 64) + 64 * num_classes    # uplayer_top, conv1_1
+
+
+def test_sscnav_parameter_count_and_its_h8_bottleneck():
+    model = build_model({"name": "sscnav"})
+    params, state = jax.eval_shape(lambda k: model.init(k, (64, 64, C)), KEY)
+    count = sum(int(np.prod(p.shape)) for p in jax.tree.leaves(params))
+    assert count == sscnav_torch_parameters(C) == 52_645_888
+    assert jax.tree.leaves(params["down3"]["rest"])[0].shape[0] == 23  # 24 blocks: the first + 23 stacked
+    sizes, shape = {}, (1, 64, 64, C)
+    for stage, parts in sscnav_network(C):  # trace stage by stage: the map size after each
+        for part, module in parts:
+            shape = jax.eval_shape(lambda p, s, x: module.apply(p, s, x, train=False)[0], params[stage][part],
+                                   state[stage][part], jax.ShapeDtypeStruct(shape, jnp.float32)).shape
+        sizes[stage] = shape[1]
+    assert sizes == {"stem": 32, "pool": 16, "down1": 8, "down2": 8, "down3": 8, "down4": 8, "up1": 8, "up2": 8,
+                     "up3": 8, "up4": 16, "up5": 32, "top": 64, "head": 64}
+
+
+def test_conv_transpose2d_equals_the_scatter_definition():
+    """PyTorch's ConvTranspose2d: every input cell adds its kernel-weighted copy at stride s, cropped
+    by the padding (our kernel is the spatially flipped one of that definition)."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(2, 3, 4, 5)).astype(np.float32)
+    for kernel, stride, padding, output_padding in ((3, 2, 1, 1), (3, 1, 1, 0), (1, 1, 0, 0)):
+        layer = conv_transpose2d(6, kernel, stride, padding, output_padding)
+        out_shape, params = layer.init(KEY, x.shape[1:])
+        w = np.asarray(params["w"])[::-1, ::-1]
+        full = np.zeros((2, (3 - 1) * stride + kernel + output_padding, (4 - 1) * stride + kernel + output_padding, 6))
+        for i, j, a, b in np.ndindex(3, 4, kernel, kernel):
+            full[:, i * stride + a, j * stride + b] += x[:, i, j] @ w[a, b]
+        want = full[:, padding:padding + out_shape[0], padding:padding + out_shape[1]]
+        np.testing.assert_allclose(layer.apply(params, x), want, atol=1e-5)
+        assert want.shape[1:] == out_shape
+
+
+def test_sscnav_loss_is_cross_entropy_ignoring_void():
+    model = build_model({"name": "sscnav", "width": WIDTH})
+    batch = make_batch(3)
+    batch["labels"][0, :8] = VOID
+    params, state = model.init(KEY, (H, W, C))
+    loss, (_, metrics) = jax.jit(lambda p, s, b: model.loss(p, s, b, train=False))(params, state, batch)
+    logits, _, _ = model.apply(params, state, batch["map"], train=False)
+    log_p = np.asarray(jax.nn.log_softmax(logits, -1), np.float64)
+    picked = np.take_along_axis(log_p, batch["labels"][..., None], -1)[..., 0]
+    np.testing.assert_allclose(loss, -picked[batch["labels"] != VOID].mean(), rtol=1e-5)
+    assert float(metrics["ce"]) == float(loss) and (batch["labels"] == VOID).sum() >= 8 * W

@@ -20,13 +20,15 @@ Config keys (all but "name" optional; `DEFAULTS` holds the defaults):
     width        channel multiplier of the ResNet-18 encoder and the decoder (1.0 = the paper's)
     lambda       lambda_M of Eq. 5, weight of the cross-entropy (0.3); used by m3, m4, m5
     num_classes  classes of the input and output maps (27)
-    pooling      how M_p reaches each block's resolution: "majority" (default) or "average"
+    pooling      how M_p reaches each block's resolution: "majority" (default), "majority_uniform",
+                 "average" or "soft_max" (the authors'; rsmp_jax.graph.pooling, docs/models.md)
     temperature  of the spatial adjacency -manhattan / T (1.0)
     block        key/row block of the blocked graph paths (None = automatic)
 
 Variants (Table 1 and Table 3 of the paper):
     no_prediction  logits = log of the input map (its argmax is the prediction); no params, trainable False
-    sscnav         ResNet-18 encoder-decoder without skip connections (after SSCNav)
+    sscnav         SSCNav's completion network as its released code builds it: bottleneck blocks,
+                   H/8 bottleneck, transposed-convolution decoder, CE ignoring void (models/sscnav.py)
     l2m_unet, m0   L2M's ResNetUNet (ResNet-18 encoder, lateral 1x1 convs, skips, full-res branch)
     m1             m0 + SeGRM after every encoder and decoder block
     m2             m0 + SpGRM after every encoder and decoder block

@@ -1,6 +1,6 @@
-"""ResNet-18 encoder-decoders with optional Relationship Reasoning Layers: SSCNav-style, L2M's
-UNet (M0) and RSMPNet's M1-M5. One builder; `rsmp_jax.models.registry` gives each variant its
-options (skips, SeGRM, SpGRM, aggregation, semantic loss).
+"""L2M's UNet (M0) and RSMPNet's M1-M5: ResNet-18 UNets with optional Relationship Reasoning
+Layers. One builder; `rsmp_jax.models.registry` gives each variant its options (SeGRM, SpGRM,
+aggregation, semantic loss).
 
 The network is `rsmp_jax.nn.unet.resnet_unet`; with SeGRM or SpGRM, a relationship layer hooks
 every encoder and decoder block (layer0..layer4, up3..up0, full). The semantic loss L_A uses the
@@ -19,7 +19,7 @@ from rsmp_jax.nn.unet import DECODER_BLOCKS, DOWNSAMPLING, resnet_unet
 LOSS_BLOCK = DECODER_BLOCKS[-1]
 
 
-def build(config: dict, *, skips: bool, semantic: bool = False, spatial: bool = False,
+def build(config: dict, *, semantic: bool = False, spatial: bool = False,
           aggregation: str = "parallel", semantic_loss: bool = False) -> Model:
     name, classes = config["name"], config["num_classes"]
     if semantic_loss and not semantic:
@@ -29,7 +29,7 @@ def build(config: dict, *, skips: bool, semantic: bool = False, spatial: bool = 
         layer = relationship_layer(semantic, spatial, aggregation, config["pooling"],
                                    config["temperature"], config["block"])
         hooks = lambda block: layer
-    net = resnet_unet(classes, config["width"], skips, hooks)
+    net = resnet_unet(classes, config["width"], hooks=hooks)
     hard = HARD_ROWS[config["pooling"]]
 
     def init(key, input_shape):

@@ -6,10 +6,10 @@ and listing the valid choices) and calls the variant's builder with its options.
 
 from typing import Callable, NamedTuple
 
-from rsmp_jax.classes import NUM_CLASSES
+from rsmp_jax.classes import NUM_CLASSES, VOID
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.pooling import MODES
-from rsmp_jax.models import encoder_decoder, no_prediction
+from rsmp_jax.models import encoder_decoder, no_prediction, sscnav
 from rsmp_jax.models.model import Model
 
 
@@ -18,18 +18,18 @@ class Variant(NamedTuple):
     options: dict
 
 
-_UNET = {"skips": True}
 VARIANTS = {
     "no_prediction": Variant(no_prediction.build, {}),
-    "sscnav": Variant(encoder_decoder.build, {"skips": False}),
-    "l2m_unet": Variant(encoder_decoder.build, _UNET),
-    "m0": Variant(encoder_decoder.build, _UNET),
-    "m1": Variant(encoder_decoder.build, {**_UNET, "semantic": True}),
-    "m2": Variant(encoder_decoder.build, {**_UNET, "spatial": True}),
-    "m3": Variant(encoder_decoder.build, {**_UNET, "semantic": True, "semantic_loss": True}),
-    "m4": Variant(encoder_decoder.build, {**_UNET, "semantic": True, "spatial": True,
+    # SSCNav's loss ignores its "unknown" channel; ours is void (rsmp_jax.models.sscnav)
+    "sscnav": Variant(sscnav.build, {"ignore_label": VOID}),
+    "l2m_unet": Variant(encoder_decoder.build, {}),
+    "m0": Variant(encoder_decoder.build, {}),
+    "m1": Variant(encoder_decoder.build, {"semantic": True}),
+    "m2": Variant(encoder_decoder.build, {"spatial": True}),
+    "m3": Variant(encoder_decoder.build, {"semantic": True, "semantic_loss": True}),
+    "m4": Variant(encoder_decoder.build, {"semantic": True, "spatial": True,
                                           "aggregation": "sequential", "semantic_loss": True}),
-    "m5": Variant(encoder_decoder.build, {**_UNET, "semantic": True, "spatial": True,
+    "m5": Variant(encoder_decoder.build, {"semantic": True, "spatial": True,
                                           "aggregation": "parallel", "semantic_loss": True}),
 }
 
