@@ -8,7 +8,8 @@ numbers, which `rsmp tables` prints beside ours (ours always come from run direc
 Protocols:
 - paper: the paper's section 4.2: Adam lr 2e-4, batch 8, 50 epochs, full ResNet-18 widths (a GPU);
          with the released code's optimiser settings (jws39/semantic-map-prediction train_options.py):
-         Adam beta1 0.5 and the rate x0.99 after every epoch.
+         Adam beta1 0.5 and the rate x0.99 after every epoch, and the authors' M_p ("soft_max"
+         pooling, for the variants with SeGRM; docs/models.md says why and what it costs).
 - cpu:   the whole ablation on a 2-core CPU in about an hour: the "cpu" dataset of
          experiments/datasets.py, channel widths x 0.25, 3 epochs, lr 2e-3 (~4-5 minutes a run).
 - smoke: seconds, for tests and for trying the commands.
@@ -19,7 +20,8 @@ LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
 
 PROTOCOLS = {
     "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
-              "beta1": 0.5, "lr_decay_per_epoch": 0.99, "checkpoint_every": 1000, "log_every": 50},
+              "beta1": 0.5, "lr_decay_per_epoch": 0.99, "pooling": "soft_max",
+              "checkpoint_every": 1000, "log_every": 50},
     # 750 steps instead of the paper's ~245,000, so a 10x larger step size (the paper's batch kept).
     # Measured on m0 (val mIoU, all cells): 4.04 with lr 2e-4 for 3 epochs; 4.39 with 1e-3 and
     # 5.29 with 3e-3 for 1 epoch; 2e-3 stays clear of the instability of the largest.
@@ -35,6 +37,10 @@ PROTOCOLS = {
 # optional train keys (rsmp_jax.train.config.OPTIONAL): a protocol that leaves them out keeps Adam's
 # b1 = 0.9 and a constant rate, and its configs stay as they were
 OPTIONAL_TRAIN_KEYS = ("beta1", "lr_decay_per_epoch")
+
+# a protocol's "pooling" (rsmp_jax.graph.pooling) goes to the variants with SeGRM; without it they
+# keep the model default ("majority")
+SEGRM_MODELS = ("m1", "m3", "m4", "m5")
 
 # variant -> model config without the protocol's width (the model registry checks the keys)
 VARIANTS = {
@@ -59,6 +65,8 @@ def make_config(protocol: str, variant: str) -> dict:
     model = {**VARIANTS[variant], "num_classes": 27}
     if model["name"] != "no_prediction":
         model["width"] = p["width"]
+    if model["name"] in SEGRM_MODELS and "pooling" in p:
+        model["pooling"] = p["pooling"]
     return {
         "name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant,
         "model": model,

@@ -93,3 +93,9 @@ def test_paper_protocol_has_the_released_optimiser_and_the_others_do_not():
     paper, cpu, smoke = (load_config(f"experiments/{p}.py:m5")["train"] for p in ("paper", "cpu", "smoke"))
     assert paper["beta1"] == 0.5 and paper["lr_decay_per_epoch"] == 0.99
     assert not {"beta1", "lr_decay_per_epoch"} & (set(cpu) | set(smoke))
+
+
+def test_paper_protocol_pools_as_the_authors_and_the_cpu_protocol_as_before():
+    assert load_config("experiments/paper.py:m5")["model"]["pooling"] == "soft_max"
+    assert "pooling" not in load_config("experiments/paper.py:m0")["model"]
+    assert "pooling" not in load_config("experiments/cpu.py:m5")["model"]
