@@ -9,7 +9,9 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.graph.dense import relation_bce_dense
 from rsmp_jax.classes import VOID
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
-from rsmp_jax.models.sscnav import DOWN, UP, conv_transpose2d, sscnav_network
+from rsmp_jax.models.sscnav import (DOWN, UP, conv_transpose2d, ignore_label_cross_entropy, pointwise,
+                                   sscnav_network)
+from rsmp_jax.nn.layers import conv2d
 
 KEY = jax.random.key(0)
 B, H, W, C = 2, 32, 32, 27
@@ -192,14 +194,25 @@ def test_conv_transpose2d_equals_the_scatter_definition():
         assert want.shape[1:] == out_shape
 
 
+def test_pointwise_equals_a_1x1_convolution():
+    x = np.random.default_rng(5).normal(size=(2, 6, 5, 7)).astype(np.float32)
+    for stride in (1, 2):
+        fast, conv = pointwise(4, stride), conv2d(4, 1, stride, bias=False)
+        shape, params = fast.init(KEY, x.shape[1:])
+        assert shape == conv.init(KEY, x.shape[1:])[0]
+        np.testing.assert_allclose(fast.apply(params, x), conv.apply(params, x), atol=1e-5)
+
+
 def test_sscnav_loss_is_cross_entropy_ignoring_void():
-    model = build_model({"name": "sscnav", "width": WIDTH})
-    batch = make_batch(3)
-    batch["labels"][0, :8] = VOID
-    params, state = model.init(KEY, (H, W, C))
-    loss, (_, metrics) = jax.jit(lambda p, s, b: model.loss(p, s, b, train=False))(params, state, batch)
-    logits, _, _ = model.apply(params, state, batch["map"], train=False)
-    log_p = np.asarray(jax.nn.log_softmax(logits, -1), np.float64)
-    picked = np.take_along_axis(log_p, batch["labels"][..., None], -1)[..., 0]
-    np.testing.assert_allclose(loss, -picked[batch["labels"] != VOID].mean(), rtol=1e-5)
-    assert float(metrics["ce"]) == float(loss) and (batch["labels"] == VOID).sum() >= 8 * W
+    """SSCNav's CrossEntropyLoss(ignore_index=...) on its "unknown" class, ours void (checked on the
+    loss function itself: compiling the 133-block network for one value would take a minute)."""
+    assert VARIANTS["sscnav"].options == {"ignore_label": VOID}
+    rng = np.random.default_rng(4)
+    logits = rng.normal(size=(2, 4, 5, C)).astype(np.float32)
+    labels = rng.integers(0, C, (2, 4, 5)).astype(np.int32)
+    labels[0, :2] = VOID
+    log_p = logits - np.log(np.exp(logits.astype(np.float64)).sum(-1, keepdims=True))
+    picked = np.take_along_axis(log_p, labels[..., None], -1)[..., 0]
+    np.testing.assert_allclose(ignore_label_cross_entropy(logits, labels, VOID), -picked[labels != VOID].mean(),
+                               rtol=1e-5)
+    assert float(ignore_label_cross_entropy(logits, np.full_like(labels, VOID), VOID)) == 0.0

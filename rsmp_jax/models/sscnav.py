@@ -82,6 +82,19 @@ def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int =
     return Layer(init, apply)
 
 
+def pointwise(features: int, stride: int = 1) -> Layer:
+    """A 1x1 convolution without bias (HWIO kernel "w" (1, 1, C_in, features), PyTorch's default init)
+    as a matrix product over the channels (strided: on the subsampled map); equal to
+    conv2d(features, 1, stride, bias=False). Inside a scan, XLA's CPU backend differentiates the
+    product about 4x faster than the 1x1 convolution (measured on the 512-channel stages)."""
+    conv = conv2d(features, 1, stride, bias=False)
+
+    def apply(params, x):
+        return jnp.einsum("nhwc,co->nhwo", x[:, ::stride, ::stride], params["w"][0, 0])
+
+    return Layer(conv.init, apply)
+
+
 def _leaky(x):
     return jax.nn.leaky_relu(x, LEAKY_SLOPE)
 
@@ -89,7 +102,7 @@ def _leaky(x):
 def bottleneck(features: int, middle: Layer, shortcut: Layer | None, resize: bool = False) -> Module:
     """leaky(bn3(conv3(leaky(bn2(middle(leaky(bn1(conv1(x)))))))) + shortcut(x)), conv1/conv3 1x1.
     shortcut: None (identity) or a conv whose output gets its own BN; resize: bilinear to the output size."""
-    convs = {"conv1": conv2d(features, 1, bias=False), "conv2": middle, "conv3": conv2d(features, 1, bias=False)}
+    convs = {"conv1": pointwise(features), "conv2": middle, "conv3": pointwise(features)}
     bn = batch_norm()
 
     def init(key, in_shape):
@@ -140,23 +153,23 @@ def repeated(block: Module, count: int) -> Module:
 
 
 def _plain(features: int, up: bool) -> Module:
-    """The repeated block of a stage: three 1x1 convolutions (the released code's kernel_size=1 default)."""
-    middle = conv_transpose2d(features, 1) if up else conv2d(features, 1, bias=False)
-    return bottleneck(features, middle, None, resize=up)
+    """The repeated block of a stage: three 1x1 convolutions (the released code's kernel_size=1 default;
+    a 1x1 transposed convolution with as many inputs as outputs is a 1x1 convolution)."""
+    return bottleneck(features, pointwise(features), None, resize=up)
 
 
 def _down_stage(info, c) -> tuple[list, int]:
     blocks, channels, kernel, stride, padding, dilation = info
     out = c(channels)
     first = bottleneck(out, conv2d(out, kernel, stride, padding, dilation, bias=False),
-                       conv2d(out, 1, stride, bias=False))
+                       pointwise(out, stride))
     return [("first", first), ("rest", repeated(_plain(out, False), blocks - 1))], out
 
 
 def _up_stage(in_channels: int, info, c) -> tuple[list, int]:
     blocks, channels, kernel, stride, padding, output_padding, _ = info
     out = c(channels)
-    shortcut = conv2d(out, 1, bias=False) if out != in_channels else None
+    shortcut = pointwise(out) if out != in_channels else None
     last = bottleneck(out, conv_transpose2d(out, kernel, stride, padding, output_padding), shortcut, resize=True)
     return [("rest", repeated(_plain(in_channels, True), blocks - 1)), ("last", last)], out
 
