@@ -1,7 +1,8 @@
 """Map-prediction experiments of the RSMPNet paper (Tables 1-3), shared by paper.py, cpu.py, smoke.py.
 
 A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[variant] (which model).
-Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `sscnav` and
+Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `m5_<pooling>`
+(M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet), `sscnav` and
 `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
@@ -38,8 +39,8 @@ PROTOCOLS = {
 # b1 = 0.9 and a constant rate, and its configs stay as they were
 OPTIONAL_TRAIN_KEYS = ("beta1", "lr_decay_per_epoch")
 
-# a protocol's "pooling" (rsmp_jax.graph.pooling) goes to the variants with SeGRM; without it they
-# keep the model default ("majority")
+# a protocol's "pooling" (rsmp_jax.graph.pooling) goes to the variants with SeGRM that name none;
+# without it they keep the model default ("majority")
 SEGRM_MODELS = ("m1", "m3", "m4", "m5")
 
 # variant -> model config without the protocol's width (the model registry checks the keys)
@@ -53,6 +54,7 @@ VARIANTS = {
     "m4": {"name": "m4", "lambda": 0.3},
     "m5": {"name": "m5", "lambda": 0.3},
     **{f"m5_lambda{lam}": {"name": "m5", "lambda": lam} for lam in LAMBDAS if lam != 0.3},
+    **{f"m5_{mode}": {"name": "m5", "lambda": 0.3, "pooling": mode} for mode in ("majority_uniform", "soft_max")},
 }
 
 
@@ -66,7 +68,7 @@ def make_config(protocol: str, variant: str) -> dict:
     if model["name"] != "no_prediction":
         model["width"] = p["width"]
     if model["name"] in SEGRM_MODELS and "pooling" in p:
-        model["pooling"] = p["pooling"]
+        model.setdefault("pooling", p["pooling"])
     return {
         "name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant,
         "model": model,

@@ -99,3 +99,5 @@ def test_paper_protocol_pools_as_the_authors_and_the_cpu_protocol_as_before():
     assert load_config("experiments/paper.py:m5")["model"]["pooling"] == "soft_max"
     assert "pooling" not in load_config("experiments/paper.py:m0")["model"]
     assert "pooling" not in load_config("experiments/cpu.py:m5")["model"]
+    assert load_config("experiments/cpu.py:m5_majority_uniform")["model"]["pooling"] == "majority_uniform"
+    assert load_config("experiments/paper.py:m5_majority_uniform")["model"]["pooling"] == "majority_uniform"
