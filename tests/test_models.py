@@ -7,7 +7,12 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.dense import relation_bce_dense
-from rsmp_jax.models import DEFAULTS, VARIANTS, build_model
+from rsmp_jax.classes import VOID
+from rsmp_jax.graph.relation import relation_bce
+from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
+from rsmp_jax.models.sscnav import (DOWN, UP, conv_transpose2d, ignore_label_cross_entropy, pointwise,
+                                   sscnav_network)
+from rsmp_jax.nn.layers import conv2d
 
 KEY = jax.random.key(0)
 B, H, W, C = 2, 32, 32, 27
@@ -37,7 +42,7 @@ def test_registry_names_and_defaults():
     ({"name": "m5", "widht": 1.0}, "valid keys: name, width"),
     ({}, "needs a 'name'"),
     ({"name": "m5", "lambda": 1.5}, "lambda=1.5"),
-    ({"name": "m1", "pooling": "max"}, "one of majority, average"),
+    ({"name": "m1", "pooling": "max"}, "one of majority, majority_uniform, average, soft_max"),
     ({"name": "m0", "width": 0}, "width=0"),
     ({"name": "m0", "num_classes": True}, "num_classes=True"),
 ])
@@ -78,7 +83,7 @@ def test_every_variant_shapes(name):
     assert all(set(p) == expected for p in hooks.values())
     assert set(aux) == (set(blocks) if options.get("semantic") else set())
     assert set(metrics) == ({"ce", "loss", "relation_bce"} if options.get("semantic_loss") else {"ce", "loss"})
-    assert ("lat0" in params.get("decoder", {})) == bool(options.get("skips"))
+    assert ("lat0" in params.get("decoder", {})) == (VARIANTS[name].build is encoder_decoder.build)
 
 
 def test_no_prediction_is_the_input_argmax_and_its_cross_entropy():
@@ -106,8 +111,9 @@ def m5_step():
         grad_fn = jax.value_and_grad(lambda p: model.loss(p, state, batch, train=True), has_aux=True)
         (loss, (new_state, metrics)), grads = grad_fn(params)
         logits, _, aux = model.apply(params, state, batch["map"], train=True)  # what the loss saw
-        dense_bce = relation_bce_dense(aux["full"]["m"], aux["full"]["a_obj"], batch["labels"])
-        return loss, new_state, metrics, grads, logits, aux["full"]["m"], dense_bce
+        m, a_obj = aux["full"]["m"], aux["full"]["a_obj"]
+        bce = (relation_bce(m, a_obj, batch["labels"], None, "zero"), relation_bce_dense(m, a_obj, batch["labels"]))
+        return loss, new_state, metrics, grads, logits, m, bce
 
     # the same program with LLVM's slow optimisations off: half the compile time of a test that
     # runs it once (the numerics are XLA's either way; the tolerances below are float32's)
@@ -116,11 +122,14 @@ def m5_step():
 
 
 def test_m5_loss_is_lambda_ce_plus_relation_bce(m5_step):
-    model, _, _, _, (loss, _, metrics, _, _, m, dense_bce) = m5_step
+    model, _, _, _, (loss, _, metrics, _, _, m, (fast_bce, dense_bce)) = m5_step
     lam = model.config["lambda"]
     np.testing.assert_allclose(loss, lam * metrics["ce"] + (1 - lam) * metrics["relation_bce"], rtol=1e-6)
-    # the fast relationship loss (hard M_p, class counts) equals the N x N formula
-    np.testing.assert_allclose(metrics["relation_bce"], dense_bce, rtol=1e-5)
+    # the fast relationship loss (hard M_p, class counts) equals the N x N formula on the same aux
+    np.testing.assert_allclose(fast_bce, dense_bce, rtol=1e-5)
+    # the loss's own forward is a second trace of the same network: batch norm over 2 values per
+    # channel at the 1 x 1 bottleneck (layer4, lat4) amplifies float32 rounding between the two
+    np.testing.assert_allclose(metrics["relation_bce"], fast_bce, rtol=1e-3)
     assert 2.0 < float(metrics["ce"]) < 6.0 and np.isfinite(float(loss))
     m = np.asarray(m)  # majority pooling at full resolution: one-hot rows where observed, else zero
     assert set(np.unique(m.sum(-1))) <= {0.0, 1.0} and m.sum() > 0
@@ -140,3 +149,75 @@ def test_m5_training_updates_every_batch_norm_statistic(m5_step):
     moved = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), state, new_state)
     assert all(jax.tree.leaves(moved))
     assert logits.shape == (B, H, W, C) and np.isfinite(np.asarray(logits)).all()
+
+
+def sscnav_torch_parameters(num_classes):
+    """The parameter count of SSCNav's PyTorch ResNet(Bottleneck, DeconvBottleneck, layer_infos) at
+    width 1, module by module as its __init__ builds them (BN: weight and bias; no conv biases)."""
+    count, channels = num_classes * 64 * 7 * 7 + 2 * 64, 64          # conv1, bn1
+    for blocks, out, k, *_ in DOWN:   # downsample conv+bn; first block (k x k); blocks of three 1x1
+        count += channels * out + 2 * out + channels * out + k * k * out * out + out * out + 6 * out
+        count += (blocks - 1) * (3 * out * out + 6 * out)
+        channels = out
+    for blocks, out, k, *_ in UP:     # blocks of three 1x1; upsample conv+bn if the width changes; last block
+        count += (blocks - 1) * (3 * channels * channels + 6 * channels) + (channels * out + 2 * out) * (channels != out)
+        count += channels * out + k * k * out * out + out * out + 6 * out
+        channels = out
+    return count + (64 * 64 + 9 * 64 * 64 + 64 * 64 + 6 * 64) + 64 * num_classes    # uplayer_top, conv1_1
+
+
+def test_sscnav_parameter_count_and_its_h8_bottleneck():
+    model = build_model({"name": "sscnav"})
+    params, state = jax.eval_shape(lambda k: model.init(k, (64, 64, C)), KEY)
+    count = sum(int(np.prod(p.shape)) for p in jax.tree.leaves(params))
+    assert count == sscnav_torch_parameters(C) == 52_645_888
+    assert jax.tree.leaves(params["down3"]["rest"])[0].shape[0] == 23  # 24 blocks: the first + 23 stacked
+    sizes, shape = {}, (1, 64, 64, C)
+    for stage, parts in sscnav_network(C):  # trace stage by stage: the map size after each
+        for part, module in parts:
+            shape = jax.eval_shape(lambda p, s, x: module.apply(p, s, x, train=False)[0], params[stage][part],
+                                   state[stage][part], jax.ShapeDtypeStruct(shape, jnp.float32)).shape
+        sizes[stage] = shape[1]
+    assert sizes == {"stem": 32, "pool": 16, "down1": 8, "down2": 8, "down3": 8, "down4": 8, "up1": 8, "up2": 8,
+                     "up3": 8, "up4": 16, "up5": 32, "top": 64, "head": 64}
+
+
+def test_conv_transpose2d_equals_the_scatter_definition():
+    """PyTorch's ConvTranspose2d: every input cell adds its kernel-weighted copy at stride s, cropped
+    by the padding (our kernel is the spatially flipped one of that definition)."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(2, 3, 4, 5)).astype(np.float32)
+    for kernel, stride, padding, output_padding in ((3, 2, 1, 1), (3, 1, 1, 0), (1, 1, 0, 0)):
+        layer = conv_transpose2d(6, kernel, stride, padding, output_padding)
+        out_shape, params = layer.init(KEY, x.shape[1:])
+        w = np.asarray(params["w"])[::-1, ::-1]
+        full = np.zeros((2, (3 - 1) * stride + kernel + output_padding, (4 - 1) * stride + kernel + output_padding, 6))
+        for i, j, a, b in np.ndindex(3, 4, kernel, kernel):
+            full[:, i * stride + a, j * stride + b] += x[:, i, j] @ w[a, b]
+        want = full[:, padding:padding + out_shape[0], padding:padding + out_shape[1]]
+        np.testing.assert_allclose(layer.apply(params, x), want, atol=1e-5)
+        assert want.shape[1:] == out_shape
+
+
+def test_pointwise_equals_a_1x1_convolution():
+    x = np.random.default_rng(5).normal(size=(2, 6, 5, 7)).astype(np.float32)
+    for stride in (1, 2):
+        fast, conv = pointwise(4, stride), conv2d(4, 1, stride, bias=False)
+        shape, params = fast.init(KEY, x.shape[1:])
+        assert shape == conv.init(KEY, x.shape[1:])[0]
+        np.testing.assert_allclose(fast.apply(params, x), conv.apply(params, x), atol=1e-5)
+
+
+def test_sscnav_loss_is_cross_entropy_ignoring_void():
+    """SSCNav's CrossEntropyLoss(ignore_index=...) on its "unknown" class, ours void (checked on the
+    loss function itself: compiling the 133-block network for one value would take a minute)."""
+    assert VARIANTS["sscnav"].options == {"ignore_label": VOID}
+    rng = np.random.default_rng(4)
+    logits = rng.normal(size=(2, 4, 5, C)).astype(np.float32)
+    labels = rng.integers(0, C, (2, 4, 5)).astype(np.int32)
+    labels[0, :2] = VOID
+    log_p = logits - np.log(np.exp(logits.astype(np.float64)).sum(-1, keepdims=True))
+    picked = np.take_along_axis(log_p, labels[..., None], -1)[..., 0]
+    np.testing.assert_allclose(ignore_label_cross_entropy(logits, labels, VOID), -picked[labels != VOID].mean(),
+                               rtol=1e-5)
+    assert float(ignore_label_cross_entropy(logits, np.full_like(labels, VOID), VOID)) == 0.0
