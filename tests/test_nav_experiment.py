@@ -50,6 +50,10 @@ def test_smoke_pipeline_writes_consistent_reports(tmp_path):
     assert "96.8" in table3
     # the evaluation heads (train split) and the deployed heads (all images) are both saved
     assert experiment.load_heads(work, params, cfg["features"], "heads_eval.npz")[1]["split_sizes"]["prm"]["test"] == t["test"]
+    # Table 3 alone (rsmp nav run --table3-only): the same numbers, no closed loop
+    only = experiment.run(cfg, work, str(tmp_path / "t3"), params, closed=False)
+    assert only["table3"]["prm"]["accuracy"] == summary["table3"]["prm"]["accuracy"] and only["table4"] == {}
+    assert os.path.isfile(str(tmp_path / "t3" / "table3.md")) and not os.path.exists(str(tmp_path / "t3" / "navigation.md"))
     # heads trained on one pooling are refused for another
     with pytest.raises(UserError, match="another network"):
         experiment.load_heads(work, params, "mean")
