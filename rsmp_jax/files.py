@@ -4,7 +4,8 @@ Each writer puts its bytes under a temporary name in the target's own folder
 (`.NAME.tmpPID`, hidden and named by the writing process) and moves it into place with
 os.replace, so a kill leaves either the old file or the new one, never half of either; on any
 error the temporary is removed. Paths are `str` or `pathlib.Path`; the parent folder must exist
-unless a writer says otherwise.
+unless a writer says otherwise. A kill -9 can still leave a temporary behind:
+`remove_stale_temporaries(folder)` deletes those whose writing process is gone.
 """
 
 import contextlib
@@ -30,6 +31,31 @@ def atomic_path(path, fsync: bool = False):
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _temporary_pid(name: str):
+    """The writer's pid of a `.NAME.tmpPID` temporary, else None."""
+    stem, _, pid = name.rpartition(".tmp")
+    return int(pid) if name.startswith(".") and stem and pid.isdigit() else None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder) -> list:
+    """Delete the atomic writers' temporaries in `folder` whose process no longer runs; -> their names."""
+    stale = [p for p in sorted(Path(folder).glob(".*.tmp*"))
+             if (pid := _temporary_pid(p.name)) is not None and pid != os.getpid() and not _alive(pid)]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return [p.name for p in stale]
 
 
 def write_text(path, text: str) -> None:

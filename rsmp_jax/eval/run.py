@@ -3,7 +3,8 @@
     result = evaluate_run(run_dir, "test")   # writes DIR/metrics-test.json and DIR/metrics-test.md
 
 result = {"config", "split", "step", "maps", "all": scores, "unobserved": scores}, scores as in
-rsmp_jax.eval.metrics. A model with nothing to train (no_prediction) needs only config.json.
+rsmp_jax.eval.metrics. A model with nothing to train (no_prediction) needs only config.json. The run
+directory's lock is held throughout (rsmp_jax.train.rundir.locked): not while `rsmp train` runs on it.
 """
 
 import json
@@ -12,7 +13,7 @@ from pathlib import Path
 from rsmp_jax.eval.evaluator import Evaluator
 from rsmp_jax.eval.report import per_class_table
 from rsmp_jax.train.loop import load_trained, open_checked_split
-from rsmp_jax.train.rundir import write_text_atomic
+from rsmp_jax.train.rundir import locked, write_text_atomic
 
 
 def metrics_path(run_dir, split: str) -> Path:
@@ -20,12 +21,13 @@ def metrics_path(run_dir, split: str) -> Path:
 
 
 def evaluate_run(run_dir, split: str, *, batch_size=None, progress: bool = True) -> dict:
-    config, model, params, state, step = load_trained(run_dir)
-    data = open_checked_split(config, split)
-    evaluator = Evaluator(data, model, batch_size or config["train"]["eval_batch_size"])
-    result = {"config": config["name"], "split": split, "step": step,
-              **evaluator.run(params, state, progress=progress)}
-    path = metrics_path(run_dir, split)
-    write_text_atomic(path, json.dumps(result, indent=1) + "\n")
-    write_text_atomic(path.with_suffix(".md"), per_class_table(result, f"{config['name']} on {split}"))
+    with locked(run_dir):
+        config, model, params, state, step = load_trained(run_dir)
+        data = open_checked_split(config, split)
+        evaluator = Evaluator(data, model, batch_size or config["train"]["eval_batch_size"])
+        result = {"config": config["name"], "split": split, "step": step,
+                  **evaluator.run(params, state, progress=progress)}
+        path = metrics_path(run_dir, split)
+        write_text_atomic(path, json.dumps(result, indent=1) + "\n")
+        write_text_atomic(path.with_suffix(".md"), per_class_table(result, f"{config['name']} on {split}"))
     return result

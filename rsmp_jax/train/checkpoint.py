@@ -1,6 +1,6 @@
 """Checkpoints: a pytree of arrays as one .npz with named keys, a JSON header and a checksum.
 
-    save_checkpoint(path, tree, meta)        # atomic: temp file in the same folder, then os.replace
+    save_checkpoint(path, tree, meta)        # atomic (rsmp_jax.files.atomic_path), fsynced
     tree, meta = load_checkpoint(path, like)  # `like`: a pytree of the expected structure and shapes
 
 Leaves are stored under their key paths ("params/encoder/conv1/w", "opt/mu/..."), so a checkpoint
@@ -13,7 +13,6 @@ such (UserError) and never loaded. A checkpoint whose names, shapes or dtypes di
 
 import hashlib
 import json
-import os
 import zipfile
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import jax
 import numpy as np
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import atomic_path
 
 HEADER = "__header__"
 
@@ -46,16 +46,8 @@ def save_checkpoint(path, tree, meta: dict) -> None:
     if HEADER in arrays:
         raise ValueError(f"a leaf is named {HEADER!r}, which the checkpoint format reserves")
     header = json.dumps({"meta": meta, "sha256": _digest(arrays, meta)}).encode()
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays, **{HEADER: np.frombuffer(header, np.uint8)})
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_path(path, fsync=True) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays, **{HEADER: np.frombuffer(header, np.uint8)})
 
 
 def _read(path) -> tuple:

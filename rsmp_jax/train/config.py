@@ -11,10 +11,13 @@ A config file in experiments/ defines `get_config(arg)` returning plain data, lo
      "train": {"batch_size": 8, "epochs": 4, "learning_rate": 2e-4, "seed": 0,
                "checkpoint_every": 100, "log_every": 10, "eval_batch_size": 32}}
 
-Unknown sections or keys (outside "model", whose keys the model registry checks) raise UserError.
+Unknown sections or keys (outside "model", whose keys the model registry checks) raise UserError,
+and so do values out of range (`LIMITS`: learning rate finite and > 0, counts >= 1, seed >= 0,
+map_shape three positive ints).
 """
 
 import json
+import math
 
 from rsmp_jax import configs
 from rsmp_jax.errors import UserError
@@ -25,6 +28,15 @@ SCHEMA = {
     "data": {"root": str, "map_shape": list, "train_split": str, "eval_split": str},
     "train": {"batch_size": int, "epochs": int, "learning_rate": float, "seed": int,
               "checkpoint_every": int, "log_every": int, "eval_batch_size": int},
+}
+
+LIMITS = {  # key -> (test, what it must be)
+    "train.learning_rate": (lambda v: math.isfinite(v) and v > 0, "a finite number > 0"),
+    "train.seed": (lambda v: v >= 0, "an int >= 0"),
+    **{f"train.{key}": (lambda v: v >= 1, "an int >= 1")
+       for key in ("batch_size", "epochs", "checkpoint_every", "log_every", "eval_batch_size")},
+    "data.map_shape": (lambda v: len(v) == 3 and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                                                     for n in v), "[height, width, classes] of ints >= 1"),
 }
 
 
@@ -40,6 +52,11 @@ def check_config(config: dict, where: str) -> None:
     if not isinstance(config, dict):
         raise UserError(f"{where}: get_config must return a dict, got {type(config).__name__}")
     _check_section(config, SCHEMA, where, "")
+    for key, (ok, expected) in LIMITS.items():
+        section, name = key.split(".")
+        value = config[section][name]
+        if not ok(value):
+            raise UserError(f"{where}: config key '{key}' must be {expected}, got {value!r}")
 
 
 def _check_section(section: dict, schema: dict, where: str, prefix: str) -> None:

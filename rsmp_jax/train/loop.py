@@ -14,6 +14,8 @@ the step, and the last good checkpoint stays as it was. A checkpoint is written 
 shared file system) and process 0 alone writes the log and the checkpoints.
 """
 
+import contextlib
+import hashlib
 import json
 import os
 import time
@@ -26,6 +28,7 @@ from tqdm import tqdm
 from rsmp_jax.errors import UserError
 from rsmp_jax.train import rundir
 from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
+from rsmp_jax.train.config import canonical
 from rsmp_jax.train.optim import adam
 from rsmp_jax.train.sharding import check_batch_size, data_mesh, put_batch, put_replicated
 from rsmp_jax.train.step import init_train_state, make_train_step
@@ -61,15 +64,22 @@ def build_model(config: dict):
 def train(config: dict, run_dir, *, progress: bool = True) -> dict:
     model = build_model(config)
     if not model.trainable:
-        rundir.claim(run_dir, config)
+        with rundir.locked(run_dir, create=True):
+            rundir.claim(run_dir, config)
         print(f"{run_dir}: model {model.name!r} has nothing to train; evaluate it with rsmp eval")
         return {"step": 0, "total_steps": 0}
     return fit(config, run_dir, model, open_checked_split(config, config["data"]["train_split"]), progress=progress)
 
 
 def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None) -> dict:
-    """Train to the end (or resume and finish); -> {"step", "total_steps", last logged metrics}."""
-    run_dir = rundir.claim(run_dir, config)
+    """Train to the end (or resume and finish); -> {"step", "total_steps", last logged metrics}.
+    Process 0 holds the run directory's lock throughout (a second `rsmp train` on it exits 2)."""
+    primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
+    with rundir.locked(run_dir, create=True) if primary else contextlib.nullcontext():
+        return _fit(config, rundir.claim(run_dir, config), model, split, progress, devices, primary)
+
+
+def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, primary: bool) -> dict:
     tc = config["train"]
     batch_size, seed = tc["batch_size"], tc["seed"]
     mesh = data_mesh(devices)
@@ -94,10 +104,10 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
 
     train_state = put_replicated(train_state, mesh)
     step_fn = make_train_step(model, optimizer, mesh)
-    meta = {"step": start, "total_steps": total, "config": config["name"], "model": config["model"]}
+    meta = {"step": start, "total_steps": total, "config": config["name"], "config_sha256": config_digest(config),
+            "model": config["model"]}
     step, last_saved = start, start
     window_start, window_steps, first = time.perf_counter(), 0, {}
-    primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
     with open(run_dir / rundir.LOG if primary else os.devnull, "a") as log, \
             tqdm(total=total, initial=start, disable=not progress, desc=config["name"], unit="step",
                  mininterval=1.0, dynamic_ncols=True) as bar:
@@ -115,8 +125,10 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
                     window_steps += 1
                 bad = sorted(name for name, value in metrics.items() if not np.isfinite(value))
                 if bad:
+                    kept = (f"last good checkpoint kept: {ckpt} (step {last_saved})" if ckpt.exists()
+                            else "no checkpoint was written")
                     raise UserError(f"{run_dir}: {bad[0]} is {metrics[bad[0]]} at step {step} (epoch {epoch}); "
-                                    f"training stopped, last good checkpoint kept: {ckpt} (step {last_saved})")
+                                    f"training stopped, {kept}")
                 if step % tc["log_every"] == 0 or step == total:
                     record = {"step": step, "epoch": epoch, **metrics, **first, "time": time.time()}
                     first = {}
@@ -135,11 +147,21 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
     return summary
 
 
+def config_digest(config: dict) -> str:
+    """sha256 of the canonical config: stored in every checkpoint's meta."""
+    return hashlib.sha256(canonical(config).encode()).hexdigest()
+
+
 def check_checkpoint_meta(ckpt, meta: dict, config: dict) -> None:
-    """A checkpoint with the right shapes can still come from another model (lambda, variant)."""
+    """A checkpoint with the right shapes can still come from another model (lambda, variant) or
+    another config of the same model (copied between run directories)."""
     if meta["model"] != config["model"]:
         raise UserError(f"{ckpt}: checkpoint of a different model ({meta['model']}; the run's config says "
                         f"{config['model']})")
+    if meta.get("config") != config["name"] or meta.get("config_sha256", config_digest(config)) != config_digest(config):
+        raise UserError(f"{ckpt}: checkpoint trained under another config ({meta.get('config')}, sha256 "
+                        f"{str(meta.get('config_sha256'))[:12]}; the run's config.json is {config['name']}, sha256 "
+                        f"{config_digest(config)[:12]}); not loaded")
 
 
 def load_trained(run_dir) -> tuple:

@@ -6,14 +6,20 @@
     DIR/metrics-SPLIT.json   `rsmp eval` output: scores on all and on unobserved cells
     DIR/metrics-SPLIT.md     the same as a per-class Markdown table
 
-Every file is written to a temporary name in DIR and moved into place with os.replace.
+Every file is written to a temporary name in DIR and moved into place with os.replace. Whoever
+writes DIR (train, eval) holds its lock (`locked`, rsmp_jax.locks: DIR/.lock), so a second
+process on the same DIR exits 2 naming the first; taking the lock also deletes temporaries left
+by killed writers (rsmp_jax.files.remove_stale_temporaries).
 """
 
+import contextlib
 import json
 import os
 from pathlib import Path
 
+from rsmp_jax import locks
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import remove_stale_temporaries
 from rsmp_jax.train.config import canonical
 
 CONFIG, LOG, CHECKPOINT = "config.json", "log.jsonl", "checkpoint.npz"
@@ -32,6 +38,19 @@ def _first_difference(a, b, prefix=""):
             if a.get(key, "<missing>") != b.get(key, "<missing>"):
                 return _first_difference(a.get(key, "<missing>"), b.get(key, "<missing>"), f"{prefix}{key}.")
     return f"{prefix[:-1]}: {a!r} here, {b!r} in the new config"
+
+
+@contextlib.contextmanager
+def locked(run_dir, create: bool = False):
+    """Hold DIR's lock for the `with` block; create=False: DIR must be a run directory already."""
+    run_dir = Path(run_dir)
+    if create:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    else:
+        read_config(run_dir)
+    with locks.hold(run_dir, "run directory"):
+        remove_stale_temporaries(run_dir)
+        yield run_dir
 
 
 def claim(run_dir, config: dict) -> Path:
@@ -59,11 +78,12 @@ def read_config(run_dir, required: bool = True):
         raise UserError(f"{path}: not valid JSON ({err.msg}, line {err.lineno})") from None
 
 
-def read_log(run_dir) -> list:
-    path = Path(run_dir) / LOG
+def _read_log(path: Path) -> tuple:
+    """-> (records, clean): clean is False when the last line is half-written (no newline, or not JSON)."""
     if not path.is_file():
-        return []
-    lines = [line for line in path.read_text().splitlines() if line.strip()]
+        return [], True
+    text = path.read_text()
+    lines = [line for line in text.splitlines() if line.strip()]
     records = []
     for number, line in enumerate(lines, start=1):
         try:
@@ -71,12 +91,18 @@ def read_log(run_dir) -> list:
         except json.JSONDecodeError:
             if number < len(lines):  # only the last line can be half-written by a killed run
                 raise UserError(f"{path}:{number}: not a JSON record") from None
-    return records
+    return records, not text or (len(records) == len(lines) and text.endswith("\n"))
+
+
+def read_log(run_dir) -> list:
+    """The log's records; a half-written last line (a run killed while writing it) is left out."""
+    return _read_log(Path(run_dir) / LOG)[0]
 
 
 def truncate_log(run_dir, step: int) -> None:
-    """Keep the log records up to `step` (a resumed run re-logs what came after its checkpoint)."""
-    records = read_log(run_dir)
+    """Keep the log records up to `step` (a resumed run re-logs what came after its checkpoint) and
+    drop a half-written last line, so that the resumed run appends after whole records only."""
+    records, clean = _read_log(Path(run_dir) / LOG)
     kept = [r for r in records if r["step"] <= step]
-    if len(kept) != len(records):
+    if len(kept) != len(records) or not clean:
         write_text_atomic(Path(run_dir) / LOG, "".join(json.dumps(r) + "\n" for r in kept))

@@ -1,0 +1,158 @@
+"""Faults and bad input (issue 9): run-directory locks, half-written logs, leftover temporaries,
+config values out of range, checkpoints of another config, duplicate stamps, outlier poses.
+Each test reproduces a defect of the code before the fix."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from test_train import ArraySplit, Interrupted, InterruptingSplit, make_config, make_split, read_state, tiny_model
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.train import rundir
+from rsmp_jax.train.loop import fit, load_trained
+
+HOLDER = """
+import sys
+from rsmp_jax.locks import hold
+with hold(sys.argv[1], "run directory"):
+    print("holding", flush=True)
+    sys.stdin.read()
+"""
+
+
+def dead_pid() -> int:
+    process = subprocess.Popen([sys.executable, "-c", "pass"])
+    process.wait()
+    return process.pid
+
+
+def test_a_second_process_on_a_run_directory_is_refused_naming_the_holder(tmp_path):
+    split, model, config = make_split(8), tiny_model(), make_config(epochs=1)
+    run = tmp_path / "run"
+    run.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(run)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "holding\n"
+        with pytest.raises(UserError, match=rf"run: run directory in use by process {holder.pid} on .*since"):
+            fit(config, run, model, split, progress=False)
+        assert not (run / rundir.LOG).exists()
+    finally:
+        holder.stdin.close()
+        holder.wait()
+    assert not (run / ".lock").exists()  # released with its holder
+    # a lock file left by a killed process is stale: taken over, and removed when done
+    (run / ".lock").write_text(json.dumps({"pid": dead_pid(), "host": "here", "command": "rsmp train",
+                                           "since": 0}) + "\n")
+    assert fit(config, run, model, split, progress=False)["step"] == 2
+    assert not (run / ".lock").exists()
+
+
+def test_eval_is_refused_while_another_process_holds_the_run(tmp_path, capsys):
+    from rsmp_jax.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", str(run)]) == 0
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(run)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "holding\n"
+        capsys.readouterr()
+        assert main(["eval", "--run-dir", str(run)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"in use by process {holder.pid}" in err
+    finally:
+        holder.stdin.close()
+        holder.wait()
+
+
+def test_a_half_written_last_log_line_is_dropped_on_resume(tmp_path):
+    split, model = make_split(12), tiny_model()
+    config = make_config(epochs=2, checkpoint_every=2)  # 6 steps, logged every step
+    fit(config, tmp_path / "straight", model, split, progress=False)
+
+    for cut in ('{"step": 5, "epo', '{"step": 5, "epoch": 1, "loss": 1.0}'):  # killed mid-line, or before "\n"
+        run = tmp_path / f"run{len(cut)}"
+        with pytest.raises(Interrupted):
+            fit(config, run, model, InterruptingSplit(split, after=4), progress=False)
+        with open(run / rundir.LOG, "a") as log:
+            log.write(cut)
+        fit(config, run, model, split, progress=False)
+        lines = (run / rundir.LOG).read_text().splitlines()
+        assert [json.loads(line)["step"] for line in lines] == [1, 2, 3, 4, 5, 6]
+        strip = lambda log: [{k: v for k, v in r.items() if k not in ("time", "maps_per_s", "first_step_s")}
+                             for r in log]
+        assert strip(rundir.read_log(run)) == strip(rundir.read_log(tmp_path / "straight"))
+
+
+def test_temporaries_of_killed_writers_are_removed(tmp_path):
+    split, model, config = make_split(8), tiny_model(), make_config(epochs=1)
+    run = tmp_path / "run"
+    run.mkdir()
+    stale, live = run / f".checkpoint.npz.tmp{dead_pid()}", run / f".log.jsonl.tmp{os.getppid()}"
+    stale.write_bytes(b"half a checkpoint")
+    live.write_bytes(b"being written by a live process")
+    fit(config, run, model, split, progress=False)
+    assert not stale.exists() and live.exists()
+
+
+@pytest.mark.parametrize("key, value, expected", [
+    ("learning_rate", -1e-3, "a finite number > 0"),
+    ("learning_rate", float("nan"), "a finite number > 0"),
+    ("learning_rate", float("inf"), "a finite number > 0"),
+    ("batch_size", 0, "an int >= 1"),
+    ("batch_size", -4, "an int >= 1"),
+    ("epochs", 0, "an int >= 1"),
+    ("checkpoint_every", 0, "an int >= 1"),
+    ("log_every", 0, "an int >= 1"),
+    ("eval_batch_size", 0, "an int >= 1"),
+    ("seed", -1, "an int >= 0"),
+])
+def test_config_values_out_of_range_are_refused(key, value, expected):
+    with pytest.raises(UserError, match=rf"x.py: config key 'train.{key}' must be {expected}, got {value}"):
+        _check({key: value})
+
+
+def _check(train: dict) -> None:
+    from rsmp_jax.train.config import check_config
+
+    config = make_config()
+    config["train"].update(train)
+    check_config(config, "x.py")
+
+
+def test_map_shape_must_be_three_positive_ints():
+    from rsmp_jax.train.config import check_config
+
+    for shape in ([64, 64], [64, 0, 27], [64, 64.0, 27]):
+        config = make_config()
+        config["data"]["map_shape"] = shape
+        with pytest.raises(UserError, match=r"'data.map_shape' must be \[height, width, classes\] of ints >= 1"):
+            check_config(config, "x.py")
+
+
+def test_a_checkpoint_of_another_config_of_the_same_model_is_refused(tmp_path, monkeypatch):
+    split, model = make_split(8), tiny_model()
+    monkeypatch.setattr("rsmp_jax.train.loop.build_model", lambda config: model)
+    fit(make_config(epochs=1), tmp_path / "one", model, split, progress=False)
+    other = make_config(epochs=1, learning_rate=3e-2)
+    rundir.claim(tmp_path / "two", other)
+    (tmp_path / "two" / rundir.CHECKPOINT).write_bytes((tmp_path / "one" / rundir.CHECKPOINT).read_bytes())
+    with pytest.raises(UserError, match=r"two/checkpoint.npz: checkpoint trained under another config"):
+        fit(other, tmp_path / "two", model, split, progress=False)
+    with pytest.raises(UserError, match="trained under another config"):
+        load_trained(tmp_path / "two")  # what `rsmp eval` and `rsmp predict` load
+    assert read_state(tmp_path / "one", model, split)[1]["config_sha256"]
+
+
+def test_nan_before_the_first_checkpoint_names_no_checkpoint(tmp_path):
+    split, model = make_split(8), tiny_model()
+    poisoned = ArraySplit(split.maps.copy(), split.labels, split.observed)
+    poisoned.maps[:, 0, 0, 0] = np.nan
+    with pytest.raises(UserError, match=r"is nan at step 1 .*training stopped, no checkpoint was written$"):
+        fit(make_config(epochs=1), tmp_path / "run", model, poisoned, progress=False)
+    assert not (tmp_path / "run" / rundir.CHECKPOINT).exists()
