@@ -156,3 +156,52 @@ def test_nan_before_the_first_checkpoint_names_no_checkpoint(tmp_path):
     with pytest.raises(UserError, match=r"is nan at step 1 .*training stopped, no checkpoint was written$"):
         fit(make_config(epochs=1), tmp_path / "run", model, poisoned, progress=False)
     assert not (tmp_path / "run" / rundir.CHECKPOINT).exists()
+
+
+def test_a_second_build_on_a_dataset_folder_is_refused_naming_the_holder(tmp_path):
+    from rsmp_jax.data.build import build_dataset
+    from rsmp_jax.mapping.commands import load_protocol
+
+    out = tmp_path / "maps"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(out)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "holding\n"
+        with pytest.raises(UserError, match=rf"maps: dataset folder in use by process {holder.pid}"):
+            build_dataset(load_protocol("smoke"), out)
+        assert sorted(p.name for p in out.iterdir()) == [".lock"]  # nothing written
+    finally:
+        holder.stdin.close()
+        holder.wait()
+
+
+def test_two_frames_with_one_stamp_are_refused_not_merged(tmp_path, capsys):
+    """Was: one of the two frames dropped silently (`rsmp accumulate` reported 2 steps for 3 frames)."""
+    import dataclasses
+
+    from test_mapping_recording import small_episode
+
+    from rsmp_jax.cli import main
+    from rsmp_jax.data.mcap_io import write_episode
+
+    episode = dataclasses.replace(small_episode(), stamps=np.array([0, 500_000_000, 500_000_000]))
+    write_episode(str(tmp_path / "rec.mcap"), episode)
+    assert main(["accumulate", str(tmp_path / "rec.mcap"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "rec.mcap: topic /camera/camera_info: two messages with header stamp 500000000 ns" in err
+    assert not (tmp_path / "out" / "maps.npz").exists()
+
+
+def test_episode_files_get_the_usual_file_mode(tmp_path):
+    from test_mapping_recording import small_episode
+
+    from rsmp_jax.data.mcap_io import write_episode
+
+    umask = os.umask(0o022)
+    try:
+        write_episode(str(tmp_path / "rec.mcap"), small_episode())
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "rec.mcap").stat().st_mode & 0o777 == 0o644  # was 0600 (tempfile.mkstemp)
+    assert [p.name for p in tmp_path.iterdir()] == ["rec.mcap"]

@@ -14,7 +14,8 @@ Layout of `out`:
   stats.md, stats.png, preview.png   (rsmp_jax.data.stats)
 Resumable: a shard counts as done when its record exists and its checksum matches, so a kill
 loses at most the shards being written (one per worker); re-running the same command finishes
-the set. A folder started with another protocol, source or version of the sim/mapping code is refused.
+the set. A folder started with another protocol, source or version of the sim/mapping code is refused,
+and so is a second build on a folder being built (its lock, `out/.lock`, names the holder).
 
 Sim episodes: episode j of a split is the one `rsmp simulate` makes (`sim.commands.episode_plan`:
 scene `scene_seeds(split, .)[j // episodes_per_scene]`, episode seed `scene_seed * 1000 + j %
@@ -31,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from rsmp_jax import locks
 from rsmp_jax.classes import NAMES, NUM_CLASSES
 from rsmp_jax.data.shards import sha256, write_shard
 from rsmp_jax.errors import UserError
@@ -215,9 +217,15 @@ def code_fingerprint() -> str:
 
 
 def build_dataset(protocol: dict, out, source: str = "sim", workers: int = 1) -> dict:
+    """Build (or resume building) the dataset in `out`, holding its lock (rsmp_jax.locks) throughout."""
     out = Path(out)
-    identity = {"format": FORMAT, "protocol": protocol, "source": source, "code": code_fingerprint()}
     out.mkdir(parents=True, exist_ok=True)
+    with locks.hold(out, "dataset folder"):
+        return _build(protocol, out, source, workers)
+
+
+def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
+    identity = {"format": FORMAT, "protocol": protocol, "source": source, "code": code_fingerprint()}
     started = out / "build.json"
     if started.is_file() and json.loads(started.read_text()) != identity:
         raise UserError(f"{out}: already holds a dataset built with another protocol, source or version of "

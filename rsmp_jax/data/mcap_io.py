@@ -16,21 +16,21 @@ The reader keys frames on the depth images and takes the other messages nearest 
 `max_skew_s` (default 10 ms), so recordings of unsynchronised sensors read too. The file's
 metadata "rsmp_episode" holds the seeds.
 
-`write_episode(path, episode, topics)` writes atomically (temporary name, then os.replace).
+`write_episode(path, episode, topics)` writes atomically (rsmp_jax.files.atomic_path), mode 0644 less umask.
 `iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
 `read_episode(path, topics, max_skew_s)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
-topic, an image whose size or encoding does not match its CameraInfo) raises UserError naming
-the file and the problem.
+topic, two messages of one topic with the same header stamp, an image whose size or encoding does
+not match its CameraInfo) raises UserError naming the file and the problem.
 """
 
 import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import atomic_path
 
 _SEP = "=" * 80 + "\n"
 _DEFS = {
@@ -126,54 +126,46 @@ def write_episode(path: str, episode, topics: Topics = Topics(), pose_message: s
         raise ValueError(f"pose_message must be 'tf' or 'pose_stamped', got {pose_message!r}")
     from mcap_ros2.writer import Writer
 
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".mcap", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            writer = Writer(stream)
-            schemas = {name: writer.register_msgdef(schema_name(name), msgdef(name))
-                       for name in ("sensor_msgs/Image", "sensor_msgs/CameraInfo", "tf2_msgs/TFMessage",
-                                    "geometry_msgs/PoseStamped")}
-            image, info, tf = schemas["sensor_msgs/Image"], schemas["sensor_msgs/CameraInfo"], schemas["tf2_msgs/TFMessage"]
-            ext = episode.cam_to_body
-            writer.write_message(topics.tf_static, tf, {"transforms": [_transform(
-                0, topics.body_frame, topics.camera_frame, ext[:3, :3], ext[:3, 3])]}, log_time=0, publish_time=0)
-            k = episode.intrinsics
-            h, w = episode.depth.shape[1:]
-            p = np.concatenate([k, np.zeros((3, 1))], axis=1)
-            for t in range(episode.steps):
-                stamp = int(episode.stamps[t])
-                x, y, yaw = episode.poses[t]
-                c, s = np.cos(yaw), np.sin(yaw)
-                camera_info = {"header": _header(stamp, topics.camera_frame), "height": h, "width": w,
-                               "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k.ravel().tolist(),
-                               "r": np.eye(3).ravel().tolist(), "p": p.ravel().tolist(), "binning_x": 0,
-                               "binning_y": 0, "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0,
-                                                       "do_rectify": False}}
-                messages = (
-                    (topics.camera_info, info, camera_info),
-                    (topics.rgb, image, _image(stamp, topics.camera_frame, episode.rgb[t], "rgb8", 3)),
-                    (topics.depth, image, _image(stamp, topics.camera_frame, episode.depth[t].astype("<f4"), "32FC1", 4)),
-                    (topics.semantic, image, _image(stamp, topics.camera_frame, episode.semantic[t], "mono8", 1)),
-                )
-                body = _transform(stamp, topics.world_frame, topics.body_frame,
-                                  np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), (x, y, 0.0))
-                if pose_message == "tf":
-                    messages += ((topics.pose, tf, {"transforms": [body]}),)
-                else:
-                    pose = {"position": body["transform"]["translation"], "orientation": body["transform"]["rotation"]}
-                    messages += ((topics.pose, schemas["geometry_msgs/PoseStamped"],
-                                  {"header": body["header"], "pose": pose}),)
-                for topic, schema, message in messages:
-                    writer.write_message(topic, schema, message, log_time=stamp, publish_time=stamp)
-            writer.add_metadata("rsmp_episode", {"scene_seed": str(episode.scene_seed),
-                                                 "episode_seed": str(episode.episode_seed)})
-            writer.finish()
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
+        writer = Writer(stream)
+        schemas = {name: writer.register_msgdef(schema_name(name), msgdef(name))
+                   for name in ("sensor_msgs/Image", "sensor_msgs/CameraInfo", "tf2_msgs/TFMessage",
+                                "geometry_msgs/PoseStamped")}
+        image, info, tf = schemas["sensor_msgs/Image"], schemas["sensor_msgs/CameraInfo"], schemas["tf2_msgs/TFMessage"]
+        ext = episode.cam_to_body
+        writer.write_message(topics.tf_static, tf, {"transforms": [_transform(
+            0, topics.body_frame, topics.camera_frame, ext[:3, :3], ext[:3, 3])]}, log_time=0, publish_time=0)
+        k = episode.intrinsics
+        h, w = episode.depth.shape[1:]
+        p = np.concatenate([k, np.zeros((3, 1))], axis=1)
+        for t in range(episode.steps):
+            stamp = int(episode.stamps[t])
+            x, y, yaw = episode.poses[t]
+            c, s = np.cos(yaw), np.sin(yaw)
+            camera_info = {"header": _header(stamp, topics.camera_frame), "height": h, "width": w,
+                           "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k.ravel().tolist(),
+                           "r": np.eye(3).ravel().tolist(), "p": p.ravel().tolist(), "binning_x": 0,
+                           "binning_y": 0, "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0,
+                                                   "do_rectify": False}}
+            messages = (
+                (topics.camera_info, info, camera_info),
+                (topics.rgb, image, _image(stamp, topics.camera_frame, episode.rgb[t], "rgb8", 3)),
+                (topics.depth, image, _image(stamp, topics.camera_frame, episode.depth[t].astype("<f4"), "32FC1", 4)),
+                (topics.semantic, image, _image(stamp, topics.camera_frame, episode.semantic[t], "mono8", 1)),
+            )
+            body = _transform(stamp, topics.world_frame, topics.body_frame,
+                              np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), (x, y, 0.0))
+            if pose_message == "tf":
+                messages += ((topics.pose, tf, {"transforms": [body]}),)
+            else:
+                pose = {"position": body["transform"]["translation"], "orientation": body["transform"]["rotation"]}
+                messages += ((topics.pose, schemas["geometry_msgs/PoseStamped"],
+                              {"header": body["header"], "pose": pose}),)
+            for topic, schema, message in messages:
+                writer.write_message(topic, schema, message, log_time=stamp, publish_time=stamp)
+        writer.add_metadata("rsmp_episode", {"scene_seed": str(episode.scene_seed),
+                                             "episode_seed": str(episode.episode_seed)})
+        writer.finish()
 
 
 # ---------------------------------------------------------------- reading
@@ -269,23 +261,31 @@ def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
     names = {"rgb": topics.rgb, "depth": topics.depth, "semantic": topics.semantic}
     by_kind = {kind: {} for kind in (*names, "info", "pose")}
     extrinsics = None
+
+    def put(kind, topic, header, value):
+        stamp = _stamp(header)
+        if stamp in by_kind[kind]:
+            raise UserError(f"{path}: topic {topic}: two messages with header stamp {stamp} ns (a repeated "
+                            "frame?); every frame needs its own stamp")
+        by_kind[kind][stamp] = value
+
     for topic, schema, msg in _messages(path, [topics.camera_info, topics.pose, topics.tf_static, *names.values()]):
         if topic == topics.tf_static:
             for tr in msg.transforms:
                 if tr.header.frame_id == topics.body_frame and tr.child_frame_id == topics.camera_frame:
                     extrinsics = tr.transform
         elif topic == topics.camera_info:
-            by_kind["info"][_stamp(msg.header)] = msg
+            put("info", topic, msg.header, msg)
         elif topic == topics.pose:
             if schema.endswith("PoseStamped"):
                 if msg.header.frame_id == topics.world_frame:
-                    by_kind["pose"][_stamp(msg.header)] = (msg.pose.position, msg.pose.orientation)
+                    put("pose", topic, msg.header, (msg.pose.position, msg.pose.orientation))
             else:
                 for tr in msg.transforms:
                     if tr.header.frame_id == topics.world_frame and tr.child_frame_id == topics.body_frame:
-                        by_kind["pose"][_stamp(tr.header)] = (tr.transform.translation, tr.transform.rotation)
+                        put("pose", topic, tr.header, (tr.transform.translation, tr.transform.rotation))
         else:
-            by_kind[next(k for k, t in names.items() if t == topic)][_stamp(msg.header)] = msg
+            put(next(k for k, t in names.items() if t == topic), topic, msg.header, msg)
     if extrinsics is None:
         raise UserError(f"{path}: topic {topics.tf_static} has no transform {topics.body_frame} -> {topics.camera_frame}")
     cam_to_body = _extrinsics_matrix(extrinsics)
