@@ -205,3 +205,33 @@ def test_episode_files_get_the_usual_file_mode(tmp_path):
         os.umask(umask)
     assert (tmp_path / "rec.mcap").stat().st_mode & 0o777 == 0o644  # was 0600 (tempfile.mkstemp)
     assert [p.name for p in tmp_path.iterdir()] == ["rec.mcap"]
+
+
+def test_an_outlier_pose_is_refused_before_the_canvas_is_allocated(tmp_path, capsys):
+    """Was: one pose 1 km off grew the canvas to 20,096 cells a side (a 43 GB request)."""
+    import dataclasses
+
+    from test_mapping_recording import small_episode
+
+    from rsmp_jax.cli import main
+    from rsmp_jax.data.mcap_io import write_episode
+    from rsmp_jax.mapping import MapConfig
+    from rsmp_jax.mapping.episodes import fit_canvas
+
+    episode = small_episode()
+    poses = episode.poses.copy()
+    poses[1, 0] += 1000.0
+    write_episode(str(tmp_path / "rec.mcap"), dataclasses.replace(episode, poses=poses))
+    assert main(["accumulate", str(tmp_path / "rec.mcap"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert ("rec.mcap: step 1 (stamp 500000000 ns): pose (1001.20, 1.00) lies 1000.2 m from the first pose "
+            "(1.00, 1.00); the map canvas reaches 47.1 m (max_canvas_size 1024 cells") in err
+    assert not (tmp_path / "out").exists()
+    # the cap is configurable, and bounds the canvas itself too
+    assert fit_canvas(MapConfig(max_canvas_size=20096), poses).canvas_size == 20096
+    with pytest.raises(UserError, match="lies 47.1 m .* reaches 47.1 m"):
+        fit_canvas(MapConfig(), np.array([[0.0, 0, 0], [0, 47.11, 0]]))
+    assert fit_canvas(MapConfig(), np.array([[0.0, 0, 0], [0, 47.09, 0]])).canvas_size == 1024
+    with pytest.raises(ValueError, match="canvas_size 2048 exceeds max_canvas_size 1024"):
+        MapConfig(canvas_size=2048)

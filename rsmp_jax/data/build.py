@@ -154,7 +154,7 @@ def shard_samples(protocol: dict, task: list, sources: _Sources) -> dict:
         validate_episode(episode, where)
         cap = episode.steps if ref["cap"] is None else ref["cap"]
         steps = np.array(_sample_steps(protocol, episode.steps, cap))
-        maps, observed = accumulate(episode, config)
+        maps, observed = accumulate(episode, config, where)
         labels = ground_truth(scene.labels, scene.resolution, episode.poses[steps], config)
         parts["map"].append(maps[steps])
         parts["observed"].append(observed[steps])

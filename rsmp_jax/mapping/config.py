@@ -12,6 +12,7 @@ experiments/datasets.py overrides them per protocol with plain dicts (`MapConfig
 | epsilon | 0.01 | added to each cell's label frequencies before normalising |
 | canvas_size | 128 | side of the common frame (cells) the steps are registered into, centred on the first pose; evidence farther than canvas_size * resolution / 2 from the first pose is lost, so it must exceed the episode's travel + depth_max (10 steps move at most 2.25 m; 2.25 + 4 < 6.4 m) |
 | observed_threshold | 0.5 | an egocentric cell is "observed" when its interpolated seen-weight reaches this |
+| max_canvas_size | 1024 | cap on canvas_size, also when `episodes.accumulate` enlarges the canvas to a trajectory (memory grows with its square: 1024^2 x 27 float32 = 113 MB); a pose beyond it is refused (UserError) |
 """
 
 import dataclasses
@@ -29,10 +30,13 @@ class MapConfig:
     epsilon: float = 0.01
     canvas_size: int = 128
     observed_threshold: float = 0.5
+    max_canvas_size: int = 1024
 
     def __post_init__(self):
         if self.map_size < 2 or self.canvas_size < 2 or self.resolution <= 0:
             raise ValueError(f"MapConfig: map_size, canvas_size >= 2 and resolution > 0 required: {self}")
+        if self.canvas_size > self.max_canvas_size:
+            raise ValueError(f"MapConfig: canvas_size {self.canvas_size} exceeds max_canvas_size {self.max_canvas_size}")
         if not (0 <= self.depth_min < self.depth_max) or not self.height_min < self.height_max:
             raise ValueError(f"MapConfig: need 0 <= depth_min < depth_max and height_min < height_max: {self}")
         if self.epsilon <= 0:

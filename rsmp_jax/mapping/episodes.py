@@ -3,12 +3,18 @@
 - `validate_episode(episode, source)`: raises UserError("<source>: step <t>: <problem>") for
   mismatched shapes, non-finite or non-increasing poses/stamps, intrinsics that do not fit the
   image, labels outside 0..26. Depth values NaN, inf, 0 or negative are legal: no return.
-- `accumulate(episode, config)` -> maps (T, H, W, 27) float32, observed (T, H, W) bool: the
+- `accumulate(episode, config, source)` -> maps (T, H, W, 27) float32, observed (T, H, W) bool: the
   accumulated egocentric map after every step (`accumulator.accumulate_episodes`, compiled once
-  per (T, h, w, config)).
+  per (T, h, w, config)), on the canvas `fit_canvas` gives the episode's trajectory.
+- `fit_canvas(config, poses, stamps, source)`: config with the canvas enlarged (never shrunk, a
+  multiple of 16 cells) to keep all evidence of the trajectory; a pose that would need more than
+  config.max_canvas_size cells (an outlier: a pose 1 km off asked for a 47 GB canvas) is refused
+  with a UserError naming the step, the pose and the cap.
 - `ground_truth(scene_labels, scene_res, poses, config)` -> (T, H, W) int32 crops of the scene map.
 `episode` is anything with the Episode fields (rsmp_jax.sim.episode.Episode; docs/conventions.md).
 """
+
+import dataclasses
 
 import jax
 import numpy as np
@@ -55,7 +61,30 @@ def validate_episode(episode, source: str) -> None:
                         f"outside 0..{NUM_CLASSES - 1} (mpcat40 ids? convert them: rsmp_jax.data.mpcat40, --mpcat40)")
 
 
-def accumulate(episode, config: MapConfig):
+def _canvas_cells(config: MapConfig, distance):
+    """Canvas side (cells, a multiple of 16) that keeps the evidence seen at `distance` metres from
+    the first pose (+ depth_max on each side); elementwise over an array of distances."""
+    return 16 * np.ceil((2 * (np.asarray(distance) + config.depth_max) / config.resolution + 2) / 16).astype(np.int64)
+
+
+def fit_canvas(config: MapConfig, poses, stamps=None, source: str = "episode") -> MapConfig:
+    poses = np.asarray(poses, float)
+    distance = np.hypot(*(poses[:, :2] - poses[0, :2]).T)
+    cells = _canvas_cells(config, distance)
+    bad = np.flatnonzero(cells > config.max_canvas_size)
+    if bad.size:
+        t = bad[0]
+        reach = (config.max_canvas_size - 2) * config.resolution / 2 - config.depth_max
+        stamp = "" if stamps is None else f" (stamp {int(np.asarray(stamps)[t])} ns)"
+        raise UserError(f"{source}: step {t}{stamp}: pose ({poses[t, 0]:.2f}, {poses[t, 1]:.2f}) lies "
+                        f"{distance[t]:.1f} m from the first pose ({poses[0, 0]:.2f}, {poses[0, 1]:.2f}); the map "
+                        f"canvas reaches {reach:.1f} m (max_canvas_size {config.max_canvas_size} cells of "
+                        f"{config.resolution} m): an outlier pose? Fix the recording, or raise max_canvas_size")
+    return dataclasses.replace(config, canvas_size=max(config.canvas_size, int(cells.max())))
+
+
+def accumulate(episode, config: MapConfig, source: str = "episode"):
+    config = fit_canvas(config, episode.poses, episode.stamps, source)
     frames = {"depth": np.asarray(episode.depth, np.float32)[None],
               "semantic": np.asarray(episode.semantic).astype(np.int32)[None],
               "pose": np.asarray(episode.poses, np.float32)[None]}

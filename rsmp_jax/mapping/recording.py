@@ -16,7 +16,6 @@
 """
 
 import dataclasses
-import math
 import os
 from pathlib import Path
 
@@ -27,18 +26,12 @@ from rsmp_jax.errors import UserError
 MAX_ROWS = 16
 
 
-def trajectory_canvas(config, poses) -> int:
-    """Smallest canvas side (cells, a multiple of 16, at least config's) that keeps all evidence."""
-    reach = float(np.hypot(*(np.asarray(poses)[:, :2] - np.asarray(poses)[0, :2]).T).max()) + config.depth_max
-    return max(config.canvas_size, 16 * math.ceil((2 * reach / config.resolution + 2) / 16))
-
-
 def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: bool = False):
     """An MCAP recording -> (arrays, summary): the accumulated maps of every `stride`-th frame
     ("map", "observed", "poses", "stamps", and "labels" when the recording names a scene seed)."""
     from rsmp_jax.data.mcap_io import Topics, read_episode
     from rsmp_jax.mapping.config import MapConfig
-    from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
+    from rsmp_jax.mapping.episodes import accumulate, fit_canvas, ground_truth, validate_episode
 
     if stride < 1:
         raise UserError(f"--stride must be >= 1, got {stride}")
@@ -55,9 +48,8 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
     episode = dataclasses.replace(episode, rgb=episode.rgb[keep], depth=episode.depth[keep], semantic=semantic,
                                   poses=episode.poses[keep], stamps=episode.stamps[keep])
     validate_episode(episode, str(path))
-    config = MapConfig(**mapping)
-    config = dataclasses.replace(config, canvas_size=trajectory_canvas(config, episode.poses))
-    maps, observed = accumulate(episode, config)
+    config = fit_canvas(MapConfig(**mapping), episode.poses, episode.stamps, str(path))
+    maps, observed = accumulate(episode, config, str(path))
     arrays = {"map": maps, "observed": observed, "poses": episode.poses, "stamps": episode.stamps}
     summary = {"steps": episode.steps, "canvas_size": config.canvas_size,
                "observed_fraction_last": float(observed[-1].mean())}
