@@ -235,3 +235,18 @@ def test_an_outlier_pose_is_refused_before_the_canvas_is_allocated(tmp_path, cap
     assert fit_canvas(MapConfig(), np.array([[0.0, 0, 0], [0, 47.09, 0]])).canvas_size == 1024
     with pytest.raises(ValueError, match="canvas_size 2048 exceeds max_canvas_size 1024"):
         MapConfig(canvas_size=2048)
+
+
+def test_a_checkpoint_damaged_anywhere_is_refused_in_one_line(tmp_path):
+    """Was: 40 flipped bytes inside an array's .npy header escaped as tokenize.TokenError."""
+    from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
+
+    # members bigger than zipfile's first read: numpy parses a damaged header before any CRC check
+    tree_ = {"params": {"w": np.arange(4096.0).reshape(64, 64), "b": np.zeros(4, np.float32)}, "step": np.int32(3)}
+    path, damaged = tmp_path / "ckpt.npz", tmp_path / "damaged.npz"
+    save_checkpoint(path, tree_, {"step": 3})
+    data = path.read_bytes()
+    for start in range(0, 1024, 8):
+        damaged.write_bytes(data[:start] + bytes(b ^ 0xFF for b in data[start:start + 40]) + data[start + 40:])
+        with pytest.raises(UserError, match="damaged.npz: (truncated or corrupted checkpoint|checksum mismatch)"):
+            load_checkpoint(damaged, tree_)

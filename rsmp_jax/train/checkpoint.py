@@ -13,7 +13,6 @@ such (UserError) and never loaded. A checkpoint whose names, shapes or dtypes di
 
 import hashlib
 import json
-import zipfile
 from pathlib import Path
 
 import jax
@@ -59,7 +58,7 @@ def _read(path) -> tuple:
         meta, digest = header["meta"], header["sha256"]
     except FileNotFoundError:
         raise UserError(f"{path}: no such checkpoint") from None
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError, UnicodeDecodeError) as err:
+    except Exception as err:  # zipfile and numpy raise many types for bad bytes (tokenize.TokenError too)
         raise UserError(f"{path}: truncated or corrupted checkpoint ({type(err).__name__}); not loaded") from None
     if _digest(arrays, meta) != digest:
         raise UserError(f"{path}: checksum mismatch, the checkpoint is corrupted; not loaded")

@@ -1,0 +1,466 @@
+"""Probes of faults and bad input (issue 9), as a new user would try them; counts the outcomes.
+
+    .venv/bin/python tests/probe_faults.py [--list] [--only SUBSTRING]
+
+Every probe runs `rsmp ...` in this process (rsmp_jax.cli.main; a few kill a subprocess) on a
+tiny workspace in a temporary folder (a 6-shard dataset of 32 x 32 maps, a run of the tiny model
+of tests/test_train.py put in the model registry, small MCAP recordings) and is classified as
+  clear      bad input refused with exit 2 and one line (argparse's usage errors count too)
+  traceback  an exception other than UserError escaped (what a user sees as a traceback)
+  silent     bad input accepted: exit 0 where an error was due, or a leftover/mixed state
+  loss       a resume or re-run whose result differs from a clean run's
+  handled    an oddity handled as documented (a stale lock taken over, a half line dropped)
+Prints one line per probe and the counts; exits 0 (it measures, it does not assert).
+"""
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+
+TESTS = Path(__file__).resolve().parent
+sys.path.insert(0, str(TESTS))
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import numpy as np  # noqa: E402
+from test_fault_injection import CONFIG, PROTOCOLS, tree  # noqa: E402
+from test_mapping_recording import small_episode  # noqa: E402
+from test_train import tiny_model  # noqa: E402
+
+from rsmp_jax import cli  # noqa: E402
+from rsmp_jax.data.mcap_io import write_episode  # noqa: E402
+from rsmp_jax.models import registry  # noqa: E402
+
+registry.VARIANTS["tiny"] = registry.Variant(lambda config: tiny_model(), {})
+
+HOLDER = """
+import sys
+from rsmp_jax.locks import hold
+with hold(sys.argv[1], "folder"):
+    print("holding", flush=True)
+    sys.stdin.read()
+"""
+
+
+def rsmp(*argv) -> tuple:
+    """-> (exit code or None, stderr text, traceback text or None) of `rsmp ARGV` in this process."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            return cli.main([str(a) for a in argv]), err.getvalue(), None
+        except SystemExit as exit_:  # argparse
+            return exit_.code, err.getvalue(), None
+        except Exception:  # noqa: BLE001 - the probe counts them
+            return None, err.getvalue(), traceback.format_exc(limit=-1).strip().splitlines()[-1]
+
+
+def expect_error(*argv, check=None) -> tuple:
+    """-> (outcome, detail): an error is due."""
+    code, err, tb = rsmp(*argv)
+    if tb:
+        return "traceback", tb
+    if code == 2:
+        if check is not None and not check():
+            return "silent", "refused, but left something behind"
+        return "clear", err.strip().splitlines()[-1] if err.strip() else ""
+    return "silent", f"exit {code}"
+
+
+class Workspace:
+    """The shared fixtures of the probes, made once in `root`."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        (root / "protocols.py").write_text(PROTOCOLS)
+        self.data = root / "maps"
+        assert rsmp(*self.build_args(self.data))[0] == 0
+        self.config = root / "train.py"
+        self.config.write_text(CONFIG.format(root=str(self.data)).replace('"epochs": 30', '"epochs": 2'))
+        self.run = root / "run"
+        assert rsmp("train", "--config", self.config, "--run-dir", self.run, "--no-progress")[0] == 0
+        self.rec = root / "rec.mcap"
+        write_episode(str(self.rec), small_episode())
+
+    def build_args(self, out, *extra):
+        return ["build-dataset", "--protocol", "fi", "--protocols", self.root / "protocols.py", "--out", out, *extra]
+
+    def fresh(self, name) -> Path:
+        path = self.root / "probes" / name
+        path.parent.mkdir(exist_ok=True)
+        return path
+
+    def copy_run(self, name) -> Path:
+        path = self.fresh(name)
+        shutil.copytree(self.run, path)
+        return path
+
+    def config_with(self, name, edit) -> Path:
+        """A copy of the training config with `edit(config_dict_source)` applied to its text."""
+        path = self.fresh(name + ".py")
+        path.write_text(edit(self.config.read_text()))
+        return path
+
+    def recording(self, name, **changes) -> Path:
+        path = self.fresh(name + ".mcap")
+        write_episode(str(path), dataclasses.replace(small_episode(), **changes))
+        return path
+
+
+@contextlib.contextmanager
+def held(folder):
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "holding\n"
+        yield holder.pid
+    finally:
+        holder.stdin.close()
+        holder.wait()
+
+
+def sim(out, episodes=2, steps=2) -> tuple:
+    return ("simulate", "--split", "val", "--episodes", episodes, "--episodes-per-scene", 2, "--steps", steps,
+            "--size", 16, "--out", out)
+
+
+def probes(ws: Workspace):
+    """(name, function -> (outcome, detail)) for every probe."""
+    serial = itertools.count()
+    train = lambda config, run: expect_error("train", "--config", config, "--run-dir", ws.fresh(run), "--no-progress")
+
+    # ---- item 7: training config values
+    for key, old, new in [("learning_rate", "1e-2", "-1e-3"), ("learning_rate", "1e-2", "0.0"),
+                          ("learning_rate", "1e-2", "float('nan')"), ("learning_rate", "1e-2", "float('inf')"),
+                          ("batch_size", "2", "0"), ("batch_size", "2", "-2"), ("batch_size", "2", "'2'"),
+                          ("epochs", "2", "0"), ("epochs", "2", "-1"), ("checkpoint_every", "3", "0"),
+                          ("log_every", "1", "0"), ("eval_batch_size", "2", "0"), ("seed", "0", "-1")]:
+        name = f"config-{key}={new}"
+        yield name, lambda key=key, old=old, new=new, name=name: train(
+            ws.config_with(name, lambda s: s.replace(f'"{key}": {old}', f'"{key}": {new}', 1)), name + "-run")
+    yield "config-map_shape=[32,32]", lambda: train(
+        ws.config_with("shape2", lambda s: s.replace("[32, 32, 27]", "[32, 32]")), "shape2-run")
+    yield "config-unknown-key", lambda: train(
+        ws.config_with("lr-key", lambda s: s.replace('"learning_rate"', '"lr"')), "lr-key-run")
+    yield "config-missing-file", lambda: train(ws.root / "nope.py", "nope-run")
+    yield "config-syntax-error", lambda: train(ws.config_with("syntax", lambda s: s + "\n)("), "syntax-run")
+
+    # ---- items 3, 4, 10: run directories, checkpoints, logs
+    def two_trains():
+        with held(ws.copy_run("locked-train")) as pid:
+            outcome = train(ws.config, "locked-train")
+        return outcome if str(pid) in outcome[1] or outcome[0] != "clear" else ("silent", "holder not named")
+    yield "lock-second-train", two_trains
+
+    def eval_while_held():
+        run = ws.copy_run("locked-eval")
+        with held(run):
+            return expect_error("eval", "--run-dir", run)
+    yield "lock-eval-while-train", eval_while_held
+
+    def build_while_held():
+        out = ws.fresh("locked-build")
+        out.mkdir()
+        with held(out):
+            return expect_error(*ws.build_args(out))
+    yield "lock-second-build", build_while_held
+
+    def stale_lock():
+        run = ws.copy_run("stale-lock")
+        (run / ".lock").write_text('{"pid": 999999, "host": "x", "command": "rsmp train", "since": 0}\n')
+        code, err, tb = rsmp("eval", "--run-dir", run)
+        return ("handled", "stale lock taken over") if code == 0 and not (run / ".lock").exists() else \
+            ("traceback", tb) if tb else ("silent", f"exit {code}: {err.strip()[-80:]}")
+    yield "lock-stale", stale_lock
+
+    yield "eval-no-run-dir", lambda: expect_error("eval", "--run-dir", ws.fresh("absent"))
+
+    def corrupt(name, target, damage):
+        run = ws.copy_run(name)
+        path = run / target
+        path.write_bytes(damage(path.read_bytes()))
+        return expect_error("eval", "--run-dir", run)
+    yield "eval-corrupt-config.json", lambda: corrupt("bad-config", "config.json", lambda b: b[:-20])
+    yield "eval-truncated-checkpoint", lambda: corrupt("short-ckpt", "checkpoint.npz", lambda b: b[: len(b) // 2])
+    yield "eval-flipped-checkpoint", lambda: corrupt("flip-ckpt", "checkpoint.npz",
+                                                    lambda b: b[:300] + bytes(x ^ 0xFF for x in b[300:340]) + b[340:])
+
+    def other_config_checkpoint():
+        other = ws.config_with("other-lr", lambda s: s.replace('"learning_rate": 1e-2', '"learning_rate": 3e-2'))
+        run = ws.fresh("other-lr-run")
+        assert rsmp("train", "--config", other, "--run-dir", run, "--no-progress")[0] == 0
+        shutil.copy(ws.run / "checkpoint.npz", run / "checkpoint.npz")
+        return expect_error("eval", "--run-dir", run)
+    yield "eval-checkpoint-of-another-config", other_config_checkpoint
+    yield "train-run-dir-of-another-config", lambda: expect_error(
+        "train", "--config", ws.config_with("epochs3", lambda s: s.replace('"epochs": 2', '"epochs": 3')),
+        "--run-dir", ws.copy_run("other-config"), "--no-progress")
+
+    def half_written_log():
+        run = ws.copy_run("half-line")
+        (run / "checkpoint.npz").unlink()  # resume from scratch: the log is truncated to step 0 first
+        with open(run / "log.jsonl", "a") as log:
+            log.write('{"step": 9, "ep')
+        code, err, tb = rsmp("train", "--config", ws.config, "--run-dir", run, "--no-progress")
+        if tb or code != 0:
+            return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+        same = tree(run)["log.jsonl"].count(b"\n") == tree(ws.run)["log.jsonl"].count(b"\n")
+        return ("handled", "half line dropped") if same else ("loss", "log differs")
+    yield "log-half-written-line", half_written_log
+
+    def leftover_temporary():
+        run = ws.copy_run("tmp-left")
+        dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True).stdout.strip()
+        (run / f".checkpoint.npz.tmp{dead}").write_bytes(b"half")
+        rsmp("eval", "--run-dir", run)
+        return ("silent", "left forever") if (run / f".checkpoint.npz.tmp{dead}").exists() else ("handled", "removed")
+    yield "checkpoint-temporary-after-kill", leftover_temporary
+
+    yield "eval-batch-size-0", lambda: expect_error("eval", "--run-dir", ws.copy_run("bs0"), "--batch-size", 0)
+    yield "eval-batch-size-negative", lambda: expect_error("eval", "--run-dir", ws.copy_run("bsn"), "--batch-size", -3)
+    yield "eval-unknown-split", lambda: expect_error("eval", "--run-dir", ws.copy_run("split"), "--split", "nope")
+    yield "train-into-dataset-folder", lambda: expect_error(
+        "train", "--config", ws.config, "--run-dir", ws.data, "--no-progress")
+
+    def eval_out_blocked():
+        run = ws.copy_run("eval-blocked")
+        (run / "metrics-test.json").mkdir()
+        return expect_error("eval", "--run-dir", run)
+    yield "eval-metrics-path-is-a-folder", eval_out_blocked
+
+    # ---- predict
+    shard = ws.data / "test" / "shard-00000.npz"
+    yield "predict-count-negative", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--count", -3,
+                                                         "--out", ws.fresh("c.png"))
+    yield "predict-count-0", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--count", 0,
+                                                  "--out", ws.fresh("c0.png"))
+    yield "predict-start-past-end", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--start", 99,
+                                                         "--out", ws.fresh("s.png"))
+    yield "predict-start-negative", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--start", -5,
+                                                         "--out", ws.fresh("sn.png"))
+
+    def labels_above_26():
+        path = ws.fresh("labels40.npz")
+        with np.load(shard, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+        arrays["labels"] = np.full_like(arrays["labels"], 40)
+        np.savez(path, **arrays)
+        return expect_error("predict", "--run-dir", ws.run, path, "--out", ws.fresh("l.png"))
+    yield "predict-labels-above-26", labels_above_26
+
+    def text_npz():
+        path = ws.fresh("text.npz")
+        path.write_text("not an npz")
+        return expect_error("predict", "--run-dir", ws.run, path, "--out", ws.fresh("t.png"))
+    yield "predict-text-file", text_npz
+    yield "predict-missing-input", lambda: expect_error("predict", "--run-dir", ws.run, ws.fresh("no.npz"))
+
+    def out_blocked():
+        blocker = ws.fresh("blocker")
+        blocker.write_text("a file")
+        return expect_error("predict", "--run-dir", ws.run, shard, "--out", blocker / "p.png")
+    yield "predict-out-under-a-file", out_blocked
+
+    def out_tmp_left():
+        out = ws.fresh("panels")
+        out.mkdir()
+        code, err, tb = rsmp("predict", "--run-dir", ws.run, shard, "--out", out / "p.png")
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", err.strip())
+        left = sorted(p.name for p in out.iterdir() if p.name != "p.png")
+        return ("silent", f"left {left}") if left else ("handled", "no temporary left")
+    yield "predict-leaves-no-temporary", out_tmp_left
+
+    # ---- items 2, 8: recordings
+    def acc(rec, *extra):
+        out = ws.fresh(f"acc-{next(serial)}")
+        return expect_error("accumulate", rec, "--out", out, *extra, check=lambda: not (out / "maps.npz").exists())
+    yield "accumulate-missing-file", lambda: acc(ws.fresh("absent.mcap"))
+
+    def damaged(name, damage):
+        path = ws.fresh(name)
+        path.write_bytes(damage(ws.rec.read_bytes()))
+        return acc(path)
+    yield "accumulate-text-file", lambda: damaged("text.mcap", lambda b: b"not mcap" * 10)
+    yield "accumulate-empty-file", lambda: damaged("empty.mcap", lambda b: b"")
+    for fraction in (0.1, 0.5, 0.9, 0.99):
+        yield f"accumulate-truncated-{fraction}", lambda f=fraction: damaged(f"cut{f}.mcap", lambda b: b[: int(len(b) * f)])
+    yield "accumulate-flipped-bytes", lambda: damaged("flip.mcap", lambda b: b[:500] + bytes(x ^ 0x5A for x in b[500:900])
+                                                      + b[900:])
+    yield "accumulate-missing-topic", lambda: acc(ws.rec, "--pose-topic", "/odom")
+    yield "accumulate-duplicate-stamp", lambda: acc(ws.recording("dup", stamps=np.array([0, 500_000_000, 500_000_000])))
+    def stamps_out_of_order():  # documented: frames are taken in stamp order, whatever the file order
+        out = ws.fresh("acc-order")
+        rec = ws.recording("back", stamps=np.array([0, 900_000_000, 400_000_000]))
+        code, err, tb = rsmp("accumulate", rec, "--out", out)
+        if tb or code:
+            return ("traceback", tb) if tb else ("clear", err.strip())
+        with np.load(out / "maps.npz", allow_pickle=False) as f:
+            ordered = np.array_equal(f["stamps"], [0, 400_000_000, 900_000_000])
+        return ("handled", "frames in stamp order") if ordered else ("silent", "frames in file order")
+    yield "accumulate-stamps-out-of-order", stamps_out_of_order
+    poses = small_episode().poses
+    yield "accumulate-outlier-pose-1km", lambda: acc(ws.recording("outlier", poses=poses + [[0, 0, 0], [1000, 0, 0], [0, 0, 0]]))
+    yield "accumulate-nan-pose", lambda: acc(ws.recording("nanpose", poses=np.where([[0, 0, 0], [0, 1, 0], [0, 0, 0]], np.nan, poses)))
+    yield "accumulate-labels-40", lambda: acc(ws.recording("labels40", semantic=np.full_like(small_episode().semantic, 40)))
+    k = small_episode().intrinsics.copy()
+    k[0, 0] = np.nan
+    yield "accumulate-nan-intrinsics", lambda: acc(ws.recording("nank", intrinsics=k))
+    yield "accumulate-stride-0", lambda: acc(ws.rec, "--stride", 0)
+    yield "accumulate-every-0", lambda: acc(ws.rec, "--every", 0)
+    yield "accumulate-unknown-protocol", lambda: acc(ws.rec, "--protocol", "nope")
+
+    def accumulate_out_is_file():
+        out = ws.fresh("acc-file")
+        out.write_text("a file")
+        return expect_error("accumulate", ws.rec, "--out", out)
+    yield "accumulate-out-is-a-file", accumulate_out_is_file
+
+    # ---- items 1, 5: datasets
+    build = lambda out, *extra: expect_error(*ws.build_args(out, *extra))
+    yield "build-workers-0", lambda: build(ws.fresh("b-w0"), "--workers", 0)
+    yield "build-unknown-protocol", lambda: expect_error("build-dataset", "--protocol", "nope", "--out", ws.fresh("b-np"))
+    yield "build-source-missing", lambda: build(ws.fresh("b-sm"), "--source", ws.fresh("no-episodes"))
+
+    def empty_source():
+        source = ws.fresh("empty-episodes")
+        source.mkdir()
+        return build(ws.fresh("b-se"), "--source", source)
+    yield "build-source-empty", empty_source
+
+    def text_source():
+        source = ws.fresh("text-episodes")
+        source.mkdir()
+        (source / "train_000000.mcap").write_text("not mcap")
+        return build(ws.fresh("b-st"), "--source", source)
+    yield "build-source-text-mcap", text_source
+
+    def corrupt_build_json():
+        out = ws.fresh("b-corrupt")
+        shutil.copytree(ws.data, out)
+        (out / "build.json").write_text("{broken")
+        return build(out)
+    yield "build-corrupt-build.json", corrupt_build_json
+
+    def build_out_is_file():
+        out = ws.fresh("b-file")
+        out.write_text("a file")
+        return build(out)
+    yield "build-out-is-a-file", build_out_is_file
+
+    def source_without_scene_seeds():
+        source = ws.fresh("no-seed-episodes")
+        source.mkdir()
+        write_episode(str(source / "val_000000.mcap"), small_episode())  # scene_seed -1: no ground truth
+        return build(ws.fresh("b-noseed"), "--source", source)
+    yield "build-source-without-scene-seed", source_without_scene_seeds
+
+    def source_changed_between_runs():
+        source = ws.fresh("sim-source")
+        assert rsmp(*sim(source, episodes=3))[0] == 0
+        resumed, fresh = ws.fresh("b-resumed"), ws.fresh("b-fresh")
+        assert rsmp(*ws.build_args(resumed, "--source", source))[0] == 0
+        assert rsmp(*sim(source, episodes=4))[0] == 0  # a new episode
+        (source / "val_000001.mcap").unlink()  # and one deleted
+        code, err, tb = rsmp(*ws.build_args(resumed, "--source", source))
+        if tb or code == 2:
+            return ("traceback", tb) if tb else ("clear", err.strip().splitlines()[-1])
+        assert rsmp(*ws.build_args(fresh, "--source", source))[0] == 0
+        same = (json.loads((resumed / "manifest.json").read_text())["splits"]
+                == json.loads((fresh / "manifest.json").read_text())["splits"])
+        return ("handled", "rebuilt to match the folder") if same else ("loss", "stale shards kept, reported success")
+    yield "build-resume-after-source-changed", source_changed_between_runs
+
+    def split_by_name_only():
+        source = ws.fresh("misnamed-source")
+        assert rsmp(*sim(source, episodes=1))[0] == 0
+        (source / "val_000000.mcap").rename(source / "train_000000.mcap")  # a val scene named train_*
+        return build(ws.fresh("b-misnamed"), "--source", source)
+    yield "build-source-split-by-name", split_by_name_only
+
+    def corrupt_manifest_train():
+        data = ws.fresh("m-corrupt")
+        shutil.copytree(ws.data, data)
+        (data / "manifest.json").write_text("{broken")
+        config = ws.config_with("m-corrupt-cfg", lambda s: s.replace(repr(str(ws.data)), repr(str(data))))
+        return train(config, "m-corrupt-run")
+    yield "train-corrupt-manifest", corrupt_manifest_train
+
+    def flipped_shard_train():
+        data = ws.fresh("s-flip")
+        shutil.copytree(ws.data, data)
+        shard_path = data / "train" / "shard-00000.npz"
+        b = shard_path.read_bytes()
+        shard_path.write_bytes(b[:200] + bytes(x ^ 0xFF for x in b[200:260]) + b[260:])
+        config = ws.config_with("s-flip-cfg", lambda s: s.replace(repr(str(ws.data)), repr(str(data))))
+        return train(config, "s-flip-run")
+    yield "train-flipped-shard", flipped_shard_train
+
+    # ---- item 6: simulate
+    yield "simulate-episodes-negative", lambda: expect_error(*sim(ws.fresh("sim-neg"), episodes=-1))
+    yield "simulate-unknown-split", lambda: expect_error("simulate", "--split", "nope", "--episodes", 1, "--out", ws.fresh("sim-x"))
+
+    def simulate_out_is_file():
+        out = ws.fresh("sim-file")
+        out.write_text("a file")
+        return expect_error(*sim(out))
+    yield "simulate-out-is-a-file", simulate_out_is_file
+
+    def simulate_resume_other_settings():
+        out = ws.fresh("sim-resume")
+        assert rsmp(*sim(out))[0] == 0
+        return expect_error(*sim(out, episodes=3, steps=3))
+    yield "simulate-resume-other-settings", simulate_resume_other_settings
+
+    def episode_mode():
+        out = ws.fresh("sim-mode")
+        assert rsmp(*sim(out))[0] == 0
+        modes = {oct(p.stat().st_mode & 0o777) for p in out.glob("*.mcap")}
+        return ("handled", "0644") if modes == {oct(0o666 & ~current_umask())} else ("silent", f"modes {modes}")
+    yield "simulate-episode-file-mode", episode_mode
+
+    # ---- nav
+    yield "nav-map-prediction-config", lambda: expect_error("nav", "run", "--config", "experiments/smoke.py:m5",
+                                                            "--work", ws.fresh("nav-w"), "--out", ws.fresh("nav-o"))
+    yield "nav-empty-work-folder", lambda: expect_error("nav", "run", "--work", ws.fresh("nav-empty"),
+                                                        "--out", ws.fresh("nav-o2"))
+
+
+def current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", default="", help="run the probes whose name contains this")
+    args = parser.parse_args()
+    counts = {}
+    with tempfile.TemporaryDirectory(prefix="rsmp-probes-") as tmp:
+        ws = Workspace(Path(tmp))
+        for name, probe in probes(ws):
+            if args.only not in name:
+                continue
+            try:
+                outcome, detail = probe()
+            except Exception:  # noqa: BLE001 - a probe's own setup failing is reported, not hidden
+                outcome, detail = "probe-error", traceback.format_exc(limit=-1).strip().splitlines()[-1]
+            counts[outcome] = counts.get(outcome, 0) + 1
+            print(f"{outcome:10s} {name:40s} {detail[:150]}", flush=True)
+    print(f"\n{sum(counts.values())} probes: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in
+          ("clear", "traceback", "silent", "loss", "handled", "probe-error")))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
