@@ -160,7 +160,7 @@ def test_nan_before_the_first_checkpoint_names_no_checkpoint(tmp_path):
 
 def test_a_second_build_on_a_dataset_folder_is_refused_naming_the_holder(tmp_path):
     from rsmp_jax.data.build import build_dataset
-    from rsmp_jax.mapping.commands import load_protocol
+    from rsmp_jax.data.plan import load_protocol
 
     out = tmp_path / "maps"
     out.mkdir()

@@ -16,7 +16,7 @@ The reader keys frames on the depth images and takes the other messages nearest 
 `max_skew_s` (default 10 ms), so recordings of unsynchronised sensors read too. The file's
 metadata "rsmp_episode" holds the seeds.
 
-`write_episode(path, episode, topics)` writes atomically (rsmp_jax.files.atomic_path), mode 0644 less umask.
+`write_episode(path, episode, topics)` writes atomically (rsmp_jax.files).
 `iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
 `read_episode(path, topics, max_skew_s)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
@@ -31,6 +31,7 @@ import numpy as np
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import atomic_path
+from rsmp_jax.sim.episode import Episode
 
 _SEP = "=" * 80 + "\n"
 _DEFS = {
@@ -126,46 +127,47 @@ def write_episode(path: str, episode, topics: Topics = Topics(), pose_message: s
         raise ValueError(f"pose_message must be 'tf' or 'pose_stamped', got {pose_message!r}")
     from mcap_ros2.writer import Writer
 
-    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
-        writer = Writer(stream)
-        schemas = {name: writer.register_msgdef(schema_name(name), msgdef(name))
-                   for name in ("sensor_msgs/Image", "sensor_msgs/CameraInfo", "tf2_msgs/TFMessage",
-                                "geometry_msgs/PoseStamped")}
-        image, info, tf = schemas["sensor_msgs/Image"], schemas["sensor_msgs/CameraInfo"], schemas["tf2_msgs/TFMessage"]
-        ext = episode.cam_to_body
-        writer.write_message(topics.tf_static, tf, {"transforms": [_transform(
-            0, topics.body_frame, topics.camera_frame, ext[:3, :3], ext[:3, 3])]}, log_time=0, publish_time=0)
-        k = episode.intrinsics
-        h, w = episode.depth.shape[1:]
-        p = np.concatenate([k, np.zeros((3, 1))], axis=1)
-        for t in range(episode.steps):
-            stamp = int(episode.stamps[t])
-            x, y, yaw = episode.poses[t]
-            c, s = np.cos(yaw), np.sin(yaw)
-            camera_info = {"header": _header(stamp, topics.camera_frame), "height": h, "width": w,
-                           "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k.ravel().tolist(),
-                           "r": np.eye(3).ravel().tolist(), "p": p.ravel().tolist(), "binning_x": 0,
-                           "binning_y": 0, "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0,
-                                                   "do_rectify": False}}
-            messages = (
-                (topics.camera_info, info, camera_info),
-                (topics.rgb, image, _image(stamp, topics.camera_frame, episode.rgb[t], "rgb8", 3)),
-                (topics.depth, image, _image(stamp, topics.camera_frame, episode.depth[t].astype("<f4"), "32FC1", 4)),
-                (topics.semantic, image, _image(stamp, topics.camera_frame, episode.semantic[t], "mono8", 1)),
-            )
-            body = _transform(stamp, topics.world_frame, topics.body_frame,
-                              np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), (x, y, 0.0))
-            if pose_message == "tf":
-                messages += ((topics.pose, tf, {"transforms": [body]}),)
-            else:
-                pose = {"position": body["transform"]["translation"], "orientation": body["transform"]["rotation"]}
-                messages += ((topics.pose, schemas["geometry_msgs/PoseStamped"],
-                              {"header": body["header"], "pose": pose}),)
-            for topic, schema, message in messages:
-                writer.write_message(topic, schema, message, log_time=stamp, publish_time=stamp)
-        writer.add_metadata("rsmp_episode", {"scene_seed": str(episode.scene_seed),
-                                             "episode_seed": str(episode.episode_seed)})
-        writer.finish()
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as stream:
+            writer = Writer(stream)
+            schemas = {name: writer.register_msgdef(schema_name(name), msgdef(name))
+                       for name in ("sensor_msgs/Image", "sensor_msgs/CameraInfo", "tf2_msgs/TFMessage",
+                                    "geometry_msgs/PoseStamped")}
+            image, info, tf = schemas["sensor_msgs/Image"], schemas["sensor_msgs/CameraInfo"], schemas["tf2_msgs/TFMessage"]
+            ext = episode.cam_to_body
+            writer.write_message(topics.tf_static, tf, {"transforms": [_transform(
+                0, topics.body_frame, topics.camera_frame, ext[:3, :3], ext[:3, 3])]}, log_time=0, publish_time=0)
+            k = episode.intrinsics
+            h, w = episode.depth.shape[1:]
+            p = np.concatenate([k, np.zeros((3, 1))], axis=1)
+            for t in range(episode.steps):
+                stamp = int(episode.stamps[t])
+                x, y, yaw = episode.poses[t]
+                c, s = np.cos(yaw), np.sin(yaw)
+                camera_info = {"header": _header(stamp, topics.camera_frame), "height": h, "width": w,
+                               "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k.ravel().tolist(),
+                               "r": np.eye(3).ravel().tolist(), "p": p.ravel().tolist(), "binning_x": 0,
+                               "binning_y": 0, "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0,
+                                                       "do_rectify": False}}
+                messages = (
+                    (topics.camera_info, info, camera_info),
+                    (topics.rgb, image, _image(stamp, topics.camera_frame, episode.rgb[t], "rgb8", 3)),
+                    (topics.depth, image, _image(stamp, topics.camera_frame, episode.depth[t].astype("<f4"), "32FC1", 4)),
+                    (topics.semantic, image, _image(stamp, topics.camera_frame, episode.semantic[t], "mono8", 1)),
+                )
+                body = _transform(stamp, topics.world_frame, topics.body_frame,
+                                  np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), (x, y, 0.0))
+                if pose_message == "tf":
+                    messages += ((topics.pose, tf, {"transforms": [body]}),)
+                else:
+                    pose = {"position": body["transform"]["translation"], "orientation": body["transform"]["rotation"]}
+                    messages += ((topics.pose, schemas["geometry_msgs/PoseStamped"],
+                                  {"header": body["header"], "pose": pose}),)
+                for topic, schema, message in messages:
+                    writer.write_message(topic, schema, message, log_time=stamp, publish_time=stamp)
+            writer.add_metadata("rsmp_episode", {"scene_seed": str(episode.scene_seed),
+                                                 "episode_seed": str(episode.episode_seed)})
+            writer.finish()
 
 
 # ---------------------------------------------------------------- reading
@@ -321,8 +323,6 @@ def _extrinsics_matrix(transform) -> np.ndarray:
 
 
 def read_episode(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
-    from rsmp_jax.sim.episode import Episode
-
     frames = list(iter_frames(path, topics, max_skew_s))
     shapes = {f["depth"].shape for f in frames}
     if len(shapes) > 1:

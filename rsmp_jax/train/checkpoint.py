@@ -1,6 +1,6 @@
 """Checkpoints: a pytree of arrays as one .npz with named keys, a JSON header and a checksum.
 
-    save_checkpoint(path, tree, meta)        # atomic (rsmp_jax.files.atomic_path), fsynced
+    save_checkpoint(path, tree, meta)        # atomic and fsynced (rsmp_jax.files)
     tree, meta = load_checkpoint(path, like)  # `like`: a pytree of the expected structure and shapes
 
 Leaves are stored under their key paths ("params/encoder/conv1/w", "opt/mu/..."), so a checkpoint
@@ -19,7 +19,7 @@ import jax
 import numpy as np
 
 from rsmp_jax.errors import UserError
-from rsmp_jax.files import atomic_path
+from rsmp_jax.files import write_npz
 
 HEADER = "__header__"
 
@@ -45,8 +45,7 @@ def save_checkpoint(path, tree, meta: dict) -> None:
     if HEADER in arrays:
         raise ValueError(f"a leaf is named {HEADER!r}, which the checkpoint format reserves")
     header = json.dumps({"meta": meta, "sha256": _digest(arrays, meta)}).encode()
-    with atomic_path(path, fsync=True) as tmp, open(tmp, "wb") as f:
-        np.savez(f, **arrays, **{HEADER: np.frombuffer(header, np.uint8)})
+    write_npz(path, {**arrays, HEADER: np.frombuffer(header, np.uint8)}, fsync=True)
 
 
 def _read(path) -> tuple:
