@@ -9,10 +9,12 @@ The stages, in the order data flows through them (each command's --help says mor
   ablation, tables             every run of the paper's Tables 1-3, and the tables
   nav                          the navigation system: collect images, train heads, run closed loop
 
-Bad input is reported in one line, exit code 2. Docs: docs/*.md of the repository.
+Bad input is reported in one line, exit code 2; a full disk in one line, exit code 1.
+Docs: docs/*.md of the repository.
 """
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -51,6 +53,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("rsmp: interrupted", file=sys.stderr)
         return 130
+    except OSError as err:
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        # every write is atomic (rsmp_jax.files) and every command resumes: free space, run it again
+        print(f"rsmp: error: {err.filename or 'a file'}: {err.strerror}; free some space and run the same command "
+              "again (it resumes; nothing half-written is used)", file=sys.stderr)
+        return 1
     return 0 if code is None else int(code)
 
 

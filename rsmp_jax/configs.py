@@ -4,7 +4,7 @@ A config file (experiments/*.py) defines `get_config(arg)` (or another named att
 with its own folder on `sys.path`, so configs can share a module beside them
 (experiments/map_prediction.py). What comes back is plain JSON-able data; tuples become lists, as in
 a run directory's config.json. A missing file or attribute, or a KeyError / ValueError raised by
-get_config (an unknown name), is a UserError naming the spec.
+get_config (an unknown name), is a UserError naming the spec; so is a file that is not valid Python.
 """
 
 import importlib.util
@@ -27,6 +27,8 @@ def load_attribute(path, name: str):
     sys.path.insert(0, str(file.parent.resolve()))
     try:
         module_spec.loader.exec_module(module)
+    except SyntaxError as err:
+        raise UserError(f"{path}:{err.lineno}: not valid Python ({err.msg})") from None
     finally:
         sys.path.pop(0)
     if not hasattr(module, name):
@@ -49,6 +51,17 @@ def load_config(spec: str, default_arg=None, where=None):
         return json.loads(json.dumps(config))
     except (TypeError, ValueError) as err:
         raise UserError(f"{spec}: get_config must return plain data (dict, list, str, number, bool): {err}") from None
+
+
+def first_difference(there, here, labels=("here", "in the new config"), prefix: str = "") -> str:
+    """'key.sub: THERE_VALUE here, HERE_VALUE in the new config' for the first (sorted) key at which two
+    nested dicts differ (a missing key reads '<missing>'); call it only on unequal values."""
+    if isinstance(there, dict) and isinstance(here, dict):
+        for key in sorted(set(there) | set(here)):
+            a, b = there.get(key, "<missing>"), here.get(key, "<missing>")
+            if a != b:
+                return first_difference(a, b, labels, f"{prefix}{key}.")
+    return f"{prefix[:-1]}: {there!r} {labels[0]}, {here!r} {labels[1]}"
 
 
 def experiments_file(name: str) -> Path:

@@ -250,3 +250,184 @@ def test_a_checkpoint_damaged_anywhere_is_refused_in_one_line(tmp_path):
         damaged.write_bytes(data[:start] + bytes(b ^ 0xFF for b in data[start:start + 40]) + data[start + 40:])
         with pytest.raises(UserError, match="damaged.npz: (truncated or corrupted checkpoint|checksum mismatch)"):
             load_checkpoint(damaged, tree_)
+
+
+# ---------------------------------------------------------------- command level (phase 2)
+def one_line_error(capsys, argv, code=2) -> str:
+    from rsmp_jax.cli import main
+
+    capsys.readouterr()
+    assert main([str(a) for a in argv]) == code
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    return err
+
+
+def test_blocked_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """Was: FileExistsError / IsADirectoryError tracebacks, predict and eval only after computing."""
+    from test_mapping_recording import small_episode
+
+    from rsmp_jax.data.mcap_io import write_episode
+    from rsmp_jax.eval import predict
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    write_episode(str(tmp_path / "rec.mcap"), small_episode())
+    assert "--out" in one_line_error(capsys, ["accumulate", tmp_path / "rec.mcap", "--out", blocker])
+    assert "exists and is not a folder" in one_line_error(
+        capsys, ["build-dataset", "--protocol", "smoke", "--out", blocker])
+    assert "--run-dir" in one_line_error(
+        capsys, ["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", blocker])
+    monkeypatch.setattr(predict, "load_trained", lambda run_dir: pytest.fail("computed before checking --out"))
+    assert "not writable" in one_line_error(
+        capsys, ["predict", "--run-dir", tmp_path, tmp_path / "rec.mcap", "--out", blocker / "p.png"])
+    from rsmp_jax.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", str(run)]) == 0
+    (run / "metrics-test.json").mkdir()
+    assert "metrics-test.json: is a folder" in one_line_error(capsys, ["eval", "--run-dir", run])
+
+
+def test_a_full_disk_is_one_line(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from test_mapping_recording import small_episode
+
+    from rsmp_jax.data import recording
+    from rsmp_jax.data.mcap_io import write_episode
+
+    def full(path, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    write_episode(str(tmp_path / "rec.mcap"), small_episode())
+    monkeypatch.setattr(recording, "write_npz", full)
+    err = one_line_error(capsys, ["accumulate", tmp_path / "rec.mcap", "--out", tmp_path / "out"], code=1)
+    assert "maps.npz: No space left on device; free some space and run the same command again" in err
+
+
+def test_bad_arguments_and_inputs_of_eval_and_predict(tmp_path, capsys):
+    """Was: --batch-size 0 used the default, --start -5 drew other maps, labels 40 a traceback."""
+    from rsmp_jax.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", str(run)]) == 0
+    assert "--batch-size must be >= 1, got 0" in one_line_error(capsys, ["eval", "--run-dir", run, "--batch-size", 0])
+    rng = np.random.default_rng(0)
+    maps = rng.dirichlet(np.ones(27), (3, 64, 64)).astype(np.float32)
+    np.savez(tmp_path / "maps.npz", map=maps, labels=np.full((3, 64, 64), 40, np.uint8))
+    for flags in (["--count", -3], ["--count", 0], ["--start", -5]):
+        assert "--start must be >= 0 and --count >= 1" in one_line_error(
+            capsys, ["predict", "--run-dir", run, tmp_path / "maps.npz", *flags])
+    assert "maps.npz: 'labels' holds [40], outside 0..26" in one_line_error(
+        capsys, ["predict", "--run-dir", run, tmp_path / "maps.npz"])
+    assert not (run / "predictions").exists()
+
+
+def test_train_refuses_a_dataset_folder_and_build_a_run_directory(tmp_path, capsys):
+    from rsmp_jax.cli import main
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "manifest.json").write_text("{}")
+    assert "is a dataset folder (it holds manifest.json)" in one_line_error(
+        capsys, ["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", data])
+    assert not (data / "config.json").exists()
+    run = tmp_path / "run"
+    assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", str(run)]) == 0
+    assert "is a run directory (it holds config.json)" in one_line_error(
+        capsys, ["build-dataset", "--protocol", "smoke", "--out", run])
+
+
+def test_a_config_file_with_a_syntax_error_is_one_line(tmp_path, capsys):
+    (tmp_path / "bad.py").write_text("def get_config(arg=None):\n    return {)\n")
+    assert "bad.py:2: not valid Python" in one_line_error(
+        capsys, ["train", "--config", tmp_path / "bad.py", "--run-dir", tmp_path / "run"])
+
+
+def test_nav_refuses_other_configs_typos_and_corrupt_heads(tmp_path, capsys):
+    """Was: KeyError 'weights' for a map-prediction config, typo'd keys ignored, corrupt heads a traceback."""
+    from rsmp_jax.configs import load_config
+    from rsmp_jax.nav.config import check_config
+    from rsmp_jax.nav.experiment import load_heads
+
+    assert "a map-prediction config" in one_line_error(
+        capsys, ["nav", "run", "--config", "experiments/smoke.py:m5", "--work", tmp_path, "--out", tmp_path / "o"])
+    cfg = load_config("experiments/nav.py:smoke")
+    check_config(cfg, "nav.py")
+    with pytest.raises(UserError, match="nav.py: unknown nav config key 'control.sped'"):
+        check_config({**cfg, "control": {**{k: v for k, v in cfg["control"].items() if k != "speed"}, "sped": 1}},
+                     "nav.py")
+    with pytest.raises(UserError, match="nav.py: nav config misses key 'seed'"):
+        check_config({k: v for k, v in cfg.items() if k != "seed"}, "nav.py")
+    (tmp_path / "heads.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(UserError, match="heads.npz: corrupt heads file"):
+        load_heads(str(tmp_path), None, "layout")
+    np.savez(tmp_path / "heads.npz", meta=np.array("{}"), **{"prm/dense/w": np.zeros(2)})
+    with pytest.raises(UserError, match=r"heads.npz: holds the heads \['prm'\], expected"):
+        load_heads(str(tmp_path), None, "layout")
+
+
+def simulate(out, episodes, steps=2, split="val"):
+    return ["simulate", "--split", split, "--episodes", episodes, "--episodes-per-scene", 2, "--steps", steps,
+            "--size", 16, "--out", out]
+
+
+def test_simulate_refuses_to_mix_settings_in_a_folder(tmp_path, capsys):
+    """Was: "3 episodes (2 already there)" with 2-step and 3-step episodes mixed."""
+    from rsmp_jax.cli import main
+
+    out = tmp_path / "episodes"
+    assert main([str(a) for a in simulate(out, 2)]) == 0
+    assert "val episodes were simulated with other settings (sim.steps: 2 there, 3 now)" in one_line_error(
+        capsys, simulate(out, 3, steps=3))
+    assert sorted(p.name for p in out.glob("*.mcap")) == ["val_000000.mcap", "val_000001.mcap"]
+    assert main([str(a) for a in simulate(out, 3)]) == 0  # the same settings resume
+    assert main([str(a) for a in simulate(out, 1, split="test")]) == 0  # another split has its own
+    # a folder from before simulate.json: its first episode is compared
+    (out / "simulate.json").unlink()
+    assert "2 steps of 16x16 images, but this run makes 4 steps" in one_line_error(capsys, simulate(out, 3, steps=4))
+
+
+def test_build_from_a_source_folder_checks_contents_and_splits(tmp_path, capsys):
+    """Was: a resumed build kept the shards of deleted episodes and missed new ones; a val scene
+    named train_* went into train; a file without a scene seed was a traceback; a corrupt
+    build.json a traceback."""
+    import shutil
+
+    from test_fault_injection import PROTOCOLS
+
+    from rsmp_jax.cli import main
+
+    (tmp_path / "protocols.py").write_text(PROTOCOLS)
+    source = tmp_path / "episodes"
+    assert main([str(a) for a in simulate(source, 3)]) == 0
+    build = lambda out: [str(a) for a in ["build-dataset", "--protocol", "fi", "--protocols", tmp_path / "protocols.py",
+                                          "--out", out, "--source", source]]
+    assert main(build(tmp_path / "resumed")) == 0
+    assert main([str(a) for a in simulate(source, 4)]) == 0  # a new episode
+    (source / "val_000000.mcap").unlink()  # and a deleted one
+    assert main(build(tmp_path / "resumed")) == 0
+    assert main(build(tmp_path / "fresh")) == 0
+    resumed, fresh = (json.loads((tmp_path / d / "manifest.json").read_text()) for d in ("resumed", "fresh"))
+    assert resumed["splits"] == fresh["splits"] and resumed["splits"]["val"]["num_episodes"] == 3
+    assert sorted(p.name for p in (tmp_path / "resumed" / "val").iterdir()) == \
+        sorted(p.name for p in (tmp_path / "fresh" / "val").iterdir())
+    # a val scene filed as train
+    misfiled = tmp_path / "misfiled"
+    misfiled.mkdir()
+    shutil.copy(source / "val_000001.mcap", misfiled / "train_000000.mcap")
+    source = misfiled
+    assert "train_000000.mcap: filed as train, but its scene seed" in one_line_error(capsys, build(tmp_path / "m"))
+    # a recording without a scene seed
+    from test_mapping_recording import small_episode
+
+    from rsmp_jax.data.mcap_io import write_episode
+
+    (misfiled / "train_000000.mcap").unlink()
+    write_episode(str(misfiled / "val_000000.mcap"), small_episode())
+    assert "val_000000.mcap: records no scene seed" in one_line_error(capsys, build(tmp_path / "n"))
+    # a corrupt build.json
+    (tmp_path / "fresh" / "build.json").write_text("{broken")
+    source = tmp_path / "episodes"
+    assert "build.json: not valid JSON" in one_line_error(capsys, build(tmp_path / "fresh"))

@@ -282,8 +282,8 @@ def test_cli_simulates_resumes_and_previews(tmp_path):
     argv = ["simulate", "--split", "val", "--episodes", "3", "--episodes-per-scene", "2", "--out", str(out),
             "--size", "40", "--steps", "6"]  # the shapes of CAMERA and CONFIG: no new compilation
     assert main(argv + ["--preview", str(png)]) == 0
-    names = sorted(os.listdir(out))
-    assert names == ["val_000000.mcap", "val_000001.mcap", "val_000002.mcap"]
+    assert sorted(os.listdir(out)) == ["simulate.json", "val_000000.mcap", "val_000001.mcap", "val_000002.mcap"]
+    names = sorted(os.listdir(out))[1:]
     assert png.stat().st_size > 10_000 and not [n for n in os.listdir(tmp_path) if n.startswith(".tmp")]
     first = read_episode(str(out / names[0]))
     assert first.steps == 6 and first.rgb.shape[1:3] == (40, 40)

@@ -9,12 +9,14 @@ scene. Returns the manifest.
 Layout of `out`:
   build.json                 the protocol, source and code fingerprint this folder is being built with
   <split>/shard-00000.npz    samples (rsmp_jax.data.shards), written atomically
-  <split>/shard-00000.json   its record: samples, sha256, bytes, class statistics
+  <split>/shard-00000.json   its record: samples, sha256, bytes, class statistics, the task it was made from
   manifest.json              written last: counts, seeds, config, storage, checksums, statistics
   stats.md, stats.png, preview.png   (rsmp_jax.data.stats)
-Resumable: a shard counts as done when its record exists and its checksum matches, so a kill
-loses at most the shards being written (one per worker); re-running the same command finishes
-the set. A folder started with another protocol, source or version of the code that makes samples
+Resumable: a shard counts as done when its record exists, its checksum matches and it was made
+from the same task (the same episode seeds, or MCAP files with the same sha256), so a kill loses
+at most the shards being written (one per worker), re-running the same command finishes the set,
+and a --source folder whose files changed gets the shards they touch rebuilt (shards past the new
+plan's end are deleted): the result equals a fresh build. A folder started with another protocol, source or version of the code that makes samples
 (`SAMPLE_CODE`) is refused, and so is a second build on a folder being built (its lock,
 `out/.lock`, names the holder).
 
@@ -45,13 +47,14 @@ def _build_shard(job) -> dict:
     path = Path(split_dir) / f"shard-{index:05d}.npz"
     arrays = shard_samples(protocol, task, Sources(protocol))
     write_shard(path, arrays)
-    record = shard_record(path, arrays)
+    record = {**shard_record(path, arrays), "task": task}
     write_json(path.with_suffix(".json"), record)
     return record
 
 
-def _done(split_dir: Path, index: int):
-    """The shard's record if the shard is complete and intact, else None."""
+def _done(split_dir: Path, index: int, task: list):
+    """The shard's record if the shard is complete, intact and made from `task` (the same episodes:
+    seeds, or MCAP files with the same sha256), else None."""
     record_path = split_dir / f"shard-{index:05d}.json"
     shard_path = split_dir / f"shard-{index:05d}.npz"
     if not (record_path.is_file() and shard_path.is_file()):
@@ -60,7 +63,26 @@ def _done(split_dir: Path, index: int):
         record = json.loads(record_path.read_text())
     except json.JSONDecodeError:
         return None
-    return record if record.get("sha256") == sha256(shard_path) else None
+    return record if record.get("task") == task and record.get("sha256") == sha256(shard_path) else None
+
+
+def _remove_shards_from(split_dir: Path, first: int) -> None:
+    """Delete the shards (and records) numbered `first` and up: left by a build of a larger --source."""
+    for path in split_dir.glob("shard-*.*"):
+        number = path.name[len("shard-"):].split(".")[0]
+        if number.isdigit() and int(number) >= first:
+            path.unlink()
+
+
+def _read_identity(path: Path):
+    """build.json's content, None if absent; UserError if it is not JSON."""
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise UserError(f"{path}: not valid JSON ({err}); not a folder rsmp build-dataset made? Choose a fresh "
+                        "--out (or delete the folder to rebuild it)") from None
 
 
 # The modules whose code decides a sample's arrays (scenes, episodes, maps, shard format); command,
@@ -101,7 +123,10 @@ def build_dataset(protocol: dict, out, source: str = "sim", workers: int = 1) ->
 def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
     identity = {"format": FORMAT, "protocol": protocol, "source": source, "code": code_fingerprint()}
     started = out / "build.json"
-    if started.is_file() and json.loads(started.read_text()) != identity:
+    if (out / "config.json").is_file() and not started.is_file():
+        raise UserError(f"--out {out}: is a run directory (it holds config.json); choose a dataset folder")
+    existing = _read_identity(started)
+    if existing is not None and existing != identity:
         raise UserError(f"{out}: already holds a dataset built with another protocol, source or version of "
                         f"the sample code ({started}); choose a fresh --out")
     write_json(started, identity)
@@ -110,8 +135,9 @@ def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
     records, jobs = {split: {} for split in SPLITS}, []
     for split, tasks in plan.items():
         (out / split).mkdir(exist_ok=True)
+        _remove_shards_from(out / split, len(tasks))
         for index, task in enumerate(tasks):
-            record = _done(out / split, index)
+            record = _done(out / split, index, task)
             if record is None:
                 jobs.append((protocol, str(out / split), index, task))
             else:

@@ -45,9 +45,11 @@ def run_build_dataset(args) -> None:
     from rsmp_jax.data.build import build_dataset
     from rsmp_jax.data.plan import load_protocol
     from rsmp_jax.errors import UserError
+    from rsmp_jax.files import check_writable
 
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
+    check_writable(args.out, "--out", folder=True)
     start = time.perf_counter()
     manifest = build_dataset(load_protocol(args.protocol, args.protocols), args.out, args.source, args.workers)
     splits = manifest["splits"]
@@ -62,7 +64,9 @@ def run_accumulate(args) -> None:
     from rsmp_jax.data.mcap_io import Topics
     from rsmp_jax.data.plan import load_protocol
     from rsmp_jax.data.recording import accumulate_recording
+    from rsmp_jax.files import check_writable
 
+    check_writable(args.out, "--out", folder=True)
     topics = Topics(**{f.name: getattr(args, f"topic_{f.name}") for f in dataclasses.fields(Topics)})
     protocol = load_protocol(args.protocol, args.protocols)
     summary = accumulate_recording(args.recording, args.out, protocol["mapping"], topics, every=args.every,

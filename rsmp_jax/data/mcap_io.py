@@ -19,7 +19,7 @@ metadata "rsmp_episode" holds the seeds.
 `write_episode(path, episode, topics)` writes atomically (rsmp_jax.files).
 `iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
-`read_episode(path, topics, max_skew_s)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
+`read_episode(path, topics, max_skew_s)` rebuilds an Episode; `scene_seed(path)` reads the metadata only. Bad input (not MCAP, truncated, a missing
 topic, two messages of one topic with the same header stamp, an image whose size or encoding does
 not match its CameraInfo) raises UserError naming the file and the problem.
 """
@@ -234,6 +234,16 @@ def _messages(path, topic_list):
         raise
     except Exception as err:  # the mcap library raises many types for bad bytes
         raise UserError(f"{path}: not a readable MCAP file ({type(err).__name__}: {err})") from None
+
+
+def scene_seed(path) -> int:
+    """The scene seed a recording's metadata names (-1 when it names none), without reading its frames."""
+    if not os.path.isfile(path):
+        raise UserError(f"{path}: no such file")
+    try:
+        return int(_metadata(path).get("scene_seed", -1))
+    except ValueError as err:
+        raise UserError(f"{path}: metadata rsmp_episode holds a bad scene seed ({err})") from None
 
 
 def _metadata(path) -> dict:

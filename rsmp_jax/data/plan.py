@@ -2,13 +2,18 @@
 
     load_protocol(name, path=None) -> the protocol (plain data) of experiments/datasets.py
     sim_plan(protocol, split)   -> [[{"id", "scene_seed", "episode_seed", "cap"}, ...] per shard]
-    mcap_plan(protocol, folder) -> {split: [[{"id", "file", "cap": None}, ...] per shard]}
+    mcap_plan(protocol, folder) -> {split: [[{"id", "file", "sha256", "cap": None}, ...] per shard]}
 
 Sim episodes: episode j of a split is the one `rsmp simulate` makes (rsmp_jax.sim.plan:
 scene `scene_seeds(split, .)[j // episodes_per_scene]`, episode seed `scene_seed * 1000 + j %
 episodes_per_scene`); shard s holds episodes [s E, (s + 1) E) with E = episodes_per_shard; "cap"
 bounds the samples an episode may still give, so a split holds exactly protocol["maps"][split].
 Everything is deterministic in the protocol.
+
+MCAP episodes: a file's split is the split of the scene seed it records (`sim.scene.split_of_seed`);
+a file whose folder or name says another split, or that records no scene seed (its ground truth
+comes from regenerating the scene), is refused. Each task names its files with their sha256, so a
+shard made from other bytes (the folder changed since) is never taken as done.
 """
 
 import math
@@ -46,7 +51,8 @@ def sim_plan(protocol: dict, split: str) -> list:
 def mcap_plan(protocol: dict, folder: Path) -> dict:
     """{split: shard tasks} over the MCAP files of `folder`: <split>/*.mcap, else <split>_*.mcap,
     else every *.mcap split by the scene seed it records."""
-    from rsmp_jax.data.mcap_io import read_episode
+    from rsmp_jax.data.mcap_io import scene_seed
+    from rsmp_jax.data.shards import sha256
     from rsmp_jax.sim.scene import split_of_seed
 
     if not folder.is_dir():
@@ -54,20 +60,30 @@ def mcap_plan(protocol: dict, folder: Path) -> dict:
     files = {split: sorted((folder / split).glob("*.mcap")) for split in SPLITS}
     if not any(files.values()):  # `rsmp simulate` names its files <split>_<index>.mcap
         files = {split: sorted(folder.glob(f"{split}_*.mcap")) for split in SPLITS}
-    if not any(files.values()):
-        flat = sorted(folder.glob("*.mcap"))
-        if not flat:
-            raise UserError(f"--source {folder}: no .mcap files (in it or in {'/'.join(SPLITS)} subfolders)")
+    named = any(files.values())
+    if not named:
         files = {split: [] for split in SPLITS}
-        for path in tqdm(flat, desc="reading scene seeds", unit="file"):
-            seed = read_episode(path).scene_seed
+        files[None] = sorted(folder.glob("*.mcap"))
+        if not files[None]:
+            raise UserError(f"--source {folder}: no .mcap files (in it or in {'/'.join(SPLITS)} subfolders)")
+    episodes = {split: [] for split in SPLITS}
+    for filed, paths in files.items():
+        for path in tqdm(paths, desc=f"checking {filed or 'unsorted'} files", unit="file", disable=len(paths) < 100):
+            seed = scene_seed(str(path))
+            if seed < 0:
+                raise UserError(f"{path}: records no scene seed (metadata rsmp_episode); the ground truth "
+                                "comes from the simulator's scene, so only `rsmp simulate` recordings can be used")
             try:
-                files[split_of_seed(seed)].append(path)
+                split = split_of_seed(seed)
             except ValueError:
                 raise UserError(f"{path}: scene seed {seed} belongs to no split") from None
+            if filed is not None and split != filed:
+                raise UserError(f"{path}: filed as {filed}, but its scene seed {seed} is a {split} scene; move or "
+                                "rename it (splits must not share scenes)")
+            episodes[split].append({"file": str(path), "sha256": sha256(path), "cap": None})
     size = protocol["episodes_per_shard"]
     plan = {}
-    for split, paths in files.items():
-        episodes = [{"id": j, "file": str(p), "cap": None} for j, p in enumerate(paths)]
-        plan[split] = [episodes[i:i + size] for i in range(0, len(episodes), size)]
+    for split, refs in episodes.items():
+        refs = [{"id": j, **ref} for j, ref in enumerate(refs)]
+        plan[split] = [refs[i:i + size] for i in range(0, len(refs), size)]
     return plan

@@ -6,13 +6,24 @@
 Episode i of a split is DIR/<split>_<i:06d>.mcap, made as `rsmp_jax.sim.plan.episode_plan`
 numbers it, so any subset can be (re)made independently. A re-run skips episodes whose file
 exists; files appear only complete (rsmp_jax.data.mcap_io writes atomically). Workers
-(rsmp_jax.workers) each take whole scenes.
+(rsmp_jax.workers) each take whole scenes. DIR/simulate.json records each split's settings
+(episodes per scene, SimConfig); a re-run with other settings is refused (UserError naming the
+first difference), so a folder never mixes episodes of two settings. A folder of episodes made
+before simulate.json existed is checked by its first episode's steps and image size.
 """
 
+import dataclasses
+import json
 import os
+from pathlib import Path
 
+from rsmp_jax.configs import first_difference
 from rsmp_jax.data.mcap_io import read_episode, write_episode
+from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_json
 from rsmp_jax.sim.plan import episode_plan
+
+SETTINGS = "simulate.json"
 
 
 def episode_path(out, split: str, index: int) -> str:
@@ -22,6 +33,7 @@ def episode_path(out, split: str, index: int) -> str:
 def simulate_split(split: str, episodes: int, out, per_scene: int, config, workers: int = 1) -> tuple:
     """Write the first `episodes` episodes of `split` into the folder `out` (SimConfig `config`)."""
     plan = episode_plan(split, episodes, per_scene)
+    claim_settings(out, split, per_scene, config)
     jobs = {}
     for index, scene_seed, seed in plan:
         path = episode_path(out, split, index)
@@ -30,6 +42,34 @@ def simulate_split(split: str, episodes: int, out, per_scene: int, config, worke
     done = len(plan) - sum(len(v) for v in jobs.values())
     _run_jobs([(s, todo, config) for s, todo in jobs.items()], workers, done, len(plan))
     return len(plan), done
+
+
+def claim_settings(out, split: str, per_scene: int, config) -> None:
+    """Record `split`'s settings in out/simulate.json, or check them against those recorded."""
+    path = Path(out) / SETTINGS
+    settings = json.loads(json.dumps({"episodes_per_scene": per_scene, "sim": dataclasses.asdict(config)}))
+    recorded = {}
+    if path.is_file():
+        try:
+            recorded = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise UserError(f"{path}: not valid JSON ({err}); restore it or choose another --out") from None
+    if split in recorded:
+        if recorded[split] != settings:
+            raise UserError(f"{out}: its {split} episodes were simulated with other settings "
+                            f"({first_difference(recorded[split], settings, ('there', 'now'))}); "
+                            "use the same settings, or another --out")
+        return
+    existing = sorted(Path(out).glob(f"{split}_*.mcap"))
+    if existing:  # made before simulate.json: compare what the first episode shows
+        episode = read_episode(str(existing[0]))
+        shown = {"steps": episode.steps, "size": list(episode.depth.shape[1:])}
+        wanted = {"steps": config.steps, "size": [config.camera.height, config.camera.width]}
+        if shown != wanted:
+            raise UserError(f"{existing[0]}: {shown['steps']} steps of {shown['size'][1]}x{shown['size'][0]} images, "
+                            f"but this run makes {wanted['steps']} steps of {wanted['size'][1]}x{wanted['size'][0]}; "
+                            "use the same settings, or another --out")
+    write_json(path, {**recorded, split: settings}, sort_keys=True)
 
 
 def _simulate_scene(job) -> int:

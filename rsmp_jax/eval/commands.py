@@ -21,9 +21,15 @@ def register(subparsers) -> None:
 
 
 def run_eval(args) -> None:
+    from rsmp_jax.errors import UserError
     from rsmp_jax.eval.report import per_class_table
     from rsmp_jax.eval.run import evaluate_run, metrics_path
+    from rsmp_jax.files import check_writable
 
+    if args.batch_size is not None and args.batch_size < 1:
+        raise UserError(f"--batch-size must be >= 1, got {args.batch_size}")
+    check_writable(metrics_path(args.run_dir, args.split), "--run-dir", folder=False)
+    check_writable(metrics_path(args.run_dir, args.split).with_suffix(".md"), "--run-dir", folder=False)
     result = evaluate_run(args.run_dir, args.split, batch_size=args.batch_size)
     sys.stdout.write(per_class_table(result, f"{result['config']} on {args.split}"))
     print(f"\nwrote {metrics_path(args.run_dir, args.split)} and its .md")

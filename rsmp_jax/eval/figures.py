@@ -25,8 +25,8 @@ def read_maps(path) -> dict:
             data = {k: npz[k] for k in ("map", "labels", "observed") if k in npz.files}
     except FileNotFoundError:
         raise UserError(f"{path}: no such file") from None
-    except (OSError, ValueError) as err:
-        raise UserError(f"{path}: not a readable .npz ({err})") from None
+    except Exception as err:  # zipfile and numpy raise many types for bad bytes
+        raise UserError(f"{path}: not a readable .npz ({type(err).__name__}: {err})") from None
     if "map" not in data:
         raise UserError(f"{path}: no array named 'map' (N, H, W, {len(NAMES)})")
     maps = data["map"]
@@ -35,6 +35,14 @@ def read_maps(path) -> dict:
         maps = data["map"]
     if maps.ndim != 4 or maps.shape[-1] != len(NAMES):
         raise UserError(f"{path}: 'map' has shape {maps.shape}, expected (N, H, W, {len(NAMES)})")
+    for key in ("labels", "observed"):
+        if key in data and data[key].shape != maps.shape[:3]:
+            raise UserError(f"{path}: '{key}' has shape {data[key].shape}, expected {maps.shape[:3]} (one per map cell)")
+    labels = data.get("labels")
+    if labels is not None and labels.size and (labels.min() < 0 or labels.max() >= len(NAMES)):
+        bad = np.unique(labels[(labels < 0) | (labels >= len(NAMES))])
+        raise UserError(f"{path}: 'labels' holds {bad[:5].tolist()}, outside 0..{len(NAMES) - 1} "
+                        "(mpcat40 ids? convert them: rsmp_jax.data.mpcat40)")
     return data
 
 

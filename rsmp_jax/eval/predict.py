@@ -6,7 +6,8 @@ Input: an .npz with "map" (N, H, W, 27) and optional "labels", "observed" (a dat
 `rsmp accumulate`'s maps.npz), or an .mcap recording accumulated as `rsmp accumulate` does
 (default topics). Maps [start, start + count) are renormalised (shards store float16, which rounds
 each cell's sum), run through the model (jit, eval mode) and drawn by `figures.save_panels`
-(input, argmax prediction, ground truth when known). Default out: RUN_DIR/predictions/<input>.png.
+(input, argmax prediction, ground truth when known). Default out: RUN_DIR/predictions/<input>.png,
+checked for writability before anything is computed.
 """
 
 from pathlib import Path
@@ -16,6 +17,7 @@ import numpy as np
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import read_maps, save_panels
+from rsmp_jax.files import check_writable
 from rsmp_jax.train.loop import load_trained
 
 
@@ -29,6 +31,10 @@ def read_input(path) -> dict:
 
 
 def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Path:
+    if start < 0 or count < 1:
+        raise UserError(f"--start must be >= 0 and --count >= 1, got --start {start} --count {count}")
+    out = Path(out) if out else Path(run_dir) / "predictions" / f"{Path(path).stem}.png"
+    check_writable(out, "--out", folder=False)
     config, model, params, state, _ = load_trained(run_dir)
     data = read_input(path)
     if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
@@ -40,6 +46,5 @@ def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Pat
     maps = data["map"].astype(np.float32)
     maps /= maps.sum(axis=-1, keepdims=True)
     logits, _, _ = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False))(params, state, maps)
-    out = Path(out) if out else Path(run_dir) / "predictions" / f"{Path(path).stem}.png"
     save_panels(out, maps, np.asarray(logits).argmax(axis=-1), labels=data.get("labels"), observed=data.get("observed"))
     return out

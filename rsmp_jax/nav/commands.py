@@ -15,8 +15,11 @@ DEFAULT_CONFIG = "experiments/nav.py:small"
 
 def _config(spec: str) -> dict:
     from rsmp_jax.configs import load_config
+    from rsmp_jax.nav.config import check_config
 
-    return load_config(spec, default_arg="small")
+    cfg = load_config(spec, default_arg="small")
+    check_config(cfg, spec)
+    return cfg
 
 
 def _run(args) -> int:

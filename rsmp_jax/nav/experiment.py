@@ -108,14 +108,19 @@ def load_heads(work: str, params, pooling: str) -> tuple:
     path = os.path.join(work, "heads.npz")
     if not os.path.isfile(path):
         raise UserError(f"{path}: trained heads not found (run `rsmp nav train` first)")
-    with np.load(path, allow_pickle=False) as z:
-        meta = json.loads(str(z["meta"]))
-        tree = {}
-        for name in z.files:
-            if name == "meta":
-                continue
-            head, group, leaf = name.split("/")
-            tree.setdefault(head, {}).setdefault(group, {})[leaf] = jax.numpy.asarray(z[name])
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            tree = {}
+            for name in z.files:
+                if name == "meta":
+                    continue
+                head, group, leaf = name.split("/")
+                tree.setdefault(head, {}).setdefault(group, {})[leaf] = jax.numpy.asarray(z[name])
+    except Exception as err:  # zipfile, numpy and json raise many types for bad bytes
+        raise UserError(f"{path}: corrupt heads file ({type(err).__name__}); re-run `rsmp nav train`") from None
+    if sorted(tree) != sorted(HEADS):
+        raise UserError(f"{path}: holds the heads {sorted(tree)}, expected {sorted(HEADS)}; re-run `rsmp nav train`")
     if meta.get("weights") != efficientnet.weights_digest(params) or meta.get("network") != efficientnet.fingerprint(pooling):
         raise UserError(f"{path}: heads were trained on features of another network; re-run `rsmp nav train`")
     return tree, meta

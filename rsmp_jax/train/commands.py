@@ -14,9 +14,11 @@ def register(subparsers) -> None:
 
 
 def run_train(args) -> None:
+    from rsmp_jax.files import check_writable
     from rsmp_jax.train.config import load_config
     from rsmp_jax.train.loop import train
 
+    check_writable(args.run_dir, "--run-dir", folder=True)
     if args.coordinator:
         import jax
 

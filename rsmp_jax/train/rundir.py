@@ -17,19 +17,12 @@ import json
 from pathlib import Path
 
 from rsmp_jax import locks
+from rsmp_jax.configs import first_difference
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import remove_stale_temporaries, write_text
 from rsmp_jax.train.config import canonical
 
 CONFIG, LOG, CHECKPOINT = "config.json", "log.jsonl", "checkpoint.npz"
-
-
-def _first_difference(a, b, prefix=""):
-    if isinstance(a, dict) and isinstance(b, dict):
-        for key in sorted(set(a) | set(b)):
-            if a.get(key, "<missing>") != b.get(key, "<missing>"):
-                return _first_difference(a.get(key, "<missing>"), b.get(key, "<missing>"), f"{prefix}{key}.")
-    return f"{prefix[:-1]}: {a!r} here, {b!r} in the new config"
 
 
 @contextlib.contextmanager
@@ -46,15 +39,18 @@ def locked(run_dir, create: bool = False):
 
 
 def claim(run_dir, config: dict) -> Path:
-    """Create DIR with config.json, or check that DIR was made by this very config."""
+    """Create DIR with config.json, or check that DIR was made by this very config (and is no dataset folder)."""
     run_dir = Path(run_dir)
+    found = [name for name in ("manifest.json", "build.json") if (run_dir / name).is_file()]
+    if found:
+        raise UserError(f"--run-dir {run_dir}: is a dataset folder (it holds {found[0]}); choose another --run-dir")
     existing = read_config(run_dir, required=False)
     if existing is None:
         run_dir.mkdir(parents=True, exist_ok=True)
         write_text(run_dir / CONFIG, json.dumps(config, indent=2, sort_keys=True) + "\n")
     elif canonical(existing) != canonical(config):
         raise UserError(f"{run_dir}: run directory of a different config ({existing.get('name')}; "
-                        f"{_first_difference(existing, config)}); choose another --run-dir")
+                        f"{first_difference(existing, config)}); choose another --run-dir")
     return run_dir
 
 
