@@ -1,6 +1,6 @@
 """Probes of faults and bad input (issue 9), as a new user would try them; counts the outcomes.
 
-    .venv/bin/python tests/probe_faults.py [--list] [--only SUBSTRING]
+    .venv/bin/python tests/probe_faults.py [--only SUBSTRING] [--skip SUBSTRING]
 
 Every probe runs `rsmp ...` in this process (rsmp_jax.cli.main; a few kill a subprocess) on a
 tiny workspace in a temporary folder (a 6-shard dataset of 32 x 32 maps, a run of the tiny model
@@ -444,12 +444,14 @@ def current_umask() -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", default="", help="run the probes whose name contains this")
+    parser.add_argument("--skip", default=None, help="skip the probes whose name contains this (e.g. 'outlier' "
+                                                     "on old code, which asks for 43 GB)")
     args = parser.parse_args()
     counts = {}
     with tempfile.TemporaryDirectory(prefix="rsmp-probes-") as tmp:
         ws = Workspace(Path(tmp))
         for name, probe in probes(ws):
-            if args.only not in name:
+            if args.only not in name or (args.skip and args.skip in name):
                 continue
             try:
                 outcome, detail = probe()

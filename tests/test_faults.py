@@ -431,3 +431,22 @@ def test_build_from_a_source_folder_checks_contents_and_splits(tmp_path, capsys)
     (tmp_path / "fresh" / "build.json").write_text("{broken")
     source = tmp_path / "episodes"
     assert "build.json: not valid JSON" in one_line_error(capsys, build(tmp_path / "fresh"))
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"mapping": {"map_sise": 32}}, "'mapping': MapConfig.__init__() got an unexpected keyword argument 'map_sise'"),
+    ({"mapping": {"resolution": -0.1}}, "'mapping': MapConfig: map_size, canvas_size >= 2 and resolution > 0"),
+    ({"sim": {"stepz": 2}}, "'sim': SimConfig.__init__() got an unexpected keyword argument 'stepz'"),
+    ({"maps": {"train": -1, "val": 1, "test": 1}}, "'maps' must give an int >= 0 for each of train, val, test"),
+    ({"sampling": "all"}, "'sampling' must be 'end' or 'step', got 'all'"),
+    ({"episodes_per_shard": 0}, "'episodes_per_shard' must be an int >= 1, got 0"),
+])
+def test_protocol_sections_are_checked_when_loaded(tmp_path, capsys, change, message):
+    """Was: TypeError / ValueError tracebacks from MapConfig(**mapping) and SimConfig(**sim)."""
+    (tmp_path / "protocols.py").write_text("from datasets import get_config as base\n\n"
+                                           f"def get_config(name):\n    return {{**base('smoke'), **{change!r}}}\n")
+    (tmp_path / "datasets.py").write_text(open("experiments/datasets.py").read())
+    err = one_line_error(capsys, ["build-dataset", "--protocol", "smoke", "--protocols", tmp_path / "protocols.py",
+                                  "--out", tmp_path / "out"])
+    assert f"--protocol smoke: {message}" in err
+    assert not (tmp_path / "out").exists()

@@ -28,10 +28,42 @@ SPLITS = ("train", "val", "test")
 
 
 def load_protocol(name: str, path=None) -> dict:
-    """Dataset protocol `name` of the protocol file `path` (default experiments/datasets.py) as plain data."""
+    """Dataset protocol `name` of the protocol file `path` (default experiments/datasets.py) as plain
+    data, checked (`check_protocol`)."""
     from rsmp_jax.configs import experiments_file, load_config
 
-    return load_config(f"{path or experiments_file('datasets.py')}:{name}", where="--protocol")
+    protocol = load_config(f"{path or experiments_file('datasets.py')}:{name}", where="--protocol")
+    check_protocol(protocol, f"--protocol {name}")
+    return protocol
+
+
+def check_protocol(protocol, where: str) -> None:
+    """UserError naming the first missing key or bad value of a protocol: maps per split (ints >= 0),
+    sampling, episodes per scene / shard (>= 1), and the sim and mapping sections (which must build
+    a SimConfig and a MapConfig)."""
+    from rsmp_jax.mapping.config import MapConfig
+    from rsmp_jax.sim.simulate import sim_config
+
+    if not isinstance(protocol, dict):
+        raise UserError(f"{where}: a protocol must be a dict, got {type(protocol).__name__}")
+    for key in ("name", "maps", "sim", "mapping", "sampling", "episodes_per_scene", "episodes_per_shard"):
+        if key not in protocol:
+            raise UserError(f"{where}: protocol misses key '{key}'")
+    maps = protocol["maps"]
+    if not (isinstance(maps, dict) and set(maps) == set(SPLITS)
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in maps.values())):
+        raise UserError(f"{where}: 'maps' must give an int >= 0 for each of {', '.join(SPLITS)}, got {maps!r}")
+    if protocol["sampling"] not in ("end", "step"):
+        raise UserError(f"{where}: 'sampling' must be 'end' or 'step', got {protocol['sampling']!r}")
+    for key in ("episodes_per_scene", "episodes_per_shard"):
+        value = protocol[key]
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            raise UserError(f"{where}: '{key}' must be an int >= 1, got {value!r}")
+    for key, build in (("sim", sim_config), ("mapping", lambda plain: MapConfig(**plain))):
+        try:
+            build(protocol[key])
+        except (TypeError, ValueError) as err:
+            raise UserError(f"{where}: '{key}': {err}") from None
 
 
 def sim_plan(protocol: dict, split: str) -> list:
