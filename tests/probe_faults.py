@@ -20,6 +20,7 @@ import io
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -33,6 +34,7 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import numpy as np  # noqa: E402
 from test_fault_injection import CONFIG, PROTOCOLS, tree  # noqa: E402
+from test_faults import held  # noqa: E402
 from test_mapping_recording import small_episode  # noqa: E402
 from test_train import tiny_model  # noqa: E402
 
@@ -43,9 +45,11 @@ from rsmp_jax.models import registry  # noqa: E402
 registry.VARIANTS["tiny"] = registry.Variant(lambda config: tiny_model(), {})
 
 HOLDER = """
-import sys
-from rsmp_jax.locks import hold
-with hold(sys.argv[1], "folder"):
+import fcntl, json, os, sys, time
+with open(os.path.join(sys.argv[1], ".lock"), "a+") as f:  # what rsmp_jax.locks holds, taken by hand
+    fcntl.flock(f, fcntl.LOCK_EX)
+    f.write(json.dumps({"pid": os.getpid(), "host": "probe", "command": "probe", "since": time.time()}) + "\\n")
+    f.flush()
     print("holding", flush=True)
     sys.stdin.read()
 """
@@ -63,15 +67,17 @@ def rsmp(*argv) -> tuple:
             return None, err.getvalue(), traceback.format_exc(limit=-1).strip().splitlines()[-1]
 
 
-def expect_error(*argv, check=None) -> tuple:
-    """-> (outcome, detail): an error is due."""
+def expect_error(*argv, check=None, code_due=2) -> tuple:
+    """-> (outcome, detail): an error is due (exit `code_due`, one line)."""
     code, err, tb = rsmp(*argv)
     if tb:
         return "traceback", tb
-    if code == 2:
+    errors = [line for line in err.replace("\r", "\n").splitlines()  # argparse's: "rsmp simulate: error: ..."
+              if re.match(r"rsmp( [a-z-]+)?: error: ", line)]
+    if code == code_due and len(errors) == 1 and "Traceback" not in err:
         if check is not None and not check():
             return "silent", "refused, but left something behind"
-        return "clear", err.strip().splitlines()[-1] if err.strip() else ""
+        return "clear", errors[0]
     return "silent", f"exit {code}"
 
 
@@ -115,18 +121,6 @@ class Workspace:
         return path
 
 
-@contextlib.contextmanager
-def held(folder):
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline() == "holding\n"
-        yield holder.pid
-    finally:
-        holder.stdin.close()
-        holder.wait()
-
-
 def sim(out, episodes=2, steps=2) -> tuple:
     return ("simulate", "--split", "val", "--episodes", episodes, "--episodes-per-scene", 2, "--steps", steps,
             "--size", 16, "--out", out)
@@ -155,21 +149,21 @@ def probes(ws: Workspace):
 
     # ---- items 3, 4, 10: run directories, checkpoints, logs
     def two_trains():
-        with held(ws.copy_run("locked-train")) as pid:
+        with held(ws.copy_run("locked-train"), HOLDER) as pid:
             outcome = train(ws.config, "locked-train")
         return outcome if str(pid) in outcome[1] or outcome[0] != "clear" else ("silent", "holder not named")
     yield "lock-second-train", two_trains
 
     def eval_while_held():
         run = ws.copy_run("locked-eval")
-        with held(run):
+        with held(run, HOLDER):
             return expect_error("eval", "--run-dir", run)
     yield "lock-eval-while-train", eval_while_held
 
     def build_while_held():
         out = ws.fresh("locked-build")
         out.mkdir()
-        with held(out):
+        with held(out, HOLDER):
             return expect_error(*ws.build_args(out))
     yield "lock-second-build", build_while_held
 
@@ -387,23 +381,6 @@ def probes(ws: Workspace):
         return build(ws.fresh("b-misnamed"), "--source", source)
     yield "build-source-split-by-name", split_by_name_only
 
-    def corrupt_manifest_train():
-        data = ws.fresh("m-corrupt")
-        shutil.copytree(ws.data, data)
-        (data / "manifest.json").write_text("{broken")
-        config = ws.config_with("m-corrupt-cfg", lambda s: s.replace(repr(str(ws.data)), repr(str(data))))
-        return train(config, "m-corrupt-run")
-    yield "train-corrupt-manifest", corrupt_manifest_train
-
-    def flipped_shard_train():
-        data = ws.fresh("s-flip")
-        shutil.copytree(ws.data, data)
-        shard_path = data / "train" / "shard-00000.npz"
-        b = shard_path.read_bytes()
-        shard_path.write_bytes(b[:200] + bytes(x ^ 0xFF for x in b[200:260]) + b[260:])
-        config = ws.config_with("s-flip-cfg", lambda s: s.replace(repr(str(ws.data)), repr(str(data))))
-        return train(config, "s-flip-run")
-    yield "train-flipped-shard", flipped_shard_train
 
     # ---- item 6: simulate
     yield "simulate-episodes-negative", lambda: expect_error(*sim(ws.fresh("sim-neg"), episodes=-1))
@@ -435,6 +412,206 @@ def probes(ws: Workspace):
                                                         "--out", ws.fresh("nav-o2"))
 
 
+@contextlib.contextmanager
+def disk_full():
+    """Every atomic write (rsmp_jax.files, MCAP episodes) and every append fails with ENOSPC."""
+    import builtins
+    import errno
+
+    from rsmp_jax import files
+    from rsmp_jax.data import mcap_io
+
+    @contextlib.contextmanager
+    def full(path, fsync=False):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        yield  # noqa: unreachable - a generator for contextmanager
+
+    real_open = builtins.open
+
+    def open_(file, mode="r", *args, **kwargs):
+        if "a" in mode:
+            raise OSError(errno.ENOSPC, "No space left on device", str(file))
+        return real_open(file, mode, *args, **kwargs)
+
+    saved = files.atomic_path, mcap_io.atomic_path
+    files.atomic_path = mcap_io.atomic_path = full
+    builtins.open = open_
+    try:
+        yield
+    finally:
+        files.atomic_path, mcap_io.atomic_path = saved
+        builtins.open = real_open
+
+
+def more_probes(ws: Workspace):
+    """Disk full, damaged files at several cut points, protocol sections, option values, kills."""
+    shard = ws.data / "test" / "shard-00000.npz"
+    train = lambda config, run: expect_error("train", "--config", config, "--run-dir", ws.fresh(run), "--no-progress")
+
+    # ---- a full disk: one line, exit 1, and the same command afterwards gives the clean result
+    def full(*argv):
+        with disk_full():
+            return expect_error(*argv, code_due=1)
+    yield "disk-full-train", lambda: full("train", "--config", ws.config, "--run-dir", ws.fresh("full-run"), "--no-progress")
+    yield "disk-full-build", lambda: full(*ws.build_args(ws.fresh("full-build")))
+    yield "disk-full-simulate", lambda: full(*sim(ws.fresh("full-sim")))
+    yield "disk-full-accumulate", lambda: full("accumulate", ws.rec, "--out", ws.fresh("full-acc"))
+    yield "disk-full-eval", lambda: full("eval", "--run-dir", ws.copy_run("full-eval"))
+    yield "disk-full-predict", lambda: full("predict", "--run-dir", ws.run, shard, "--out", ws.fresh("full.png"))
+
+    def full_then_resume(name, argv, out, reference):
+        with disk_full():
+            rsmp(*argv)
+        code, err, tb = rsmp(*argv)
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+        got, want = tree(out), tree(reference)
+        same = sorted(got) == sorted(want) and all(
+            got[k] == want[k] for k in want if k != "log.jsonl") and len(got.get("log.jsonl", b"").splitlines()) == \
+            len(want.get("log.jsonl", b"").splitlines())
+        return ("handled", "resumed to the clean result") if same else ("loss", f"differs: {sorted(set(got) ^ set(want))}")
+    yield "disk-full-then-resume-train", lambda: full_then_resume(
+        "t", ["train", "--config", ws.config, "--run-dir", ws.fresh("full-run2"), "--no-progress"], ws.fresh("full-run2"), ws.run)
+    yield "disk-full-then-resume-build", lambda: full_then_resume(
+        "b", ws.build_args(ws.fresh("full-build2")), ws.fresh("full-build2"), ws.data)
+
+    # ---- damaged files at several cut points
+    def damaged_run(name, target, damage):
+        run = ws.copy_run(name)
+        (run / target).write_bytes(damage((run / target).read_bytes()))
+        return expect_error("eval", "--run-dir", run)
+    for fraction in (0.05, 0.5, 0.95):
+        yield f"eval-checkpoint-cut-{fraction}", lambda f=fraction: damaged_run(
+            f"cut-ckpt-{f}", "checkpoint.npz", lambda b: b[: int(len(b) * f)])
+    yield "eval-empty-config.json", lambda: damaged_run("empty-config", "config.json", lambda b: b"")
+    yield "eval-config.json-not-a-dict", lambda: damaged_run("list-config", "config.json", lambda b: b"[1, 2]")
+
+    def damaged_data(name, target, damage):
+        data = ws.fresh(name)
+        shutil.copytree(ws.data, data)
+        (data / target).write_bytes(damage((data / target).read_bytes()))
+        config = ws.config_with(name + "-cfg", lambda s: s.replace(repr(str(ws.data)), repr(str(data))))
+        return train(config, name + "-run")
+    yield "train-shard-cut-half", lambda: damaged_data("cut-shard", "train/shard-00000.npz", lambda b: b[: len(b) // 2])
+
+    def broken_record():  # only a resumed build reads shard records (and rebuilds that shard); the manifest rules
+        out = ws.fresh("cut-record")
+        shutil.copytree(ws.data, out)
+        (out / "train" / "shard-00000.json").write_text("{broken")
+        code, err, tb = rsmp(*ws.build_args(out))
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+        return ("handled", "shard rebuilt, equal to a clean build") if tree(out) == tree(ws.data) else ("loss", "differs")
+    yield "build-resume-shard-record-broken", broken_record
+    yield "train-manifest-cut", lambda: damaged_data("cut-manifest", "manifest.json", lambda b: b[: len(b) // 3])
+    yield "train-manifest-broken", lambda: damaged_data("bad-manifest", "manifest.json", lambda b: b"{broken")
+    yield "train-shard-flipped", lambda: damaged_data("flip-shard", "train/shard-00000.npz",
+                                                      lambda b: b[:200] + bytes(x ^ 0xFF for x in b[200:260]) + b[260:])
+
+    def log_garbage_mid_file():
+        run = ws.copy_run("log-garbage")
+        lines = (run / "log.jsonl").read_text().splitlines()
+        (run / "log.jsonl").write_text("\n".join(lines[:2] + ["garbage"] + lines[2:]) + "\n")
+        (run / "checkpoint.npz").unlink()
+        return expect_error("train", "--config", ws.config, "--run-dir", run, "--no-progress")
+    yield "train-log-garbage-mid-file", log_garbage_mid_file
+
+    # ---- protocol sections and option values
+    protocols = ws.fresh("bad-protocols.py")
+    protocols.write_text(PROTOCOLS + """
+BAD = {"map_sise": {"mapping": {"map_sise": 32}}, "resolution": {"mapping": {"resolution": -0.1}},
+       "stepz": {"sim": {"stepz": 2}}, "maps": {"maps": {"train": -1, "val": 1, "test": 1}},
+       "sampling": {"sampling": "all"}, "shard0": {"episodes_per_shard": 0}}
+_good = get_config
+def get_config(name):
+    return {**_good(name), **BAD.get(name, {})}
+""")
+    for name in ("map_sise", "resolution", "stepz", "maps", "sampling", "shard0"):
+        yield f"build-protocol-{name}", lambda n=name: expect_error(
+            "build-dataset", "--protocol", n, "--protocols", protocols, "--out", ws.fresh(f"bp-{n}"))
+    yield "accumulate-protocol-resolution", lambda: expect_error(
+        "accumulate", ws.rec, "--protocol", "resolution", "--protocols", protocols, "--out", ws.fresh("ap"))
+    yield "accumulate-protocols-missing", lambda: expect_error(
+        "accumulate", ws.rec, "--protocols", ws.fresh("none.py"), "--out", ws.fresh("ap2"))
+    for flag, value in (("--size", 4), ("--pitch", 90), ("--pose-noise", -1), ("--episodes-per-scene", 0),
+                        ("--workers", 0), ("--steps", 0)):
+        yield f"simulate{flag}={value}", lambda f=flag, v=value: expect_error(*sim(ws.fresh(f"sim{f}"))[:-2], f, v,
+                                                                              "--out", ws.fresh(f"sim{f}"))
+    yield "simulate-episodes-not-a-number", lambda: expect_error("simulate", "--split", "val", "--episodes", "many",
+                                                                 "--out", ws.fresh("sim-nan"))
+
+    def npz(name, **arrays):
+        path = ws.fresh(name + ".npz")
+        np.savez(path, **arrays)
+        return path
+    rng = np.random.default_rng(0)
+    maps32 = rng.dirichlet(np.ones(27), (2, 32, 32)).astype(np.float32)
+    yield "predict-map-20-classes", lambda: expect_error("predict", "--run-dir", ws.run, npz("c20", map=maps32[..., :20]))
+    yield "predict-maps-of-another-size", lambda: expect_error(
+        "predict", "--run-dir", ws.run, npz("s64", map=rng.dirichlet(np.ones(27), (2, 64, 64)).astype(np.float32)))
+    yield "predict-observed-wrong-shape", lambda: expect_error(
+        "predict", "--run-dir", ws.run, npz("obs", map=maps32, observed=np.ones((2, 16, 16), bool)))
+    yield "predict-no-map-key", lambda: expect_error("predict", "--run-dir", ws.run, npz("nomap", labels=np.zeros(3)))
+    yield "preview-missing-file", lambda: expect_error("preview", ws.fresh("none.mcap"), "--out", ws.fresh("pv.png"))
+    yield "preview-out-is-a-folder", lambda: expect_error("preview", ws.rec, "--out", ws.root)
+
+    # ---- config files
+    for name, body in (("list", "return [1, 2]"), ("set", "return {'name': {1, 2}}"), ("raises", "raise KeyError('m9')")):
+        def probe(name=name, body=body):
+            path = ws.fresh(f"cfg-{name}.py")
+            path.write_text(f"def get_config(arg=None):\n    {body}\n")
+            return train(path, f"cfg-{name}-run")
+        yield f"config-get_config-{name}", probe
+
+    def nav_typo():
+        path = ws.fresh("nav-typo.py")
+        path.write_text("import sys\nsys.path.insert(0, 'experiments')\nfrom nav import get_config as base\n"
+                        "def get_config(arg=None):\n    c = base('smoke')\n    c['control']['sped'] = 1\n    return c\n")
+        return expect_error("nav", "run", "--config", path, "--work", ws.fresh("nav-typo-w"), "--out", ws.fresh("nt"))
+    yield "nav-typo-key", nav_typo
+
+    # ---- kills at seeded random points (subprocesses), then the same command: equal to a clean run
+    from test_fault_injection import rsmp as rsmp_subprocess
+
+    environ = {**os.environ, "JAX_PLATFORMS": "cpu", "JAX_COMPILATION_CACHE_DIR": str(ws.root / "jax-cache"),
+               "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}
+    rng_kill = np.random.default_rng(11)
+
+    def killed_build(shards, delay):
+        out = ws.fresh(f"killed-build-{shards}")
+        done = lambda: len(list(out.glob("*/shard-*.json"))) >= shards
+        killed = rsmp_subprocess([str(a) for a in ws.build_args(out)], environ, kill_when=done, delay_s=delay) != 0
+        code, err, tb = rsmp(*ws.build_args(out))
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+        return ("handled", f"{'killed, ' if killed else 'finished before the kill, '}equal to a clean build") \
+            if tree(out) == tree(ws.data) else ("loss", "differs")
+    for shards in sorted(rng_kill.choice(6, 3, replace=False)):
+        yield f"kill-build-after-{shards}-shards", lambda k=shards, d=rng_kill.uniform(0, 0.4): killed_build(k, d)
+
+    long_config = ws.fresh("long.py")  # 120 steps, so that a kill lands mid-run
+    long_config.write_text(CONFIG.format(root=str(ws.data)))
+    reference = ws.fresh("long-run")
+
+    def killed_train(records, delay):
+        if not reference.is_dir():
+            assert rsmp("train", "--config", long_config, "--run-dir", reference, "--no-progress")[0] == 0
+        run = ws.fresh(f"killed-run-{records}")
+        log = run / "log.jsonl"
+        logged = lambda: log.is_file() and log.read_bytes().count(b"\n") >= records
+        killed = rsmp_subprocess(["train", "--config", str(long_config), "--run-dir", str(run), "--no-progress"],
+                                 environ, kill_when=logged, delay_s=delay) != 0
+        code, err, tb = rsmp("train", "--config", long_config, "--run-dir", run, "--no-progress")
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+        got, want = tree(run), tree(reference)
+        same = sorted(got) == sorted(want) and got["checkpoint.npz"] == want["checkpoint.npz"]
+        return ("handled", f"{'killed, ' if killed else 'finished before the kill, '}equal to a clean run") if same \
+            else ("loss", "differs")
+    for records in sorted(1 + rng_kill.choice(119, 3, replace=False)):
+        yield f"kill-train-after-{records}-records", lambda k=records, d=rng_kill.uniform(0, 0.02): killed_train(k, d)
+
+
 def current_umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -450,7 +627,7 @@ def main() -> int:
     counts = {}
     with tempfile.TemporaryDirectory(prefix="rsmp-probes-") as tmp:
         ws = Workspace(Path(tmp))
-        for name, probe in probes(ws):
+        for name, probe in itertools.chain(probes(ws), more_probes(ws)):
             if args.only not in name or (args.skip and args.skip in name):
                 continue
             try:

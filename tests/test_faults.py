@@ -2,6 +2,7 @@
 config values out of range, checkpoints of another config, duplicate stamps, outlier poses.
 Each test reproduces a defect of the code before the fix."""
 
+import contextlib
 import json
 import os
 import subprocess
@@ -30,20 +31,27 @@ def dead_pid() -> int:
     return process.pid
 
 
+@contextlib.contextmanager
+def held(folder, script: str = HOLDER):
+    """Another process (running `script`) holding `folder`'s lock for the `with` block; yields its pid."""
+    holder = subprocess.Popen([sys.executable, "-c", script, str(folder)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "holding\n"
+        yield holder.pid
+    finally:
+        holder.stdin.close()
+        holder.wait()
+
+
 def test_a_second_process_on_a_run_directory_is_refused_naming_the_holder(tmp_path):
     split, model, config = make_split(8), tiny_model(), make_config(epochs=1)
     run = tmp_path / "run"
     run.mkdir()
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(run)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline() == "holding\n"
-        with pytest.raises(UserError, match=rf"run: run directory in use by process {holder.pid} on .*since"):
+    with held(run) as pid:
+        with pytest.raises(UserError, match=rf"run: run directory in use by process {pid} on .*since"):
             fit(config, run, model, split, progress=False)
         assert not (run / rundir.LOG).exists()
-    finally:
-        holder.stdin.close()
-        holder.wait()
     assert not (run / ".lock").exists()  # released with its holder
     # a lock file left by a killed process is stale: taken over, and removed when done
     (run / ".lock").write_text(json.dumps({"pid": dead_pid(), "host": "here", "command": "rsmp train",
@@ -57,17 +65,11 @@ def test_eval_is_refused_while_another_process_holds_the_run(tmp_path, capsys):
 
     run = tmp_path / "run"
     assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", str(run)]) == 0
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(run)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline() == "holding\n"
+    with held(run) as pid:
         capsys.readouterr()
         assert main(["eval", "--run-dir", str(run)]) == 2
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and f"in use by process {holder.pid}" in err
-    finally:
-        holder.stdin.close()
-        holder.wait()
+        assert err.count("\n") == 1 and f"in use by process {pid}" in err
 
 
 def test_a_half_written_last_log_line_is_dropped_on_resume(tmp_path):
@@ -164,16 +166,10 @@ def test_a_second_build_on_a_dataset_folder_is_refused_naming_the_holder(tmp_pat
 
     out = tmp_path / "maps"
     out.mkdir()
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(out)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline() == "holding\n"
-        with pytest.raises(UserError, match=rf"maps: dataset folder in use by process {holder.pid}"):
+    with held(out) as pid:
+        with pytest.raises(UserError, match=rf"maps: dataset folder in use by process {pid}"):
             build_dataset(load_protocol("smoke"), out)
         assert sorted(p.name for p in out.iterdir()) == [".lock"]  # nothing written
-    finally:
-        holder.stdin.close()
-        holder.wait()
 
 
 def test_two_frames_with_one_stamp_are_refused_not_merged(tmp_path, capsys):
@@ -450,3 +446,18 @@ def test_protocol_sections_are_checked_when_loaded(tmp_path, capsys, change, mes
                                   "--out", tmp_path / "out"])
     assert f"--protocol smoke: {message}" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_an_edited_config_json_is_refused_in_one_line(tmp_path, capsys):
+    """Was: TypeError traceback for a config.json that is a list."""
+    from rsmp_jax.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", str(run)]) == 0
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text("[1, 2]")
+    assert "config.json: not a config (a JSON object), got list" in one_line_error(capsys, ["eval", "--run-dir", run])
+    config["train"]["batch_size"] = 0
+    (run / "config.json").write_text(json.dumps(config))
+    assert "config.json: config key 'train.batch_size' must be an int >= 1, got 0" in one_line_error(
+        capsys, ["eval", "--run-dir", run])

@@ -7,7 +7,7 @@ from rsmp_jax import frames
 from rsmp_jax.cli import main
 from rsmp_jax.data.mcap_io import write_episode
 from rsmp_jax.mapping import MapConfig
-from rsmp_jax.mapping.episodes import accumulate, fit_canvas
+from rsmp_jax.mapping.episodes import accumulate
 from rsmp_jax.sim.episode import Episode
 
 
@@ -57,6 +57,8 @@ def test_predict_reads_a_recording_like_its_accumulated_maps(tmp_path, capsys):
 
 
 def test_canvas_grows_with_the_trajectory():
+    from rsmp_jax.mapping.episodes import fit_canvas
+
     config = MapConfig()
     assert fit_canvas(config, np.zeros((2, 3))) == config
     size = fit_canvas(config, np.array([[0.0, 0, 0], [10.0, 0, 0]])).canvas_size

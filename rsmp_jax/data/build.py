@@ -16,9 +16,9 @@ Resumable: a shard counts as done when its record exists, its checksum matches a
 from the same task (the same episode seeds, or MCAP files with the same sha256), so a kill loses
 at most the shards being written (one per worker), re-running the same command finishes the set,
 and a --source folder whose files changed gets the shards they touch rebuilt (shards past the new
-plan's end are deleted): the result equals a fresh build. A folder started with another protocol, source or version of the code that makes samples
-(`SAMPLE_CODE`) is refused, and so is a second build on a folder being built (its lock,
-`out/.lock`, names the holder).
+plan's end are deleted): the result equals a fresh build. A folder started with another protocol,
+source or version of the code that makes samples (`SAMPLE_CODE`) is refused, and so is a second
+build on a folder being built (its lock, `out/.lock`, names the holder).
 
 Which episodes go into which shard: rsmp_jax.data.plan; how a shard's samples are made:
 rsmp_jax.data.samples; shard records and the manifest: rsmp_jax.data.manifest.

@@ -19,7 +19,8 @@ metadata "rsmp_episode" holds the seeds.
 `write_episode(path, episode, topics)` writes atomically (rsmp_jax.files).
 `iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
-`read_episode(path, topics, max_skew_s)` rebuilds an Episode; `scene_seed(path)` reads the metadata only. Bad input (not MCAP, truncated, a missing
+`read_episode(path, topics, max_skew_s)` rebuilds an Episode; `scene_seed(path)` reads the metadata
+only. Bad input (not MCAP, truncated, a missing
 topic, two messages of one topic with the same header stamp, an image whose size or encoding does
 not match its CameraInfo) raises UserError naming the file and the problem.
 """

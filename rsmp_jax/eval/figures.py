@@ -37,7 +37,8 @@ def read_maps(path) -> dict:
         raise UserError(f"{path}: 'map' has shape {maps.shape}, expected (N, H, W, {len(NAMES)})")
     for key in ("labels", "observed"):
         if key in data and data[key].shape != maps.shape[:3]:
-            raise UserError(f"{path}: '{key}' has shape {data[key].shape}, expected {maps.shape[:3]} (one per map cell)")
+            raise UserError(f"{path}: '{key}' has shape {data[key].shape}, expected {maps.shape[:3]} "
+                            "(one per map cell)")
     labels = data.get("labels")
     if labels is not None and labels.size and (labels.min() < 0 or labels.max() >= len(NAMES)):
         bad = np.unique(labels[(labels < 0) | (labels >= len(NAMES))])

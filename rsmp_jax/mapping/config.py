@@ -36,7 +36,8 @@ class MapConfig:
         if self.map_size < 2 or self.canvas_size < 2 or self.resolution <= 0:
             raise ValueError(f"MapConfig: map_size, canvas_size >= 2 and resolution > 0 required: {self}")
         if self.canvas_size > self.max_canvas_size:
-            raise ValueError(f"MapConfig: canvas_size {self.canvas_size} exceeds max_canvas_size {self.max_canvas_size}")
+            raise ValueError(f"MapConfig: canvas_size {self.canvas_size} exceeds max_canvas_size "
+                             f"{self.max_canvas_size}")
         if not (0 <= self.depth_min < self.depth_max) or not self.height_min < self.height_max:
             raise ValueError(f"MapConfig: need 0 <= depth_min < depth_max and height_min < height_max: {self}")
         if self.epsilon <= 0:

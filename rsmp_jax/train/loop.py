@@ -28,7 +28,7 @@ from tqdm import tqdm
 from rsmp_jax.errors import UserError
 from rsmp_jax.train import rundir
 from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
-from rsmp_jax.train.config import canonical
+from rsmp_jax.train.config import canonical, check_config
 from rsmp_jax.train.optim import adam
 from rsmp_jax.train.sharding import check_batch_size, data_mesh, put_batch, put_replicated
 from rsmp_jax.train.step import init_train_state, make_train_step
@@ -158,16 +158,18 @@ def check_checkpoint_meta(ckpt, meta: dict, config: dict) -> None:
     if meta["model"] != config["model"]:
         raise UserError(f"{ckpt}: checkpoint of a different model ({meta['model']}; the run's config says "
                         f"{config['model']})")
-    if meta.get("config") != config["name"] or meta.get("config_sha256", config_digest(config)) != config_digest(config):
+    digest = config_digest(config)
+    if meta.get("config") != config["name"] or meta.get("config_sha256", digest) != digest:
         raise UserError(f"{ckpt}: checkpoint trained under another config ({meta.get('config')}, sha256 "
                         f"{str(meta.get('config_sha256'))[:12]}; the run's config.json is {config['name']}, sha256 "
-                        f"{config_digest(config)[:12]}); not loaded")
+                        f"{digest[:12]}); not loaded")
 
 
 def load_trained(run_dir) -> tuple:
     """-> (config, model, params, state, step) of a run directory's latest checkpoint; a model with
     nothing to train (no_prediction) needs no checkpoint and gets its init params."""
     config = rundir.read_config(run_dir)
+    check_config(config, str(Path(run_dir) / rundir.CONFIG))  # edited by hand?
     model = build_model(config)
     key, shape = jax.random.PRNGKey(config["train"]["seed"]), tuple(config["data"]["map_shape"])
     if not model.trainable:

@@ -61,9 +61,12 @@ def read_config(run_dir, required: bool = True):
             raise UserError(f"{run_dir}: not a run directory (no {CONFIG}); make one with `rsmp train`")
         return None
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise UserError(f"{path}: not valid JSON ({err.msg}, line {err.lineno})") from None
+        config = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise UserError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(config, dict):
+        raise UserError(f"{path}: not a config (a JSON object), got {type(config).__name__}")
+    return config
 
 
 def _read_log(path: Path) -> tuple:
