@@ -67,8 +67,9 @@ def rsmp(*argv) -> tuple:
             return None, err.getvalue(), traceback.format_exc(limit=-1).strip().splitlines()[-1]
 
 
-def expect_error(*argv, check=None, code_due=2) -> tuple:
-    """-> (outcome, detail): an error is due (exit `code_due`, one line)."""
+def expect_error(*argv, check=None, code_due=2, want=None) -> tuple:
+    """-> (outcome, detail): an error is due (exit `code_due`, one line, containing `want` if given:
+    an error for another reason means the fault itself went unnoticed)."""
     code, err, tb = rsmp(*argv)
     if tb:
         return "traceback", tb
@@ -77,6 +78,8 @@ def expect_error(*argv, check=None, code_due=2) -> tuple:
     if code == code_due and len(errors) == 1 and "Traceback" not in err:
         if check is not None and not check():
             return "silent", "refused, but left something behind"
+        if want is not None and want not in errors[0]:
+            return "silent", f"refused for another reason: {errors[0]}"
         return "clear", errors[0]
     return "silent", f"exit {code}"
 
@@ -90,7 +93,7 @@ class Workspace:
         self.data = root / "maps"
         assert rsmp(*self.build_args(self.data))[0] == 0
         self.config = root / "train.py"
-        self.config.write_text(CONFIG.format(root=str(self.data)).replace('"epochs": 30', '"epochs": 2'))
+        self.config.write_text(CONFIG.format(root=str(self.data)).replace('"epochs": 150', '"epochs": 2'))
         self.run = root / "run"
         assert rsmp("train", "--config", self.config, "--run-dir", self.run, "--no-progress")[0] == 0
         self.rec = root / "rec.mcap"
@@ -150,21 +153,22 @@ def probes(ws: Workspace):
     # ---- items 3, 4, 10: run directories, checkpoints, logs
     def two_trains():
         with held(ws.copy_run("locked-train"), HOLDER) as pid:
-            outcome = train(ws.config, "locked-train")
+            outcome = expect_error("train", "--config", ws.config, "--run-dir", ws.fresh("locked-train"),
+                                   "--no-progress", want="in use")
         return outcome if str(pid) in outcome[1] or outcome[0] != "clear" else ("silent", "holder not named")
     yield "lock-second-train", two_trains
 
     def eval_while_held():
         run = ws.copy_run("locked-eval")
         with held(run, HOLDER):
-            return expect_error("eval", "--run-dir", run)
+            return expect_error("eval", "--run-dir", run, want="in use")
     yield "lock-eval-while-train", eval_while_held
 
     def build_while_held():
         out = ws.fresh("locked-build")
         out.mkdir()
         with held(out, HOLDER):
-            return expect_error(*ws.build_args(out))
+            return expect_error(*ws.build_args(out), want="in use")
     yield "lock-second-build", build_while_held
 
     def stale_lock():
@@ -222,8 +226,11 @@ def probes(ws: Workspace):
     yield "eval-batch-size-0", lambda: expect_error("eval", "--run-dir", ws.copy_run("bs0"), "--batch-size", 0)
     yield "eval-batch-size-negative", lambda: expect_error("eval", "--run-dir", ws.copy_run("bsn"), "--batch-size", -3)
     yield "eval-unknown-split", lambda: expect_error("eval", "--run-dir", ws.copy_run("split"), "--split", "nope")
-    yield "train-into-dataset-folder", lambda: expect_error(
-        "train", "--config", ws.config, "--run-dir", ws.data, "--no-progress")
+    def train_into_dataset():
+        data = ws.fresh("data-as-run-dir")
+        shutil.copytree(ws.data, data)
+        return expect_error("train", "--config", ws.config, "--run-dir", data, "--no-progress", want="dataset folder")
+    yield "train-into-dataset-folder", train_into_dataset
 
     def eval_out_blocked():
         run = ws.copy_run("eval-blocked")
@@ -234,9 +241,9 @@ def probes(ws: Workspace):
     # ---- predict
     shard = ws.data / "test" / "shard-00000.npz"
     yield "predict-count-negative", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--count", -3,
-                                                         "--out", ws.fresh("c.png"))
+                                                         "--out", ws.fresh("c.png"), want="--count")
     yield "predict-count-0", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--count", 0,
-                                                  "--out", ws.fresh("c0.png"))
+                                                  "--out", ws.fresh("c0.png"), want="--count")
     yield "predict-start-past-end", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--start", 99,
                                                          "--out", ws.fresh("s.png"))
     yield "predict-start-negative", lambda: expect_error("predict", "--run-dir", ws.run, shard, "--start", -5,
@@ -256,7 +263,8 @@ def probes(ws: Workspace):
         path.write_text("not an npz")
         return expect_error("predict", "--run-dir", ws.run, path, "--out", ws.fresh("t.png"))
     yield "predict-text-file", text_npz
-    yield "predict-missing-input", lambda: expect_error("predict", "--run-dir", ws.run, ws.fresh("no.npz"))
+    yield "predict-missing-input", lambda: expect_error("predict", "--run-dir", ws.run, ws.fresh("no.npz"),
+                                                        "--out", ws.fresh("no.png"))
 
     def out_blocked():
         blocker = ws.fresh("blocker")
@@ -378,7 +386,7 @@ def probes(ws: Workspace):
         source = ws.fresh("misnamed-source")
         assert rsmp(*sim(source, episodes=1))[0] == 0
         (source / "val_000000.mcap").rename(source / "train_000000.mcap")  # a val scene named train_*
-        return build(ws.fresh("b-misnamed"), "--source", source)
+        return expect_error(*ws.build_args(ws.fresh("b-misnamed"), "--source", source), want="filed as")
     yield "build-source-split-by-name", split_by_name_only
 
 
@@ -395,7 +403,7 @@ def probes(ws: Workspace):
     def simulate_resume_other_settings():
         out = ws.fresh("sim-resume")
         assert rsmp(*sim(out))[0] == 0
-        return expect_error(*sim(out, episodes=3, steps=3))
+        return expect_error(*sim(out, episodes=3, steps=3), want="other settings")
     yield "simulate-resume-other-settings", simulate_resume_other_settings
 
     def episode_mode():
@@ -407,7 +415,8 @@ def probes(ws: Workspace):
 
     # ---- nav
     yield "nav-map-prediction-config", lambda: expect_error("nav", "run", "--config", "experiments/smoke.py:m5",
-                                                            "--work", ws.fresh("nav-w"), "--out", ws.fresh("nav-o"))
+                                                            "--work", ws.fresh("nav-w"), "--out", ws.fresh("nav-o"),
+                                                            want="map-prediction")
     yield "nav-empty-work-folder", lambda: expect_error("nav", "run", "--work", ws.fresh("nav-empty"),
                                                         "--out", ws.fresh("nav-o2"))
 
@@ -441,6 +450,14 @@ def disk_full():
     finally:
         files.atomic_path, mcap_io.atomic_path = saved
         builtins.open = real_open
+
+
+def differing(got: dict, want: dict, ignore=()) -> str:
+    """'' if two file trees (name -> bytes) are equal, else which files are extra, missing or differ."""
+    extra, missing = sorted(set(got) - set(want)), sorted(set(want) - set(got))
+    changed = sorted(k for k in set(got) & set(want) if k not in ignore and got[k] != want[k])
+    return "; ".join(f"{what} {names[:3]}" for what, names in (("extra", extra), ("missing", missing),
+                                                              ("differ", changed)) if names)
 
 
 def more_probes(ws: Workspace):
@@ -501,7 +518,8 @@ def more_probes(ws: Workspace):
         code, err, tb = rsmp(*ws.build_args(out))
         if tb or code:
             return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
-        return ("handled", "shard rebuilt, equal to a clean build") if tree(out) == tree(ws.data) else ("loss", "differs")
+        diff = differing(tree(out), tree(ws.data))
+        return ("loss", diff) if diff else ("handled", "shard rebuilt, equal to a clean build")
     yield "build-resume-shard-record-broken", broken_record
     yield "train-manifest-cut", lambda: damaged_data("cut-manifest", "manifest.json", lambda b: b[: len(b) // 3])
     yield "train-manifest-broken", lambda: damaged_data("bad-manifest", "manifest.json", lambda b: b"{broken")
@@ -546,12 +564,16 @@ def get_config(name):
         return path
     rng = np.random.default_rng(0)
     maps32 = rng.dirichlet(np.ones(27), (2, 32, 32)).astype(np.float32)
-    yield "predict-map-20-classes", lambda: expect_error("predict", "--run-dir", ws.run, npz("c20", map=maps32[..., :20]))
+    yield "predict-map-20-classes", lambda: expect_error("predict", "--run-dir", ws.run, npz("c20", map=maps32[..., :20]),
+                                                         "--out", ws.fresh("c20.png"))
     yield "predict-maps-of-another-size", lambda: expect_error(
-        "predict", "--run-dir", ws.run, npz("s64", map=rng.dirichlet(np.ones(27), (2, 64, 64)).astype(np.float32)))
+        "predict", "--run-dir", ws.run, npz("s64", map=rng.dirichlet(np.ones(27), (2, 64, 64)).astype(np.float32)),
+        "--out", ws.fresh("s64.png"))
     yield "predict-observed-wrong-shape", lambda: expect_error(
-        "predict", "--run-dir", ws.run, npz("obs", map=maps32, observed=np.ones((2, 16, 16), bool)))
-    yield "predict-no-map-key", lambda: expect_error("predict", "--run-dir", ws.run, npz("nomap", labels=np.zeros(3)))
+        "predict", "--run-dir", ws.run, npz("obs", map=maps32, observed=np.ones((2, 16, 16), bool)),
+        "--out", ws.fresh("obs.png"))
+    yield "predict-no-map-key", lambda: expect_error("predict", "--run-dir", ws.run, npz("nomap", labels=np.zeros(3)),
+                                                     "--out", ws.fresh("nomap.png"))
     yield "preview-missing-file", lambda: expect_error("preview", ws.fresh("none.mcap"), "--out", ws.fresh("pv.png"))
     yield "preview-out-is-a-folder", lambda: expect_error("preview", ws.rec, "--out", ws.root)
 
@@ -567,7 +589,8 @@ def get_config(name):
         path = ws.fresh("nav-typo.py")
         path.write_text("import sys\nsys.path.insert(0, 'experiments')\nfrom nav import get_config as base\n"
                         "def get_config(arg=None):\n    c = base('smoke')\n    c['control']['sped'] = 1\n    return c\n")
-        return expect_error("nav", "run", "--config", path, "--work", ws.fresh("nav-typo-w"), "--out", ws.fresh("nt"))
+        return expect_error("nav", "run", "--config", path, "--work", ws.fresh("nav-typo-w"), "--out", ws.fresh("nt"),
+                            want="sped")
     yield "nav-typo-key", nav_typo
 
     # ---- kills at seeded random points (subprocesses), then the same command: equal to a clean run
@@ -584,12 +607,13 @@ def get_config(name):
         code, err, tb = rsmp(*ws.build_args(out))
         if tb or code:
             return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
-        return ("handled", f"{'killed, ' if killed else 'finished before the kill, '}equal to a clean build") \
-            if tree(out) == tree(ws.data) else ("loss", "differs")
+        diff = differing(tree(out), tree(ws.data))
+        return ("loss", diff) if diff else ("handled", f"{'killed' if killed else 'finished before the kill'}, "
+                                                       "equal to a clean build")
     for shards in sorted(rng_kill.choice(6, 3, replace=False)):
         yield f"kill-build-after-{shards}-shards", lambda k=shards, d=rng_kill.uniform(0, 0.4): killed_build(k, d)
 
-    long_config = ws.fresh("long.py")  # 120 steps, so that a kill lands mid-run
+    long_config = ws.fresh("long.py")  # 600 steps, so that a kill lands mid-run
     long_config.write_text(CONFIG.format(root=str(ws.data)))
     reference = ws.fresh("long-run")
 
@@ -604,11 +628,10 @@ def get_config(name):
         code, err, tb = rsmp("train", "--config", long_config, "--run-dir", run, "--no-progress")
         if tb or code:
             return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
-        got, want = tree(run), tree(reference)
-        same = sorted(got) == sorted(want) and got["checkpoint.npz"] == want["checkpoint.npz"]
-        return ("handled", f"{'killed, ' if killed else 'finished before the kill, '}equal to a clean run") if same \
-            else ("loss", "differs")
-    for records in sorted(1 + rng_kill.choice(119, 3, replace=False)):
+        diff = differing(tree(run), tree(reference), ignore=("log.jsonl",))  # its times differ
+        return ("loss", diff) if diff else ("handled", f"{'killed' if killed else 'finished before the kill'}, "
+                                                       "equal to a clean run")
+    for records in sorted(1 + rng_kill.choice(299, 3, replace=False)):
         yield f"kill-train-after-{records}-records", lambda k=records, d=rng_kill.uniform(0, 0.02): killed_train(k, d)
 
 

@@ -32,7 +32,7 @@ CONFIG = """
 def get_config(arg=None):
     return {{"name": "fault-injection", "protocol": "fi", "variant": "tiny", "model": {{"name": "tiny"}},
             "data": {{"root": {root!r}, "map_shape": [32, 32, 27], "train_split": "train", "eval_split": "test"}},
-            "train": {{"batch_size": 2, "epochs": 30, "learning_rate": 1e-2, "seed": 0,
+            "train": {{"batch_size": 2, "epochs": 150, "learning_rate": 1e-2, "seed": 0,
                       "checkpoint_every": 3, "log_every": 1, "eval_batch_size": 2}}}}
 """
 
@@ -112,10 +112,10 @@ def test_killed_train_finishes_equal_to_an_uninterrupted_one(env):
     train = lambda run: ["train", "--config", str(root / "train.py"), "--run-dir", str(root / run), "--no-progress"]
     assert rsmp(train("straight-run"), environ) == 0
     expected = tree(root / "straight-run")
-    assert len(_log(root / "straight-run")) == 120
+    assert len(_log(root / "straight-run")) == 600
     rng = np.random.default_rng(4)
     log, kills = root / "killed-run" / "log.jsonl", 0
-    for records in sorted(rng.integers(1, 120, 3)):  # kill after k log records, + 0-20 ms
+    for records in sorted(rng.integers(1, 300, 3)):  # kill after k log records (of 600), + 0-20 ms
         logged = lambda: log.is_file() and log.read_bytes().count(b"\n") >= records
         kills += rsmp(train("killed-run"), environ, kill_when=logged, delay_s=rng.uniform(0, 0.02)) != 0
     assert kills >= 2
