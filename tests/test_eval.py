@@ -7,7 +7,9 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.evaluator import Evaluator
-from rsmp_jax.eval.metrics import confusion_matrix, scores
+from rsmp_jax.classes import DOOR, FREE_SPACE, STRUCTURE, VOID
+from rsmp_jax.eval.metrics import (calibration_bins, confusion_matrix, expected_calibration_error,
+                                   objects_through_walls, scores)
 from rsmp_jax.eval.report import per_class_table
 from rsmp_jax.eval.tables import write_tables
 from test_train import make_split
@@ -29,24 +31,71 @@ def test_confusion_and_scores_equal_the_hand_computed_ones():
                                [(1 / 3 + 2 / 3 + 1 / 2) / 3, (1 / 2 + 4 / 5 + 2 / 3) / 3, 2 / 3, 4 / 6])
 
 
+def slow_ece(logits, labels, bins=15):
+    """Expected calibration error written out: softmax per cell, then one pass per bin."""
+    logits = np.asarray(logits, np.float64)
+    probs = np.exp(logits - logits.max(-1, keepdims=True))
+    probs /= probs.sum(-1, keepdims=True)
+    confidence, correct = probs.max(-1), probs.argmax(-1) == labels
+    ece = 0.0
+    for k in range(bins):
+        in_bin = (confidence > k / bins) & (confidence <= (k + 1) / bins)
+        if in_bin.any():
+            ece += in_bin.sum() / len(labels) * abs(correct[in_bin].mean() - confidence[in_bin].mean())
+    return ece
+
+
+def slow_objects_through_walls(pred, labels):
+    """Cell by cell: predicted as an object (not void, structure, free space or door), truth a wall or outside."""
+    objects = [p not in (VOID, STRUCTURE, FREE_SPACE, DOOR) for p in pred]
+    on_walls = [o and t in (STRUCTURE, VOID) for o, t in zip(objects, labels)]
+    return sum(on_walls) / sum(objects) if any(objects) else None
+
+
+def test_calibration_and_walls_equal_slow_references():
+    rng = np.random.default_rng(3)
+    logits = (3.0 * rng.normal(size=(500, 27))).astype(np.float32)
+    labels = np.where(rng.uniform(size=500) < 0.5, logits.argmax(-1), rng.integers(0, 27, 500))
+    mask = rng.uniform(size=500) < 0.8
+    bins = calibration_bins(jnp.asarray(logits), jnp.asarray(labels), jnp.asarray(mask))
+    assert bins.shape == (3, 15) and float(bins[0].sum()) == mask.sum()
+    np.testing.assert_allclose(expected_calibration_error(bins), slow_ece(logits[mask], labels[mask]), atol=1e-6)
+    pred = logits.argmax(-1)
+    counts = np.asarray(confusion_matrix(jnp.asarray(pred), jnp.asarray(labels), jnp.asarray(mask), 27))
+    np.testing.assert_allclose(objects_through_walls(counts), slow_objects_through_walls(pred[mask], labels[mask]))
+    assert objects_through_walls(np.diag(np.eye(27)[VOID])) is None  # nothing predicted as an object
+    # perfectly calibrated: every cell 60 % sure and right 60 % of the time -> 0
+    sure = np.log(np.full((10, 27), 0.4 / 26))
+    sure[:, 0] = np.log(0.6)
+    flat = calibration_bins(jnp.asarray(sure), jnp.asarray([0] * 6 + [1] * 4), jnp.ones(10, bool))
+    assert abs(expected_calibration_error(flat)) < 1e-6
+
+
 def test_evaluator_equals_a_numpy_loop_on_all_and_unobserved_cells():
     split = make_split(7, seed=1)  # 7 maps, batches of 3: the last one is padded
     table = np.random.default_rng(2).normal(size=(27, 27)).astype(np.float32)
     model = SimpleNamespace(apply=lambda params, state, maps, train: (maps @ params["w"], state, {}))
     result = Evaluator(split, model, batch_size=3).run({"w": jnp.asarray(table)}, {})
-    pred = (split.maps @ table).argmax(-1)
+    logits = split.maps @ table
+    pred = logits.argmax(-1)
     for name, mask in (("all", np.ones_like(split.observed)), ("unobserved", ~split.observed)):
         expected = np.zeros((27, 27), np.int64)
         np.add.at(expected, (split.labels[mask], pred[mask]), 1)
-        assert result[name] == scores(expected), name
+        got = dict(result[name])
+        ece, walls = got.pop("ece"), got.pop("objects_through_walls")
+        assert got == scores(expected), name
+        np.testing.assert_allclose(ece, slow_ece(logits[mask], split.labels[mask]), atol=1e-5)
+        np.testing.assert_allclose(walls, slow_objects_through_walls(pred[mask], split.labels[mask]))
     assert result["maps"] == 7 and result["all"]["cells"] == 7 * 8 * 8
 
 
-def fake_run(root, name, protocol, variant, miou):
+def fake_run(root, name, protocol, variant, miou, seed=None):
     run = root / name
     run.mkdir()
-    (run / "config.json").write_text(json.dumps({"name": f"{protocol}.py:{variant}", "protocol": protocol,
-                                                 "variant": variant}))
+    config = {"name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant}
+    if seed is not None:
+        config["train"] = {"seed": seed}
+    (run / "config.json").write_text(json.dumps(config))
     confusion = np.diag(np.arange(27) + 1)
     confusion[0, 1] = 1
     result = {"config": variant, "split": "test", "step": 12, "maps": 3, "all": scores(confusion),
@@ -74,3 +123,49 @@ def test_tables_come_from_run_directories(tmp_path):
     fake_run(runs, "cpu-m0-again", "cpu", "m0", 0.2)
     with pytest.raises(UserError, match="two runs of cpu.py:m0"):
         write_tables(tables, runs, "cpu", tmp_path / "out")
+
+
+def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
+    from rsmp_jax.eval.tables import collect_runs, verdict
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for seed, (m0, m5, m1) in enumerate([(0.10, 0.20, 0.11), (0.12, 0.21, 0.09), (0.11, 0.22, 0.10)]):
+        fake_run(runs, f"cpu-m0-s{seed}", "cpu", "m0", m0, seed)
+        fake_run(runs, f"cpu-m5-s{seed}", "cpu", "m5", m5, seed)
+        fake_run(runs, f"cpu-m1-s{seed}", "cpu", "m1", m1, seed)
+    fake_run(runs, "cpu-np", "cpu", "no_prediction", 0.05)
+    fake_run(runs, "cpu-m2-s0", "cpu", "m2", 0.3, 0)
+    tables = {"t": {"title": "T", "figures": ("iou",), "rows": [("M0", "m0", "", (1, 0.1, 1)), ("M5", "m5", "", (2, 0.2, 2))],
+                    "orderings": [("M5 > M0", [("m5", "m0")]), ("M0 > M5", [("m0", "m5")]),
+                                  ("M1 > M0", [("m1", "m0")]), ("M3 > M0", [("m3", "m0")]),
+                                  ("M2 > M0", [("m2", "m0")]), ("M0 > NP", [("m0", "no_prediction")])],
+                    "deterministic": ("no_prediction",)}}
+    path, figure = write_tables(tables, runs, "cpu", tmp_path / "out")
+    assert figure.read_bytes()[:4] == b"\x89PNG"  # per-class bars with error bars over the 3 seeds
+    text = path.read_text()
+    m0 = next(line for line in text.splitlines() if line.startswith("| M0 "))
+    assert "| 3 | 11.00 ± 1.00 |" in m0 and m0.count("[cpu-m0-s") == 3
+    found = collect_runs(runs, "cpu")
+    assert [seed for _, _, seed in found["m0"]] == [0, 1, 2]
+    assert "- M5 > M0: holds" in text
+    assert "- M0 > M5: reversed: m0 - m5 = -10.00" in text
+    assert "- M1 > M0: not resolved: m1 - m0 = -1.00" in text
+    assert "- M3 > M0: not run (m3 missing)" in text
+    assert "- M2 > M0: not resolved: m2 - m0 = +19.00 with n = 1, 3" in text  # one seed is not enough
+    assert verdict(found, [("m0", "no_prediction")], ("no_prediction",)) == "holds"
+    assert verdict(found, [("m0", "no_prediction")]).startswith("not resolved")
+
+
+def test_panels_show_several_methods_side_by_side(tmp_path):
+    from rsmp_jax.eval.figures import save_panels
+
+    rng = np.random.default_rng(0)
+    maps = rng.dirichlet(np.ones(27), size=(2, 8, 8)).astype(np.float32)
+    labels = rng.integers(0, 27, size=(2, 8, 8))
+    save_panels(tmp_path / "p.png", maps, {"A": labels, "B": labels[::-1]}, labels=labels, row_titles=["x", "y"])
+    import matplotlib.image
+
+    width = matplotlib.image.imread(tmp_path / "p.png").shape[1]
+    save_panels(tmp_path / "one.png", maps, labels, labels=labels)
+    assert width > matplotlib.image.imread(tmp_path / "one.png").shape[1]  # one more column

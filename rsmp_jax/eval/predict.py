@@ -30,12 +30,25 @@ def read_input(path) -> dict:
     return read_maps(path)
 
 
+def load_predictor(run_dir) -> tuple:
+    """-> (config, predict): predict(maps (N, H, W, C) probabilities) -> (N, H, W, C) logits, jitted."""
+    config, model, params, state, _ = load_trained(run_dir)
+    apply = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False)[0])
+    return config, lambda maps: np.asarray(apply(params, state, normalised(maps)))
+
+
+def normalised(maps) -> np.ndarray:
+    """float32 maps whose cells sum to 1 (shards store float16, which rounds each cell's sum)."""
+    maps = np.asarray(maps, np.float32)
+    return maps / maps.sum(axis=-1, keepdims=True)
+
+
 def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Path:
     if start < 0 or count < 1:
         raise UserError(f"--start must be >= 0 and --count >= 1, got --start {start} --count {count}")
     out = Path(out) if out else Path(run_dir) / "predictions" / f"{Path(path).stem}.png"
     check_writable(out, "--out", folder=False)
-    config, model, params, state, _ = load_trained(run_dir)
+    config, predict = load_predictor(run_dir)
     data = read_input(path)
     if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
         raise UserError(f"{path}: maps are {list(data['map'].shape[1:])}, the run expects {config['data']['map_shape']}")
@@ -43,8 +56,6 @@ def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Pat
     data = {k: v[chosen] for k, v in data.items()}
     if not len(data["map"]):
         raise UserError(f"{path}: no maps from index {start} (it holds fewer)")
-    maps = data["map"].astype(np.float32)
-    maps /= maps.sum(axis=-1, keepdims=True)
-    logits, _, _ = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False))(params, state, maps)
-    save_panels(out, maps, np.asarray(logits).argmax(axis=-1), labels=data.get("labels"), observed=data.get("observed"))
+    maps = normalised(data["map"])
+    save_panels(out, maps, predict(maps).argmax(axis=-1), labels=data.get("labels"), observed=data.get("observed"))
     return out
