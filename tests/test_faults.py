@@ -437,7 +437,7 @@ def test_build_from_a_source_folder_checks_contents_and_splits(tmp_path, capsys)
     ({"mapping": {"resolution": -0.1}}, "'mapping': MapConfig: map_size, canvas_size >= 2 and resolution > 0"),
     ({"sim": {"stepz": 2}}, "'sim': SimConfig.__init__() got an unexpected keyword argument 'stepz'"),
     ({"maps": {"train": -1, "val": 1, "test": 1}}, "'maps' must give an int >= 0 for each of train, val, test"),
-    ({"sampling": "all"}, "'sampling' must be 'end' or 'step', got 'all'"),
+    ({"sampling": "all"}, "'sampling' must be one of end, last, step, got 'all'"),
     ({"episodes_per_shard": 0}, "'episodes_per_shard' must be an int >= 1, got 0"),
 ])
 def test_protocol_sections_are_checked_when_loaded(tmp_path, capsys, change, message):

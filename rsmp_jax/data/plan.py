@@ -54,8 +54,9 @@ def check_protocol(protocol, where: str) -> None:
     if not (isinstance(maps, dict) and set(maps) == set(SPLITS)
             and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in maps.values())):
         raise UserError(f"{where}: 'maps' must give an int >= 0 for each of {', '.join(SPLITS)}, got {maps!r}")
-    if protocol["sampling"] not in ("end", "step"):
-        raise UserError(f"{where}: 'sampling' must be 'end' or 'step', got {protocol['sampling']!r}")
+    if protocol["sampling"] not in SAMPLINGS:
+        raise UserError(f"{where}: 'sampling' must be one of {', '.join(SAMPLINGS)}, got {protocol['sampling']!r}")
+    sampled_steps(protocol, 1)  # 'last' needs last_steps
     for key in ("episodes_per_scene", "episodes_per_shard"):
         value = protocol[key]
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
