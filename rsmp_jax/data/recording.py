@@ -6,7 +6,8 @@
   names configurable: `Topics`), keeps every `stride`-th frame, converts mpcat40 semantic ids
   to our 27 classes if asked (`rsmp_jax.data.mpcat40`), validates it (UserError naming the file
   and step) and accumulates it with MapConfig(**mapping), the canvas enlarged to cover the
-  whole trajectory (its distance from the first pose + depth_max, on each side);
+  whole trajectory (its distance from the first pose + depth_max, on each side), at most
+  max_canvas_size cells (`episodes.fit_canvas`: a pose beyond it is refused as an outlier);
 - if the recording names a scene seed (the simulator's recordings do), regenerates the scene
   and adds the ground-truth crops and the agreement on observed cells;
 - writes, atomically, out/maps.npz: "map" (T, H, W, 27) float32, "observed" (T, H, W) bool,
@@ -16,7 +17,6 @@
 """
 
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
@@ -26,16 +26,10 @@ from rsmp_jax.data.mpcat40 import to_27
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_npz
 from rsmp_jax.mapping.config import MapConfig
-from rsmp_jax.mapping.episodes import accumulate, ground_truth, validate_episode
+from rsmp_jax.mapping.episodes import accumulate, fit_canvas, ground_truth, validate_episode
 from rsmp_jax.sim.generate import generate_scene
 
 MAX_ROWS = 16
-
-
-def trajectory_canvas(config, poses) -> int:
-    """Smallest canvas side (cells, a multiple of 16, at least config's) that keeps all evidence."""
-    reach = float(np.hypot(*(np.asarray(poses)[:, :2] - np.asarray(poses)[0, :2]).T).max()) + config.depth_max
-    return max(config.canvas_size, 16 * math.ceil((2 * reach / config.resolution + 2) / 16))
 
 
 def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: bool = False):
@@ -54,9 +48,8 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
     episode = dataclasses.replace(episode, rgb=episode.rgb[keep], depth=episode.depth[keep], semantic=semantic,
                                   poses=episode.poses[keep], stamps=episode.stamps[keep])
     validate_episode(episode, str(path))
-    config = MapConfig(**mapping)
-    config = dataclasses.replace(config, canvas_size=trajectory_canvas(config, episode.poses))
-    maps, observed = accumulate(episode, config)
+    config = fit_canvas(MapConfig(**mapping), episode.poses, episode.stamps, str(path))
+    maps, observed = accumulate(episode, config, str(path))
     arrays = {"map": maps, "observed": observed, "poses": episode.poses, "stamps": episode.stamps}
     summary = {"steps": episode.steps, "canvas_size": config.canvas_size,
                "observed_fraction_last": float(observed[-1].mean())}

@@ -14,10 +14,13 @@ A config file in experiments/ defines `get_config(arg)` returning plain data, lo
 The train section may also hold the optional keys of OPTIONAL ("beta1", "lr_decay_per_epoch";
 rsmp_jax.train.optim: absent means Adam's b1 = 0.9 and a constant rate, as before they existed, so a
 config without them, and its run directory, is unchanged). Unknown sections or keys (outside
-"model", whose keys the model registry checks) and optional values out of range raise UserError.
+"model", whose keys the model registry checks) raise UserError, and so do values out of range:
+optional ones, and those of `LIMITS` (learning rate finite and > 0, counts >= 1, seed >= 0,
+map_shape three positive ints).
 """
 
 import json
+import math
 
 from rsmp_jax import configs
 from rsmp_jax.errors import UserError
@@ -35,6 +38,15 @@ OPTIONAL = {
               "lr_decay_per_epoch": (lambda v: 0 < v <= 1, "a number in (0, 1]")},
 }
 
+LIMITS = {  # key -> (test, what it must be)
+    "train.learning_rate": (lambda v: math.isfinite(v) and v > 0, "a finite number > 0"),
+    "train.seed": (lambda v: v >= 0, "an int >= 0"),
+    **{f"train.{key}": (lambda v: v >= 1, "an int >= 1")
+       for key in ("batch_size", "epochs", "checkpoint_every", "log_every", "eval_batch_size")},
+    "data.map_shape": (lambda v: len(v) == 3 and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                                                     for n in v), "[height, width, classes] of ints >= 1"),
+}
+
 
 def load_config(spec: str) -> dict:
     """'experiments/cpu.py:m5' (or a file with no ':ARG', meaning get_config(None)) -> checked config dict."""
@@ -48,6 +60,11 @@ def check_config(config: dict, where: str) -> None:
     if not isinstance(config, dict):
         raise UserError(f"{where}: get_config must return a dict, got {type(config).__name__}")
     _check_section(config, SCHEMA, where, "")
+    for key, (ok, expected) in LIMITS.items():
+        section, name = key.split(".")
+        value = config[section][name]
+        if not ok(value):
+            raise UserError(f"{where}: config key '{key}' must be {expected}, got {value!r}")
 
 
 def _check_section(section: dict, schema: dict, where: str, prefix: str) -> None:
