@@ -99,3 +99,9 @@ def test_ablation_in_parts_writes_records_that_rebuild_the_tables(smoke, tmp_pat
     before = {p.name: p.read_bytes() for p in written}
     again = write_tables(load_attribute(experiments / "map_prediction.py", "TABLES"), records, "smoke", results)
     assert {p.name: p.read_bytes() for p in again} == before
+    # a trained variant: its val curve (scored at the run's checkpoints) travels with the record
+    run_ablation("smoke", tmp_path / "runs", experiments=experiments, out_dir=results, records=records,
+                 seeds=(0,), variants=("m0",), progress=False)
+    curve = [json.loads(line) for line in (records / "smoke-m0-s0" / "curve-val.jsonl").read_text().splitlines()]
+    assert [point["step"] for point in curve] == [6] and 0 < curve[0]["all_mIoU"] < 1  # 24 maps / batch 4
+    assert (results / "ablation-curves.png").read_bytes()[:4] == b"\x89PNG"

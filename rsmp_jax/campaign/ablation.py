@@ -5,8 +5,10 @@
 
 Restartable at any point and runnable in parts: a finished run is skipped (its checkpoint is at the
 last step), an unfinished one resumes from its checkpoint, and a run is (re-)evaluated on the test
-split only when its metrics-test.json is missing or older than its checkpoint. Each finished run's
-record (config.json, log.jsonl, metrics-test.json/.md; no checkpoint) is copied to `records`, where
+split only when its metrics-test.json is missing or older than its checkpoint. Along each run the
+val split is scored about CURVE_POINTS times (curve-val.jsonl, the training curves). Each finished
+run's record (config.json, log.jsonl, curve-val.jsonl, metrics-test.json/.md; no checkpoint) is
+copied to `records`, where
 the committed tables link and from where `rsmp tables` rebuilds them. Variants without anything to
 train (no_prediction) run once, as seed 0. Variants, protocols and tables come from
 experiments/map_prediction.py; the configs from experiments/<protocol>.py; the seed is the
@@ -18,14 +20,16 @@ from pathlib import Path
 
 from rsmp_jax.configs import load_attribute
 from rsmp_jax.errors import UserError
+from rsmp_jax.eval.evaluator import Evaluator
 from rsmp_jax.eval.run import evaluate_run, metrics_path
-from rsmp_jax.eval.tables import SPLIT, write_tables
+from rsmp_jax.eval.tables import CURVE, SPLIT, read_curve, write_tables
 from rsmp_jax.files import write_text
 from rsmp_jax.train.config import load_config
-from rsmp_jax.train.loop import train
+from rsmp_jax.train.loop import build_model, open_checked_split, train
 from rsmp_jax.train.rundir import CONFIG, LOG
 
-RECORD_FILES = (CONFIG, LOG, f"metrics-{SPLIT}.json", f"metrics-{SPLIT}.md")
+RECORD_FILES = (CONFIG, LOG, CURVE, f"metrics-{SPLIT}.json", f"metrics-{SPLIT}.md")
+CURVE_POINTS = 6  # val evaluations along a run, for the training curves
 
 
 def plan_runs(protocol: str, experiments, seeds, variants=None) -> list:
@@ -45,6 +49,29 @@ def plan_runs(protocol: str, experiments, seeds, variants=None) -> list:
     return runs
 
 
+def val_curve(config: dict, run_dir: Path, points: int = CURVE_POINTS):
+    """An on_checkpoint callback that scores the val split about `points` times along the run (at
+    checkpoints) and keeps run_dir/curve-val.jsonl: one {"step", "all_mIoU", ..., "unobserved_mAcc"}
+    a line. Steps already in the file (a resumed run) are not scored again."""
+    model = build_model(config)
+    evaluator = Evaluator(open_checked_split(config, "val"), model, config["train"]["eval_batch_size"])
+    tc = config["train"]
+    total = tc["epochs"] * (open_checked_split(config, config["data"]["train_split"]).num_maps // tc["batch_size"])
+    every = tc["checkpoint_every"] * max(1, round(total / points / tc["checkpoint_every"]))
+    path = Path(run_dir) / CURVE
+
+    def record(step, params, state):
+        curve = read_curve(run_dir)
+        if (step % every and step != total) or any(point["step"] == step for point in curve):
+            return
+        result = evaluator.run(params, state)
+        curve.append({"step": step, **{f"{subset}_{key}": result[subset][key] for subset in ("all", "unobserved")
+                                       for key in ("mIoU", "mF1", "mAcc")}})
+        write_text(path, "".join(json.dumps(point) + "\n" for point in curve))
+
+    return record
+
+
 def copy_record(run_dir: Path, records: Path) -> None:
     target = records / run_dir.name
     target.mkdir(parents=True, exist_ok=True)
@@ -60,7 +87,8 @@ def run_ablation(protocol: str, runs_root, *, experiments="experiments", out_dir
     for number, (variant, seed, config) in enumerate(runs, start=1):
         run_dir = Path(runs_root) / f"{protocol}-{variant}-s{seed}"
         print(f"[{number}/{len(runs)}] {config['name']} seed {seed} -> {run_dir}", flush=True)
-        summary = train(config, run_dir, progress=progress)
+        on_checkpoint = val_curve(config, run_dir) if build_model(config).trainable else None
+        summary = train(config, run_dir, progress=progress, on_checkpoint=on_checkpoint)
         metrics = metrics_path(run_dir, SPLIT)
         if not metrics.is_file() or json.loads(metrics.read_text())["step"] != summary["step"]:
             result = evaluate_run(run_dir, SPLIT, progress=progress)

@@ -110,3 +110,25 @@ def save_per_class_bars(path, series: dict, metric: str, title: str, errors=None
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
     plt.close(fig)
+
+
+def save_curves(path, val: dict, loss: dict, title: str) -> None:
+    """Training curves side by side: val mIoU (all cells, %) and training loss against step.
+    val, loss = {method: (steps, values)}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8))
+    for label, (steps, values) in val.items():
+        left.plot(steps, [100 * v for v in values], "o-", ms=3, label=label)
+    for label, (steps, values) in loss.items():
+        right.plot(steps, values, lw=0.8, label=label)
+    left.set(xlabel="step", ylabel="val mIoU, all cells (%)")
+    right.set(xlabel="step", ylabel="training loss", yscale="log")
+    left.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=100)
+    plt.close(fig)

@@ -20,12 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from rsmp_jax.errors import UserError
-from rsmp_jax.eval.figures import save_per_class_bars
+from rsmp_jax.eval.figures import save_curves, save_per_class_bars
 from rsmp_jax.eval.report import fmt
 from rsmp_jax.files import write_text
-from rsmp_jax.train.rundir import read_config
+from rsmp_jax.train.rundir import read_config, read_log
 
 SPLIT = "test"
+CURVE = "curve-val.jsonl"  # val scores along a run (rsmp_jax.campaign.ablation.val_curve)
 METRIC_NAMES = {"iou": "IoU", "f1": "F1", "acc": "Acc"}
 
 
@@ -46,6 +47,21 @@ def collect_runs(runs_root, protocol: str) -> dict:
                             f"{run_dir}); move one away")
         runs.append((run_dir, json.loads(metrics.read_text()), seed))
     return {variant: sorted(runs, key=lambda r: (r[2] is None, r[2])) for variant, runs in found.items()}
+
+
+def read_curve(run_dir) -> list:
+    """The [{"step", "all_mIoU", ...}] of run_dir/curve-val.jsonl, in step order ([] if none)."""
+    path = Path(run_dir) / CURVE
+    if not path.is_file():
+        return []
+    return sorted((json.loads(line) for line in path.read_text().splitlines() if line.strip()), key=lambda p: p["step"])
+
+
+def curves(seeds: list, read) -> tuple:
+    """(steps, mean over seeds) of the points `read(run_dir)` -> {step: value} that all seeds share."""
+    per_run = [read(run_dir) for run_dir, _, _ in seeds]
+    steps = sorted(set.intersection(*(set(points) for points in per_run))) if per_run else []
+    return steps, [float(np.mean([points[s] for points in per_run])) for s in steps]
 
 
 def summary(runs: list, subset: str, key: str) -> tuple:
@@ -139,4 +155,12 @@ def write_tables(tables: dict, runs_root, protocol: str, out_dir) -> list:
                                     f"{table['title']}: per-class {METRIC_NAMES[metric]}, all cells, protocol {protocol}"
                                     " (mean over seeds, bars: sample std)", errors)
                 written.append(figure)
+        rows = [(label, runs[variant]) for label, variant, _, _ in table["rows"] if variant in runs]
+        val = {label: curves(seeds, lambda d: {p["step"]: p["all_mIoU"] for p in read_curve(d)}) for label, seeds in rows}
+        loss = {label: curves(seeds, lambda d: {r["step"]: r["loss"] for r in read_log(d) if "loss" in r})
+                for label, seeds in rows}
+        if any(steps for steps, _ in val.values()):
+            figure = out_dir / f"{name}-curves.png"
+            save_curves(figure, val, loss, f"{table['title']}: protocol {protocol}, mean over seeds")
+            written.append(figure)
     return written

@@ -61,25 +61,28 @@ def build_model(config: dict):
     return build(config["model"])
 
 
-def train(config: dict, run_dir, *, progress: bool = True) -> dict:
+def train(config: dict, run_dir, *, progress: bool = True, on_checkpoint=None) -> dict:
     model = build_model(config)
     if not model.trainable:
         with rundir.locked(run_dir, create=True):
             rundir.claim(run_dir, config)
         print(f"{run_dir}: model {model.name!r} has nothing to train; evaluate it with rsmp eval")
         return {"step": 0, "total_steps": 0}
-    return fit(config, run_dir, model, open_checked_split(config, config["data"]["train_split"]), progress=progress)
+    return fit(config, run_dir, model, open_checked_split(config, config["data"]["train_split"]), progress=progress,
+               on_checkpoint=on_checkpoint)
 
 
-def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None) -> dict:
+def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None, on_checkpoint=None) -> dict:
     """Train to the end (or resume and finish); -> {"step", "total_steps", last logged metrics}.
-    Process 0 holds the run directory's lock throughout (a second `rsmp train` on it exits 2)."""
+    Process 0 holds the run directory's lock throughout (a second `rsmp train` on it exits 2).
+    `on_checkpoint(step, params, state)`, if given, runs on process 0 after each checkpoint is saved
+    (rsmp ablation evaluates the val split there for the training curves)."""
     primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
     with rundir.locked(run_dir, create=True) if primary else contextlib.nullcontext():
-        return _fit(config, rundir.claim(run_dir, config), model, split, progress, devices, primary)
+        return _fit(config, rundir.claim(run_dir, config), model, split, progress, devices, primary, on_checkpoint)
 
 
-def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, primary: bool) -> dict:
+def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, primary: bool, on_checkpoint) -> dict:
     tc = config["train"]
     batch_size, seed = tc["batch_size"], tc["seed"]
     mesh = data_mesh(devices)
@@ -143,6 +146,8 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
                 if primary and (step % tc["checkpoint_every"] == 0 or step == total):
                     save_checkpoint(ckpt, jax.device_get(train_state), {**meta, "step": step})
                     last_saved = step
+                    if on_checkpoint is not None:
+                        on_checkpoint(step, train_state["params"], train_state["state"])
     summary["step"] = step
     return summary
 
