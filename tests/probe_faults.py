@@ -278,7 +278,7 @@ def probes(ws: Workspace):
         code, err, tb = rsmp("predict", "--run-dir", ws.run, shard, "--out", out / "p.png")
         if tb or code:
             return ("traceback", tb) if tb else ("silent", err.strip())
-        left = sorted(p.name for p in out.iterdir() if p.name != "p.png")
+        left = sorted(p.name for p in out.iterdir() if p.name not in ("p.png", "p.npz"))
         return ("silent", f"left {left}") if left else ("handled", "no temporary left")
     yield "predict-leaves-no-temporary", out_tmp_left
 

@@ -50,6 +50,20 @@ def test_predict_reads_a_recording_like_its_accumulated_maps(tmp_path, capsys):
     assert main(["predict", "--run-dir", run, str(tmp_path / "acc" / "maps.npz"), "--out", str(tmp_path / "b.png")]) == 0
     assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    with np.load(tmp_path / "a.npz", allow_pickle=False) as a, np.load(tmp_path / "b.npz", allow_pickle=False) as b:
+        assert sorted(a.files) == ["index", "map", "observed", "prediction", "probabilities"]
+        np.testing.assert_allclose(a["probabilities"].sum(-1), 1.0, rtol=1e-5)
+        assert (a["prediction"] == a["probabilities"].argmax(-1)).all()
+        np.testing.assert_array_equal(a["probabilities"], b["probabilities"])
+    # the recording options of `rsmp accumulate` (topics, frames, stride) reach predict too
+    capsys.readouterr()
+    assert main(["predict", "--run-dir", run, str(tmp_path / "rec.mcap"), "--depth-topic", "/nope"]) == 2
+    assert "missing topic /nope" in capsys.readouterr().err
+    assert main(["predict", "--run-dir", run, str(tmp_path / "rec.mcap"), "--stride", "2", "--count", "9",
+                 "--out", str(tmp_path / "c.png")]) == 0
+    with np.load(tmp_path / "c.npz", allow_pickle=False) as c, np.load(tmp_path / "a.npz", allow_pickle=False) as a:
+        steps = len(small_episode().poses)
+        assert len(c["map"]) == -(-steps // 2) and len(a["map"]) == min(steps, 4)
     (tmp_path / "bad.mcap").write_bytes(b"not an mcap file")
     capsys.readouterr()
     assert main(["predict", "--run-dir", run, str(tmp_path / "bad.mcap")]) == 2

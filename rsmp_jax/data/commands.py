@@ -4,6 +4,8 @@
     rsmp accumulate RECORDING.mcap --out DIR [--protocol cpu] [--mpcat40] [--depth-topic ...]
 """
 
+from rsmp_jax.data.recording_options import add_recording_arguments
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("build-dataset", help="episodes -> accumulated maps + ground truth, sharded per split")
@@ -17,26 +19,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("accumulate", help="accumulated semantic maps of your own MCAP recording (npz + PNG)")
     p.add_argument("recording", help="MCAP file with depth, semantic, CameraInfo, pose and static-TF topics")
     p.add_argument("--out", required=True, help="folder for maps.npz, maps.png and final.png")
-    p.add_argument("--protocol", default="cpu", help="whose mapping settings to use (default cpu)")
-    p.add_argument("--protocols", default=None, help="protocol file (default experiments/datasets.py)")
     p.add_argument("--every", type=int, default=1, help="draw every k-th step in maps.png (at most 16 rows)")
-    p.add_argument("--stride", type=int, default=1, help="use every k-th frame of the recording")
-    p.add_argument("--mpcat40", action="store_true", help="semantic images hold mpcat40 ids (Habitat/MP3D)")
-    add_topic_arguments(p)
+    add_recording_arguments(p)
     p.set_defaults(run=run_accumulate)
-
-
-def add_topic_arguments(parser) -> None:
-    """One option per field of rsmp_jax.data.mcap_io.Topics: --depth-topic, ..., --world-frame, ..."""
-    import dataclasses
-
-    from rsmp_jax.data.mcap_io import Topics
-
-    for field in dataclasses.fields(Topics):
-        flag = field.name if field.name.endswith("_frame") else f"{field.name}_topic"
-        parser.add_argument(f"--{flag.replace('_', '-')}", dest=f"topic_{field.name}", default=field.default,
-                            metavar="FRAME" if field.name.endswith("_frame") else "TOPIC", help=f"default {field.default}")
-
 
 
 def run_build_dataset(args) -> None:
@@ -59,18 +44,12 @@ def run_build_dataset(args) -> None:
 
 
 def run_accumulate(args) -> None:
-    import dataclasses
-
-    from rsmp_jax.data.mcap_io import Topics
-    from rsmp_jax.data.plan import load_protocol
     from rsmp_jax.data.recording import accumulate_recording
+    from rsmp_jax.data.recording_options import recording_options
     from rsmp_jax.files import check_writable
 
     check_writable(args.out, "--out", folder=True)
-    topics = Topics(**{f.name: getattr(args, f"topic_{f.name}") for f in dataclasses.fields(Topics)})
-    protocol = load_protocol(args.protocol, args.protocols)
-    summary = accumulate_recording(args.recording, args.out, protocol["mapping"], topics, every=args.every,
-                                   stride=args.stride, mpcat40=args.mpcat40)
+    summary = accumulate_recording(args.recording, args.out, every=args.every, **recording_options(args))
     agreement = summary.get("observed_agreement")
     print(f"{args.recording}: {summary['steps']} steps -> {summary['npz']}, {summary['png']}; observed "
           f"{100 * summary['observed_fraction_last']:.1f}% of the last map"

@@ -2,6 +2,8 @@
 
 import sys
 
+from rsmp_jax.data.recording_options import add_recording_arguments
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("eval", help="score a run on a split: metrics JSON + per-class Markdown table")
@@ -10,13 +12,16 @@ def register(subparsers) -> None:
     p.add_argument("--batch-size", type=int, default=None, help="default: the config's train.eval_batch_size")
     p.set_defaults(run=run_eval)
 
-    p = subparsers.add_parser("predict", help="PNG panels input / prediction / ground truth for maps in an .npz or an MCAP recording")
+    p = subparsers.add_parser("predict", help="predicted maps (npz of class probabilities + PNG panels) for maps in an "
+                                              ".npz or an MCAP recording")
     p.add_argument("--run-dir", required=True)
     p.add_argument("input", help='.npz with "map" (N, H, W, 27), optional "labels", "observed" (e.g. a dataset shard), '
-                                 'or an .mcap recording (accumulated as `rsmp accumulate` does, default topics)')
-    p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/predictions/<input name>.png)")
+                                 'or an .mcap recording (accumulated as `rsmp accumulate` does, with the same options)')
+    p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/predictions/<input name>.png); the "
+                                               "probabilities go to the same name with .npz")
     p.add_argument("--start", type=int, default=0, help="first map")
     p.add_argument("--count", type=int, default=4, help="number of maps (rows)")
+    add_recording_arguments(p)
     p.set_defaults(run=run_predict)
 
 
@@ -36,7 +41,10 @@ def run_eval(args) -> None:
 
 
 def run_predict(args) -> None:
+    from rsmp_jax.data.recording_options import recording_options
     from rsmp_jax.eval.predict import predict_file
 
-    out = predict_file(args.run_dir, args.input, out=args.out, start=args.start, count=args.count)
-    print(f"wrote {out}")
+    recording = recording_options(args) if args.input.endswith(".mcap") else None
+    png, npz = predict_file(args.run_dir, args.input, out=args.out, start=args.start, count=args.count,
+                            recording=recording)
+    print(f"wrote {png} and {npz} (class probabilities)")

@@ -1,13 +1,20 @@
-"""`rsmp predict`: a trained run's predictions for maps from an .npz or an MCAP recording, as panels.
+"""`rsmp predict`: a trained run's predictions for maps from an .npz or an MCAP recording.
 
-    out = predict_file(run_dir, "shard.npz", out=None, start=0, count=4)   # writes a PNG, returns its path
+    png, npz = predict_file(run_dir, "shard.npz", out=None, start=0, count=4, recording=None)
 
 Input: an .npz with "map" (N, H, W, 27) and optional "labels", "observed" (a dataset shard, or
 `rsmp accumulate`'s maps.npz), or an .mcap recording accumulated as `rsmp accumulate` does
-(default topics). Maps [start, start + count) are renormalised (shards store float16, which rounds
-each cell's sum), run through the model (jit, eval mode) and drawn by `figures.save_panels`
-(input, argmax prediction, ground truth when known). Default out: RUN_DIR/predictions/<input>.png,
-checked for writability before anything is computed.
+(`recording`: the keyword arguments of `data.recording.recording_maps` — mapping settings,
+topics and frames, stride, mpcat40 — default topics when None). Maps [start, start + count) are
+renormalised (shards store float16, which rounds each cell's sum) and run through the model (jit,
+eval mode). Outputs, checked for writability before anything is computed:
+- the PNG `out` (default RUN_DIR/predictions/<input>.png): `figures.save_panels` (input, argmax
+  prediction, ground truth when known);
+- beside it, the same name with .npz, what a robot needs: "probabilities" (N, H, W, 27) float32,
+  the predicted class distribution of each cell (softmax of the logits); "prediction" (N, H, W)
+  uint8, its argmax; "map" (N, H, W, 27) float32, the input; "index" (N,) int64, each map's
+  index in the input (a recording's step when the stride is 1); "observed" and "labels" when
+  the input has them.
 """
 
 from pathlib import Path
@@ -17,16 +24,17 @@ import numpy as np
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import read_maps, save_panels
-from rsmp_jax.files import check_writable
+from rsmp_jax.files import check_writable, write_npz
 from rsmp_jax.train.loop import load_trained
 
 
-def read_input(path) -> dict:
+def read_input(path, recording=None) -> dict:
     """{"map", "labels"?, "observed"?} of an .npz or an MCAP recording."""
     if str(path).endswith(".mcap"):
         from rsmp_jax.data.recording import recording_maps
 
-        return recording_maps(path, mapping={})[0]
+        arrays = recording_maps(path, **(recording or {"mapping": {}}))[0]
+        return {k: arrays[k] for k in ("map", "labels", "observed") if k in arrays}
     return read_maps(path)
 
 
@@ -43,13 +51,14 @@ def normalised(maps) -> np.ndarray:
     return maps / maps.sum(axis=-1, keepdims=True)
 
 
-def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Path:
+def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4, recording=None) -> tuple:
     if start < 0 or count < 1:
         raise UserError(f"--start must be >= 0 and --count >= 1, got --start {start} --count {count}")
     out = Path(out) if out else Path(run_dir) / "predictions" / f"{Path(path).stem}.png"
     check_writable(out, "--out", folder=False)
+    check_writable(out.with_suffix(".npz"), "--out", folder=False)
     config, predict = load_predictor(run_dir)
-    data = read_input(path)
+    data = read_input(path, recording)
     if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
         raise UserError(f"{path}: maps are {list(data['map'].shape[1:])}, the run expects {config['data']['map_shape']}")
     chosen = slice(start, start + count)
@@ -57,5 +66,11 @@ def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4) -> Pat
     if not len(data["map"]):
         raise UserError(f"{path}: no maps from index {start} (it holds fewer)")
     maps = normalised(data["map"])
-    save_panels(out, maps, predict(maps).argmax(axis=-1), labels=data.get("labels"), observed=data.get("observed"))
-    return out
+    probabilities = np.asarray(jax.nn.softmax(predict(maps), axis=-1), np.float32)
+    prediction = probabilities.argmax(axis=-1).astype(np.uint8)
+    save_panels(out, maps, prediction, labels=data.get("labels"), observed=data.get("observed"))
+    arrays = {"probabilities": probabilities, "prediction": prediction, "map": maps,
+              "index": np.arange(start, start + len(maps), dtype=np.int64),
+              **{k: data[k] for k in ("observed", "labels") if k in data}}
+    write_npz(out.with_suffix(".npz"), arrays, compressed=True)
+    return out, out.with_suffix(".npz")
