@@ -11,8 +11,8 @@ Protocols:
          with the released code's optimiser settings (jws39/semantic-map-prediction train_options.py):
          Adam beta1 0.5 and the rate x0.99 after every epoch, and the authors' M_p ("soft_max"
          pooling, for the variants with SeGRM; docs/models.md says why and what it costs).
-- cpu:   the whole ablation on a 2-core CPU in about an hour: the "cpu" dataset of
-         experiments/datasets.py, channel widths x 0.25, 3 epochs, lr 2e-3 (~4-5 minutes a run).
+- cpu:   the ablation on a 2-core CPU, run in parts: the "cpu" dataset of experiments/datasets.py
+         (400 / 60 / 100 houses), channel widths x 0.25, 6 epochs (3,600 steps), lr 2e-3.
 - smoke: seconds, for tests and for trying the commands.
 - demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
@@ -23,10 +23,14 @@ PROTOCOLS = {
     "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
               "beta1": 0.5, "lr_decay_per_epoch": 0.99, "pooling": "soft_max",
               "checkpoint_every": 1000, "log_every": 50},
-    # 750 steps instead of the paper's ~245,000, so a 10x larger step size (the paper's batch kept).
-    # Measured on m0 (val mIoU, all cells): 4.04 with lr 2e-4 for 3 epochs; 4.39 with 1e-3 and
-    # 5.29 with 3e-3 for 1 epoch; 2e-3 stays clear of the instability of the largest.
-    "cpu": {"width": 0.25, "data": "data/maps/cpu", "epochs": 3, "batch_size": 8, "learning_rate": 2e-3,
+    # A 10x larger step than the paper's for a ~70x shorter run (the paper's batch kept); lr 2e-3 was
+    # chosen on val on the first cpu dataset (m0 val mIoU 4.04 with 2e-4 for 3 epochs; 4.39 with 1e-3
+    # and 5.29 with 3e-3 for 1 epoch; 2e-3 stays clear of the instability of the largest). Epochs
+    # chosen on val on the current dataset (experiments/cpu_budget.py, records in
+    # experiments/results/runs/cpu_budget-*): m0 val mIoU all / unobserved 19.16 / 7.56 after 3
+    # epochs, 19.80 / 7.83 after 6, 20.03 / 7.36 after 10, No Prediction 14.37 / 1.00; 6 is the knee
+    # (3,600 steps).
+    "cpu": {"width": 0.25, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
             "checkpoint_every": 100, "log_every": 10},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},
