@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
+from rsmp_jax.graph.dense import (manhattan_adjacency, relation_bce_dense, semantic_propagate_dense,
+                                  spatial_propagate_dense)
 from rsmp_jax.graph.propagate import fused_attention, semantic_propagate, spatial_propagate
 from rsmp_jax.graph.relation import relation_bce
 
@@ -30,7 +31,8 @@ B, D, C = 8, 64, 27
 MATMUL_PEAK_GFLOPS = 135.0
 DENSE_LIMIT_BYTES = 6 * 2 ** 30
 BLOCK = 256
-N_BY_N_PATHS = ("dense", "dot_product_attention")  # these form the (B, N, N) logits
+PRECOMPUTED = "dense, precomputed kernel"
+N_BY_N_PATHS = ("dense", "dot_product_attention", PRECOMPUTED)  # these form (B, N, N) or (N, N) matrices
 
 
 def make_inputs(size, seed=0):
@@ -66,6 +68,7 @@ def cases(x):
     return [
         ("spatial_propagate", "separable", lambda v: sp(v), (v,), False),
         ("spatial_propagate", "dense", lambda v: spatial_propagate_dense(v), (v,), False),
+        ("spatial_propagate", PRECOMPUTED, kernel_matmul, (precomputed_kernel(v.shape[1]), v), False),
         ("semantic_propagate (soft M_p)", f"blocked {BLOCK}", lambda m, a, v: se(m, a, v, block=BLOCK), (soft, a, v), True),
         ("semantic_propagate (soft M_p)", "dot_product_attention", dot_product, (soft, a, v), False),
         ("semantic_propagate (soft M_p)", "dense", semantic_propagate_dense, (soft, a, v), False),
@@ -80,6 +83,18 @@ def cases(x):
         ("relation_bce fwd+bwd (soft)", f"blocked {BLOCK}", rbce_grad(lambda m, a, l: rb(m, a, l, block=BLOCK)), (soft, a, lab), True),
         ("relation_bce fwd+bwd (soft)", "dense", rbce_grad(relation_bce_dense), (soft, a, lab), False),
     ]
+
+
+def precomputed_kernel(size):
+    """The (N, N) row-softmax Manhattan kernel, computed once outside the timed program (the fairest
+    dense baseline for spatial_propagate: one plain matmul); None where it would not fit."""
+    if dense_bytes(size) > DENSE_LIMIT_BYTES:
+        return None
+    return jax.nn.softmax(manhattan_adjacency(size, size), axis=-1)
+
+
+def kernel_matmul(kernel, v):
+    return (kernel @ v.reshape(v.shape[0], -1, v.shape[-1])).reshape(v.shape)
 
 
 def dense_bytes(size):
@@ -107,13 +122,15 @@ def dense_flops(fn, args):
     return float((cost[0] if isinstance(cost, (list, tuple)) else cost).get("flops", 0.0))
 
 
-def run(sizes):
+def run(sizes, ops=None):
+    """Rows for every case (or those whose op starts with one of `ops`)."""
+    chosen = lambda table: [case for case in table if not ops or case[0].startswith(tuple(ops))]
     rows = []
-    total = sum(len(cases(make_inputs(4))) for _ in sizes)
+    total = sum(len(chosen(cases(make_inputs(4)))) for _ in sizes)
     with tqdm(total=total, desc="bench_graph", file=sys.stderr) as bar:
         for size in sizes:
             x = make_inputs(size)
-            table = cases(x)
+            table = chosen(cases(x))
             dense_of = {op: (fn, args) for op, path, fn, args, _ in table if path == "dense"}
             dense_time = {}
             for op, path, fn, args, loop in table:
@@ -130,37 +147,41 @@ def run(sizes):
                     flops = dense_flops(*dense_of[op])
                 row.update(ms=1e3 * seconds, peak_mb=peak / 2 ** 20, gflop=flops / 1e9,
                            peak_frac=flops / seconds / 1e9 / MATMUL_PEAK_GFLOPS)
-                if path == "dense":
-                    dense_time[op] = seconds
+                if path in ("dense", PRECOMPUTED):
+                    dense_time[op, path] = seconds
                 rows.append(row)
                 bar.update()
             for row in rows:
-                if row["size"] == size and "ms" in row and row["op"] in dense_time:
-                    row["speedup"] = dense_time[row["op"]] / (row["ms"] / 1e3)
+                for path, key in (("dense", "speedup"), (PRECOMPUTED, "vs_precomputed")):
+                    if row["size"] == size and "ms" in row and (row["op"], path) in dense_time:
+                        row[key] = dense_time[row["op"], path] / (row["ms"] / 1e3)
     return rows
 
 
 def format_table(rows):
-    lines = ["| map | op | path | time (ms) | peak mem (MB) | GFLOP | % of 135 GFLOP/s | x vs dense |",
-             "|---|---|---|---:|---:|---:|---:|---:|"]
+    lines = ["| map | op | path | time (ms) | peak mem (MB) | GFLOP | % of 135 GFLOP/s | x vs dense "
+             "| x vs precomputed dense |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if "ms" not in r:
-            lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['note']} | | | | |")
+            lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['note']} | | | | | |")
             continue
-        speed = f"{r['speedup']:.1f}" if "speedup" in r else "-"
+        speed, pre = (f"{r[key]:.1f}" if key in r else "-" for key in ("speedup", "vs_precomputed"))
         lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['ms']:.2f} | {r['peak_mb']:.1f} | "
-                     f"{r['gflop']:.3f} | {100 * r['peak_frac']:.1f} | {speed} |")
+                     f"{r['gflop']:.3f} | {100 * r['peak_frac']:.1f} | {speed} | {pre} |")
     return "\n".join(lines)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[32, 64, 128])
+    parser.add_argument("--ops", nargs="+", help="only the ops starting with these names")
     parser.add_argument("--out", default="experiments/results/bench/graph.md")
     args = parser.parse_args(argv)
-    rows = run(args.sizes)
+    rows = run(args.sizes, args.ops)
     header = (f"# bench_graph: B={B}, D={D}, C={C}, float32, {jax.devices()[0].platform} "
-              f"({os.cpu_count()} cores); `.venv/bin/python benchmarks/bench_graph.py`\n\n"
+              f"({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end); "
+              f"`.venv/bin/python benchmarks/bench_graph.py {' '.join(sys.argv[1:])}`\n\n"
+              "Target (issue 12): spatial_propagate separable >= 20x the precomputed dense kernel matmul at 64x64.\n"
               "Peak memory is XLA's estimate for the compiled program (arguments + outputs + temporaries).\n"
               "semantic_propagate's automatic path (block=None) is the dense row up to 1024 nodes on CPU, else blocked 256.\n"
               "Time: best of 3 runs after a warm-up at 32x32 and 64x64, one run at 128x128.\n\n")

@@ -43,10 +43,14 @@ def _manhattan_kernel(n: int, temperature: float):
 
 
 def spatial_propagate(v, temperature: float = 1.0):
-    """softmax_rows(-manhattan / T) . v for v (B, h, w, D); exact, separable."""
-    rows = _manhattan_kernel(v.shape[1], temperature)
-    cols = _manhattan_kernel(v.shape[2], temperature)
-    return jnp.einsum("ab,cd,nbdk->nack", rows, cols, v)
+    """softmax_rows(-manhattan / T) . v for v (B, h, w, D); exact, separable.
+
+    Rows first, as one (h x h) @ (h x w D) product per map (no transpose), then the columns:
+    benchmarks/bench_graph.py measured this order ~1.7x faster than one three-operand einsum."""
+    n, h, w, d = v.shape
+    rows, cols = _manhattan_kernel(h, temperature), _manhattan_kernel(w, temperature)
+    mixed_rows = jnp.matmul(rows, v.reshape(n, h, w * d)).reshape(v.shape)
+    return jnp.einsum("cd,nbdk->nbck", cols, mixed_rows)
 
 
 def _class_pooled(m, a_obj, v):
