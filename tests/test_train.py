@@ -152,7 +152,8 @@ def test_resume_continues_bit_for_bit(tmp_path):
 
 def test_nan_stops_naming_the_step_and_keeps_the_last_good_checkpoint(tmp_path):
     split, model = make_split(12), tiny_model()
-    config = make_config(epochs=2, checkpoint_every=2, seed=3)
+    # metrics are fetched only at log steps and before checkpoints: step 3's NaN is found at step 4
+    config = make_config(epochs=2, checkpoint_every=2, log_every=6, seed=3)
     poisoned = ArraySplit(split.maps.copy(), split.labels, split.observed)
     third_batch = np.random.default_rng([3, 0]).permutation(12)[8:]  # ArraySplit's order
     poisoned.maps[third_batch[0], 0, 0, 0] = np.nan

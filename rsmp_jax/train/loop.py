@@ -6,9 +6,10 @@
 
 Batches come from `split.batches(batch_size, seed, epoch)`, deterministic in (seed, epoch), so a
 run resumed from its checkpoint at step s (epoch s // steps_per_epoch) skips the first
-s % steps_per_epoch batches of that epoch and continues exactly as if never stopped. Every step's
-metrics are fetched and checked on the host: a NaN or inf stops the run with a UserError naming
-the step, and the last good checkpoint stays as it was. A checkpoint is written every
+s % steps_per_epoch batches of that epoch and continues exactly as if never stopped. Metrics stay
+on the device and are fetched (one host sync for all the steps since the last) at every log step,
+before every checkpoint and after the first step; each step's are checked there: a NaN or inf
+stops the run with a UserError naming the step, and the last good checkpoint stays as it was. A checkpoint is written every
 `checkpoint_every` steps and at the end; the log every `log_every` steps. With several hosts
 (jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
 shared file system) and process 0 alone writes the log and the checkpoints.
@@ -96,7 +97,7 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
     step_fn = make_train_step(model, optimizer, mesh)
     meta = {"step": start, "total_steps": total, "config": config["name"], "model": config["model"]}
     step, last_saved = start, start
-    window_start, window_steps, first = time.perf_counter(), 0, {}
+    window_start, window_step, first, pending = time.perf_counter(), start, {}, []
     primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
     with open(run_dir / rundir.LOG if primary else os.devnull, "a") as log, \
             tqdm(total=total, initial=start, disable=not progress, desc=config["name"], unit="step",
@@ -106,33 +107,44 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
                 if epoch * steps_per_epoch + index < step:
                     continue  # trained before the checkpoint we resumed from
                 train_state, metrics = step_fn(train_state, put_batch(batch, mesh))
-                metrics = {name: float(value) for name, value in jax.device_get(metrics).items()}
                 step += 1
+                pending.append((step, epoch, metrics))  # left on the device: no host sync per step
+                saving = primary and (step % tc["checkpoint_every"] == 0 or step == total)
+                logging = step % tc["log_every"] == 0 or step == total
+                if logging or saving or step == start + 1:  # the one host sync, before any save
+                    metrics = fetch_finite(pending, run_dir, ckpt, last_saved)
+                    pending = []
                 if step == start + 1:  # the first step compiles: keep it out of the throughput
                     first = {"first_step_s": time.perf_counter() - window_start}
-                    window_start = time.perf_counter()
-                else:
-                    window_steps += 1
-                bad = sorted(name for name, value in metrics.items() if not np.isfinite(value))
-                if bad:
-                    raise UserError(f"{run_dir}: {bad[0]} is {metrics[bad[0]]} at step {step} (epoch {epoch}); "
-                                    f"training stopped, last good checkpoint kept: {ckpt} (step {last_saved})")
-                if step % tc["log_every"] == 0 or step == total:
+                    window_start, window_step = time.perf_counter(), step
+                if logging:
                     record = {"step": step, "epoch": epoch, **metrics, **first, "time": time.time()}
                     first = {}
-                    if window_steps:
-                        record["maps_per_s"] = window_steps * batch_size / (time.perf_counter() - window_start)
-                        window_start, window_steps = time.perf_counter(), 0
+                    if step > window_step:
+                        record["maps_per_s"] = (step - window_step) * batch_size / (time.perf_counter() - window_start)
+                        window_start, window_step = time.perf_counter(), step
                     log.write(json.dumps(record) + "\n")
                     log.flush()
                     bar.set_postfix(loss=f"{metrics['loss']:.4f}", maps_s=f"{record.get('maps_per_s', 0):.1f}")
                     summary.update(record)
                 bar.update(1)
-                if primary and (step % tc["checkpoint_every"] == 0 or step == total):
+                if saving:
                     save_checkpoint(ckpt, jax.device_get(train_state), {**meta, "step": step})
                     last_saved = step
     summary["step"] = step
     return summary
+
+
+def fetch_finite(pending, run_dir, ckpt, last_saved: int) -> dict:
+    """Fetch the metrics of the steps run since the last fetch ([(step, epoch, device metrics)]);
+    -> the last step's as floats. A NaN or inf -> UserError naming the first bad step."""
+    for step, epoch, metrics in jax.device_get(pending):
+        metrics = {name: float(value) for name, value in metrics.items()}
+        bad = sorted(name for name, value in metrics.items() if not np.isfinite(value))
+        if bad:
+            raise UserError(f"{run_dir}: {bad[0]} is {metrics[bad[0]]} at step {step} (epoch {epoch}); "
+                            f"training stopped, last good checkpoint kept: {ckpt} (step {last_saved})")
+    return metrics
 
 
 def check_checkpoint_meta(ckpt, meta: dict, config: dict) -> None:
