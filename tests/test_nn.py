@@ -119,6 +119,30 @@ def test_batch_norm_train_and_eval():
     np.testing.assert_allclose(y_eval, want, rtol=1e-4, atol=1e-4)
 
 
+def two_pass_batch_norm(params, x, eps=1e-5):
+    """The obvious batch norm in training mode: mean, then the variance around it."""
+    mean = jnp.mean(x, (0, 1, 2))
+    var = jnp.mean(jnp.square(x - mean), (0, 1, 2))
+    return (x - mean) / jnp.sqrt(var + eps) * params["scale"] + params["bias"]
+
+
+@pytest.mark.parametrize("loc,running_mean", [(2.0, 0.0), (50.0, 49.0)])
+def test_batch_norm_one_pass_equals_two_pass_with_gradients(loc, running_mean):
+    layer = batch_norm()
+    _, params, stats = layer.init(KEY, (6, 5, 3))
+    stats = {**stats, "mean": jnp.full((3,), running_mean)}
+    params = {"scale": jnp.asarray([0.5, 1.0, 2.0]), "bias": jnp.asarray([0.1, -0.2, 0.3])}
+    x = jnp.asarray(np.random.default_rng(6).normal(loc, 3.0, size=(4, 6, 5, 3)), jnp.float32)
+    g = jnp.asarray(np.random.default_rng(7).normal(size=x.shape), jnp.float32)
+    fast = jax.vjp(lambda p, x: layer.apply(p, stats, x, train=True)[0], params, x)
+    slow = jax.vjp(two_pass_batch_norm, params, x)
+    np.testing.assert_allclose(fast[0], slow[0], rtol=1e-4, atol=1e-4)
+    for got, want in zip(jax.tree.leaves(fast[1](g)), jax.tree.leaves(slow[1](g))):
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+    y, _ = layer.apply(params, stats, x.astype(jnp.bfloat16), train=True)
+    assert y.dtype == jnp.bfloat16
+
+
 def test_layer_and_group_norm_equal_numpy():
     x = np.random.default_rng(5).normal(1.0, 2.0, size=(2, 3, 4, 6)).astype(np.float32)
     _, ln = layer_norm().init(KEY, x.shape[1:])

@@ -27,6 +27,6 @@ def interpolation_matrix(n_out: int, n_in: int) -> np.ndarray:
 
 def resize_bilinear(x, out_hw):
     """(B, h, w, C) -> (B, H, W, C), align_corners=True."""
-    rows = jnp.asarray(interpolation_matrix(out_hw[0], x.shape[1]))
-    cols = jnp.asarray(interpolation_matrix(out_hw[1], x.shape[2]))
+    rows = jnp.asarray(interpolation_matrix(out_hw[0], x.shape[1]), x.dtype)
+    cols = jnp.asarray(interpolation_matrix(out_hw[1], x.shape[2]), x.dtype)
     return jnp.einsum("Hh,Ww,bhwc->bHWc", rows, cols, x)
