@@ -4,7 +4,7 @@
 
 Batch 8, 64 x 64 x 27 input. For every convolution shape of the UNet (`conv_shapes`, checked
 against the model's parameter count): forward and forward + backward time (gradients for input
-and kernel) of rsmp_jax.nn.layers.conv2d in float32 and, for comparison, the same convolution in
+and kernel; the kernel only where the input is the network's) of rsmp_jax.nn.layers.conv2d in float32 and, for comparison, the same convolution in
 bfloat16; XLA's FLOP count (cost_analysis of the compiled program), achieved GFLOP/s and the
 percentage of the float32 matmul peak measured in the same run (a 2048^3 matmul, float32 and
 bfloat16). Then the other candidates of the step: batch norm (train mode) at every conv output
@@ -71,17 +71,19 @@ def compiled(fn, *args):
     return exe, float(cost.get("flops", 0.0))
 
 
-def fwd_bwd(fn):
-    """fn(x, p) -> y  =>  (x, p, g) -> vjp of y with cotangent g w.r.t. x and p."""
-    return lambda x, p, g: jax.vjp(fn, x, p)[1](g)
+def fwd_bwd(fn, wrt_input: bool):
+    """fn(x, p) -> y  =>  (x, p, g) -> vjp of y with cotangent g w.r.t. p (and x if wrt_input)."""
+    if wrt_input:
+        return lambda x, p, g: jax.vjp(fn, x, p)[1](g)
+    return lambda x, p, g: jax.vjp(lambda p: fn(x, p), p)[1](g)
 
 
-def measure(fn, x, p, repeats):
+def measure(fn, x, p, repeats, wrt_input: bool = True):
     """-> fwd s, fwd+bwd s, fwd+bwd FLOPs of fn(x, p)."""
     fwd, _ = compiled(fn, x, p)
     out = jax.eval_shape(fn, x, p)
     g = jnp.ones(out.shape, out.dtype)
-    both, flops = compiled(fwd_bwd(fn), x, p, g)
+    both, flops = compiled(fwd_bwd(fn, wrt_input), x, p, g)
     return best_time(fwd, (x, p), repeats), best_time(both, (x, p, g), repeats), flops
 
 
@@ -104,6 +106,11 @@ def profile(width: float, repeats: int, peak: float) -> tuple[list[str], float]:
     batch = jax.device_put(random_batch(0))
     step, step_flops = compiled(make_train_step(model, opt), state, batch)
     share = lambda flops, count: f"{100 * count * flops / step_flops:.1f}"
+    kernels = sum(leaf.size for path, leaf in jax.tree.leaves_with_path(state["params"])
+                  if jax.tree_util.keystr(path).endswith("['w']"))
+    listed = sum(n * k * k * cin * cout for _, _, cin, cout, k, _, n in conv_shapes(width))
+    if kernels != listed:
+        raise RuntimeError(f"conv_shapes({width}) lists {listed} kernel weights, the model has {kernels}")
     bn = batch_norm()
     bn_fn = lambda x, p: bn.apply(p, {"mean": jnp.zeros(x.shape[-1]), "var": jnp.ones(x.shape[-1])}, x, train=True)[0]
     bn_done = set()
@@ -111,9 +118,10 @@ def profile(width: float, repeats: int, peak: float) -> tuple[list[str], float]:
         layer = conv2d(cout, k, stride, (k - 1) // 2)
         out_shape, params = layer.init(key, (hw, hw, cin))
         x = jax.random.normal(key, (BATCH, hw, hw, cin))
-        fwd, both, flops = measure(lambda x, p: layer.apply(p, x), x, params, repeats)
+        takes_input = (hw, cin) == SHAPE[1:]  # the stem and orig0: no gradient for the network input
+        fwd, both, flops = measure(lambda x, p: layer.apply(p, x), x, params, repeats, not takes_input)
         as_bf16 = lambda x, p: layer.apply(jax.tree.map(lambda a: a.astype(jnp.bfloat16), p), x.astype(jnp.bfloat16))
-        _, both16, _ = measure(as_bf16, x, params, repeats)
+        _, both16, _ = measure(as_bf16, x, params, repeats, not takes_input)
         total += count * both
         rows.append(f"| {width} | conv {name} | {BATCH}x{hw}x{hw}x{cin} -> {cout} | {count} | {1e3 * fwd:.1f} | "
                     f"{1e3 * both:.1f} | {1e3 * count * both:.1f} | {flops / 1e9:.3f} | {share(flops, count)} | "
