@@ -1,12 +1,16 @@
 """Map-prediction experiments of the RSMPNet paper (Tables 1-3), shared by paper.py, cpu.py, smoke.py.
 
 A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[variant] (which model).
-Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `sscnav` and
+Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `m5_<pooling>`
+(M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet), `sscnav` and
 `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
 Protocols:
-- paper: the paper's section 4.2: Adam lr 2e-4, batch 8, 50 epochs, full ResNet-18 widths (a GPU).
+- paper: the paper's section 4.2: Adam lr 2e-4, batch 8, 50 epochs, full ResNet-18 widths (a GPU);
+         with the released code's optimiser settings (jws39/semantic-map-prediction train_options.py):
+         Adam beta1 0.5 and the rate x0.99 after every epoch, and the authors' M_p ("soft_max"
+         pooling, for the variants with SeGRM; docs/models.md says why and what it costs).
 - cpu:   the whole ablation on a 2-core CPU in about an hour: the "cpu" dataset of
          experiments/datasets.py, channel widths x 0.25, 3 epochs, lr 2e-3 (~4-5 minutes a run).
 - smoke: seconds, for tests and for trying the commands.
@@ -17,6 +21,7 @@ LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
 
 PROTOCOLS = {
     "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
+              "beta1": 0.5, "lr_decay_per_epoch": 0.99, "pooling": "soft_max",
               "checkpoint_every": 1000, "log_every": 50},
     # 750 steps instead of the paper's ~245,000, so a 10x larger step size (the paper's batch kept).
     # Measured on m0 (val mIoU, all cells): 4.04 with lr 2e-4 for 3 epochs; 4.39 with 1e-3 and
@@ -30,6 +35,14 @@ PROTOCOLS = {
              "checkpoint_every": 60, "log_every": 10},
 }
 
+# optional train keys (rsmp_jax.train.config.OPTIONAL): a protocol that leaves them out keeps Adam's
+# b1 = 0.9 and a constant rate, and its configs stay as they were
+OPTIONAL_TRAIN_KEYS = ("beta1", "lr_decay_per_epoch")
+
+# a protocol's "pooling" (rsmp_jax.graph.pooling) goes to the variants with SeGRM that name none;
+# without it they keep the model default ("majority")
+SEGRM_MODELS = ("m1", "m3", "m4", "m5")
+
 # variant -> model config without the protocol's width (the model registry checks the keys)
 VARIANTS = {
     "no_prediction": {"name": "no_prediction"},
@@ -41,6 +54,7 @@ VARIANTS = {
     "m4": {"name": "m4", "lambda": 0.3},
     "m5": {"name": "m5", "lambda": 0.3},
     **{f"m5_lambda{lam}": {"name": "m5", "lambda": lam} for lam in LAMBDAS if lam != 0.3},
+    **{f"m5_{mode}": {"name": "m5", "lambda": 0.3, "pooling": mode} for mode in ("majority_uniform", "soft_max")},
 }
 
 
@@ -53,13 +67,15 @@ def make_config(protocol: str, variant: str) -> dict:
     model = {**VARIANTS[variant], "num_classes": 27}
     if model["name"] != "no_prediction":
         model["width"] = p["width"]
+    if model["name"] in SEGRM_MODELS and "pooling" in p:
+        model.setdefault("pooling", p["pooling"])
     return {
         "name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant,
         "model": model,
         "data": {"root": p["data"], "map_shape": [64, 64, 27], "train_split": "train", "eval_split": "test"},
         "train": {"batch_size": p["batch_size"], "epochs": p["epochs"], "learning_rate": p["learning_rate"], "seed": 0,
                   "checkpoint_every": p["checkpoint_every"], "log_every": p["log_every"],
-                  "eval_batch_size": 32},
+                  "eval_batch_size": 32, **{k: p[k] for k in OPTIONAL_TRAIN_KEYS if k in p}},
     }
 
 
@@ -75,6 +91,10 @@ TABLES = {
             ("M4", "m4", "+ SeGRM, SpGRM sequential + sem. loss", (26.11, 0.4008, 34.52)),
             ("M5", "m5", "+ SeGRM, SpGRM parallel + sem. loss", (26.33, 0.4048, 35.21)),
         ],
+        # the paper's claims about Table 1, each judged by `rsmp tables` over seeds
+        "orderings": [("M5 > M0 (RSMPNet beats its UNet)", [("m5", "m0")]),
+                      ("parallel > sequential (M5 > M4)", [("m5", "m4")]),
+                      ("each module helps (M1, M2 > M0; M3 > M1)", [("m1", "m0"), ("m2", "m0"), ("m3", "m1")])],
     },
     "lambda": {
         "title": "Loss weight lambda_M on M5 (paper Table 2)",
@@ -85,16 +105,20 @@ TABLES = {
             ("0.7", "m5_lambda0.7", "", (26.24, 0.4028, 34.92)),
             ("0.9", "m5_lambda0.9", "", (25.87, 0.3983, 34.64)),
         ],
+        "orderings": [("lambda 0.3 best", [("m5", f"m5_lambda{lam}") for lam in (0.1, 0.5, 0.7, 0.9)])],
     },
     "comparison": {
         "title": "Comparison (paper Table 3)",
         "figures": ("iou", "acc"),  # per-class bars, the paper's Figs. 6-7
         "rows": [
             ("No Prediction", "no_prediction", "argmax of the input map", (16.69, 0.2777, 21.48)),
-            ("SSCNav", "sscnav", "ResNet encoder-decoder, no skips", (23.35, 0.3621, 31.37)),
+            ("SSCNav", "sscnav", "SSCNav's completion net, H/8 bottleneck", (23.35, 0.3621, 31.37)),
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],
+        "orderings": [("RSMPNet > L2M > SSCNav > No Prediction",
+                       [("m5", "m0"), ("m0", "sscnav"), ("sscnav", "no_prediction")])],
+        "deterministic": ("no_prediction",),
     },
 }
 

@@ -9,8 +9,8 @@ run resumed from its checkpoint at step s (epoch s // steps_per_epoch) skips the
 s % steps_per_epoch batches of that epoch and continues exactly as if never stopped. Metrics stay
 on the device and are fetched (one host sync for all the steps since the last) at every log step,
 before every checkpoint and after the first step; each step's are checked there: a NaN or inf
-stops the run with a UserError naming the step, and the last good checkpoint stays as it was. A checkpoint is written every
-`checkpoint_every` steps and at the end; the log every `log_every` steps. With several hosts
+stops the run with a UserError naming the step, and the last good checkpoint stays as it was.
+A checkpoint is written every `checkpoint_every` steps and at the end; the log every `log_every` steps. With several hosts
 (jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
 shared file system) and process 0 alone writes the log and the checkpoints.
 """
@@ -27,7 +27,7 @@ from tqdm import tqdm
 from rsmp_jax.errors import UserError
 from rsmp_jax.train import rundir
 from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
-from rsmp_jax.train.optim import adam
+from rsmp_jax.train.optim import adam, from_train_config
 from rsmp_jax.train.sharding import check_batch_size, data_mesh, put_batch, put_replicated
 from rsmp_jax.train.step import init_train_state, make_train_step
 
@@ -79,7 +79,7 @@ def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=N
     if steps_per_epoch == 0:
         raise UserError(f"{config['data']['root']}: {split.num_maps} training maps, fewer than one batch of {batch_size}")
     total = tc["epochs"] * steps_per_epoch
-    optimizer = adam(tc["learning_rate"])
+    optimizer = from_train_config(tc, steps_per_epoch)
     train_state = init_train_state(model, optimizer, jax.random.PRNGKey(seed), split.map_shape)
     ckpt = run_dir / rundir.CHECKPOINT
     start = 0
