@@ -10,8 +10,8 @@ s % steps_per_epoch batches of that epoch and continues exactly as if never stop
 on the device and are fetched (one host sync for all the steps since the last) at every log step,
 before every checkpoint and after the first step; each step's are checked there: a NaN or inf
 stops the run with a UserError naming the step, and the last good checkpoint stays as it was.
-A checkpoint is written every `checkpoint_every` steps and at the end; the log every `log_every` steps. With several hosts
-(jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
+A checkpoint is written every `checkpoint_every` steps and at the end; the log every `log_every`
+steps. With several hosts (jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
 shared file system) and process 0 alone writes the log and the checkpoints.
 """
 
