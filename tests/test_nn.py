@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rsmp_jax.nn import init as initializers
+from rsmp_jax.nn import layers
 from rsmp_jax.nn.layers import conv2d, dense, max_pool, sequential
 from rsmp_jax.nn.norm import batch_norm, group_norm, layer_norm
 from rsmp_jax.nn.resize import interpolation_matrix, resize_bilinear
@@ -48,6 +49,25 @@ def test_conv2d_equals_numpy_reference(stride, padding, dilation):
     pads = ((padding, padding), (padding, padding)) if isinstance(padding, int) else padding
     want = numpy_conv(x, np.asarray(params["w"]), np.asarray(params["b"]), stride, pads, dilation)
     np.testing.assert_allclose(layer.apply(params, jnp.asarray(x)), want, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("in_hw,stride,padding,dilation", [((2, 2), 1, 1, 1), ((4, 3), 2, 1, 1), ((2, 2), 1, 2, 2)])
+def test_conv2d_small_output_matmul_path_equals_reference_with_gradients(in_hw, stride, padding, dilation):
+    """Outputs of <= IM2COL_MAX_PIXELS pixels take the im2col matmul path: the numpy sum and XLA's
+    convolution's gradients agree with it."""
+    layer = conv2d(4, 3, stride, padding, dilation, b_init=initializers.normal(1.0))
+    out_shape, params = layer.init(KEY, (*in_hw, 3))
+    assert out_shape[0] * out_shape[1] <= layers.IM2COL_MAX_PIXELS
+    x = np.random.default_rng(8).normal(size=(2, *in_hw, 3)).astype(np.float32)
+    pads = ((padding, padding), (padding, padding))
+    want = numpy_conv(x, np.asarray(params["w"]), np.asarray(params["b"]), stride, pads, dilation)
+    np.testing.assert_allclose(layer.apply(params, jnp.asarray(x)), want, rtol=1e-5, atol=1e-5)
+    xla = lambda p, x: jax.lax.conv_general_dilated(x, p["w"], (stride, stride), pads, rhs_dilation=(dilation, dilation),
+                                                    dimension_numbers=("NHWC", "HWIO", "NHWC")) + p["b"]
+    g = jnp.asarray(np.random.default_rng(9).normal(size=want.shape), jnp.float32)
+    got = jax.vjp(layer.apply, params, jnp.asarray(x))[1](g)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(jax.vjp(xla, params, jnp.asarray(x))[1](g))):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("window,stride,padding", [(2, None, 0), (3, 2, 1), (3, 1, 0), (2, 2, "SAME")])

@@ -58,12 +58,30 @@ def _out_size(size, pads, kernel, stride, dilation):
     return (size + pads[0] + pads[1] - dilation * (kernel - 1) - 1) // stride + 1
 
 
+# Outputs of at most this many pixels per map go through _im2col_conv: XLA's CPU convolution is
+# pathologically slow there (ResNet-18's layer4 at 2 x 2: 300 ms fwd+bwd against ~1 ms as a matmul,
+# benchmarks/bench_layers.py).
+IM2COL_MAX_PIXELS = 4
+
+
+def _im2col_conv(x, w, strides, pads, dilations, out_hw):
+    """The same convolution as one matrix product: (B oh ow, kh kw C) patches @ (kh kw C, F)."""
+    kh, kw, c, f = w.shape
+    x = jnp.pad(x, ((0, 0), *pads, (0, 0)))
+    taps = [jax.lax.slice(x, (0, i * dilations[0], j * dilations[1], 0),
+                          (x.shape[0], i * dilations[0] + (out_hw[0] - 1) * strides[0] + 1,
+                           j * dilations[1] + (out_hw[1] - 1) * strides[1] + 1, c), (1, *strides, 1))
+            for i in range(kh) for j in range(kw)]
+    return jnp.concatenate(taps, -1) @ w.reshape(kh * kw * c, f)
+
+
 def conv2d(features: int, kernel_size=3, stride=1, padding=0, dilation=1, bias: bool = True,
            w_init=initializers.he_uniform(5 ** 0.5), b_init=initializers.zeros) -> Layer:
     """2-D convolution, NHWC input, HWIO kernel "w" (kh, kw, C_in, features), optional bias "b".
 
     padding: int, (ph, pw), ((top, bottom), (left, right)), "SAME" or "VALID"; dilation spaces the
     kernel taps (atrous convolution). Output size per axis: (n + pads - d (k - 1) - 1) // s + 1.
+    Outputs of at most IM2COL_MAX_PIXELS pixels are computed as one matmul (the same sums).
     """
     kernel, strides, dilations = _pair(kernel_size), _pair(stride), _pair(dilation)
 
@@ -82,9 +100,13 @@ def conv2d(features: int, kernel_size=3, stride=1, padding=0, dilation=1, bias: 
 
     def apply(params, x):
         pads = _padding_pairs(padding, kernel, dilations, strides, x.shape[1:3])
-        y = jax.lax.conv_general_dilated(
-            x, params["w"], window_strides=strides, padding=pads, rhs_dilation=dilations,
-            dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        out_hw = [_out_size(n, p, k, s, d) for n, p, k, s, d in zip(x.shape[1:3], pads, kernel, strides, dilations)]
+        if out_hw[0] * out_hw[1] <= IM2COL_MAX_PIXELS:
+            y = _im2col_conv(x, params["w"], strides, pads, dilations, out_hw)
+        else:
+            y = jax.lax.conv_general_dilated(
+                x, params["w"], window_strides=strides, padding=pads, rhs_dilation=dilations,
+                dimension_numbers=("NHWC", "HWIO", "NHWC"))
         return y + params["b"] if "b" in params else y
 
     return Layer(init, apply)
