@@ -19,9 +19,10 @@ metadata "rsmp_episode" holds the seeds.
 `write_episode(path, episode, topics)` writes atomically (rsmp_jax.files).
 `iter_frames(path, topics, max_skew_s)` yields dicts (stamp int ns, rgb (h, w, 3) uint8, depth (h, w) float32,
 semantic (h, w) uint8, pose (3,) float64 world (x, y, yaw), intrinsics (3, 3)) in stamp order;
-`read_episode(path, topics, max_skew_s)` rebuilds an Episode. Bad input (not MCAP, truncated, a missing
-topic, an image whose size or encoding does not match its CameraInfo) raises UserError naming
-the file and the problem.
+`read_episode(path, topics, max_skew_s)` rebuilds an Episode; `scene_seed(path)` reads the metadata
+only. Bad input (not MCAP, truncated, a missing
+topic, two messages of one topic with the same header stamp, an image whose size or encoding does
+not match its CameraInfo) raises UserError naming the file and the problem.
 """
 
 import os
@@ -236,6 +237,16 @@ def _messages(path, topic_list):
         raise UserError(f"{path}: not a readable MCAP file ({type(err).__name__}: {err})") from None
 
 
+def scene_seed(path) -> int:
+    """The scene seed a recording's metadata names (-1 when it names none), without reading its frames."""
+    if not os.path.isfile(path):
+        raise UserError(f"{path}: no such file")
+    try:
+        return int(_metadata(path).get("scene_seed", -1))
+    except ValueError as err:
+        raise UserError(f"{path}: metadata rsmp_episode holds a bad scene seed ({err})") from None
+
+
 def _metadata(path) -> dict:
     from mcap.reader import make_reader
 
@@ -263,23 +274,31 @@ def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
     names = {"rgb": topics.rgb, "depth": topics.depth, "semantic": topics.semantic}
     by_kind = {kind: {} for kind in (*names, "info", "pose")}
     extrinsics = None
+
+    def put(kind, topic, header, value):
+        stamp = _stamp(header)
+        if stamp in by_kind[kind]:
+            raise UserError(f"{path}: topic {topic}: two messages with header stamp {stamp} ns (a repeated "
+                            "frame?); every frame needs its own stamp")
+        by_kind[kind][stamp] = value
+
     for topic, schema, msg in _messages(path, [topics.camera_info, topics.pose, topics.tf_static, *names.values()]):
         if topic == topics.tf_static:
             for tr in msg.transforms:
                 if tr.header.frame_id == topics.body_frame and tr.child_frame_id == topics.camera_frame:
                     extrinsics = tr.transform
         elif topic == topics.camera_info:
-            by_kind["info"][_stamp(msg.header)] = msg
+            put("info", topic, msg.header, msg)
         elif topic == topics.pose:
             if schema.endswith("PoseStamped"):
                 if msg.header.frame_id == topics.world_frame:
-                    by_kind["pose"][_stamp(msg.header)] = (msg.pose.position, msg.pose.orientation)
+                    put("pose", topic, msg.header, (msg.pose.position, msg.pose.orientation))
             else:
                 for tr in msg.transforms:
                     if tr.header.frame_id == topics.world_frame and tr.child_frame_id == topics.body_frame:
-                        by_kind["pose"][_stamp(tr.header)] = (tr.transform.translation, tr.transform.rotation)
+                        put("pose", topic, tr.header, (tr.transform.translation, tr.transform.rotation))
         else:
-            by_kind[next(k for k, t in names.items() if t == topic)][_stamp(msg.header)] = msg
+            put(next(k for k, t in names.items() if t == topic), topic, msg.header, msg)
     if extrinsics is None:
         raise UserError(f"{path}: topic {topics.tf_static} has no transform {topics.body_frame} -> {topics.camera_frame}")
     cam_to_body = _extrinsics_matrix(extrinsics)

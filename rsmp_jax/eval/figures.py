@@ -25,8 +25,8 @@ def read_maps(path) -> dict:
             data = {k: npz[k] for k in ("map", "labels", "observed") if k in npz.files}
     except FileNotFoundError:
         raise UserError(f"{path}: no such file") from None
-    except (OSError, ValueError) as err:
-        raise UserError(f"{path}: not a readable .npz ({err})") from None
+    except Exception as err:  # zipfile and numpy raise many types for bad bytes
+        raise UserError(f"{path}: not a readable .npz ({type(err).__name__}: {err})") from None
     if "map" not in data:
         raise UserError(f"{path}: no array named 'map' (N, H, W, {len(NAMES)})")
     maps = data["map"]
@@ -35,6 +35,15 @@ def read_maps(path) -> dict:
         maps = data["map"]
     if maps.ndim != 4 or maps.shape[-1] != len(NAMES):
         raise UserError(f"{path}: 'map' has shape {maps.shape}, expected (N, H, W, {len(NAMES)})")
+    for key in ("labels", "observed"):
+        if key in data and data[key].shape != maps.shape[:3]:
+            raise UserError(f"{path}: '{key}' has shape {data[key].shape}, expected {maps.shape[:3]} "
+                            "(one per map cell)")
+    labels = data.get("labels")
+    if labels is not None and labels.size and (labels.min() < 0 or labels.max() >= len(NAMES)):
+        bad = np.unique(labels[(labels < 0) | (labels >= len(NAMES))])
+        raise UserError(f"{path}: 'labels' holds {bad[:5].tolist()}, outside 0..{len(NAMES) - 1} "
+                        "(mpcat40 ids? convert them: rsmp_jax.data.mpcat40)")
     return data
 
 
@@ -98,6 +107,28 @@ def save_per_class_bars(path, series: dict, metric: str, title: str, errors=None
     ax.set_ylabel(f"{metric} (%)")
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def save_curves(path, val: dict, loss: dict, title: str) -> None:
+    """Training curves side by side: val mIoU (all cells, %) and training loss against step.
+    val, loss = {method: (steps, values)}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8))
+    for label, (steps, values) in val.items():
+        left.plot(steps, [100 * v for v in values], "o-", ms=3, label=label)
+    for label, (steps, values) in loss.items():
+        right.plot(steps, values, lw=0.8, label=label)
+    left.set(xlabel="step", ylabel="val mIoU, all cells (%)")
+    right.set(xlabel="step", ylabel="training loss", yscale="log")
+    left.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
     plt.close(fig)

@@ -6,37 +6,51 @@
     DIR/metrics-SPLIT.json   `rsmp eval` output: scores on all and on unobserved cells
     DIR/metrics-SPLIT.md     the same as a per-class Markdown table
 
-Every file is written atomically (rsmp_jax.files).
+Every file is written atomically (rsmp_jax.files). Whoever writes DIR (train, eval) holds its
+lock (`locked`, rsmp_jax.locks: DIR/.lock), so a second process on the same DIR exits 2 naming
+the first; taking the lock also deletes temporaries left by killed writers
+(rsmp_jax.files.remove_stale_temporaries).
 """
 
+import contextlib
 import json
 from pathlib import Path
 
+from rsmp_jax import locks
+from rsmp_jax.configs import first_difference
 from rsmp_jax.errors import UserError
-from rsmp_jax.files import write_text
+from rsmp_jax.files import remove_stale_temporaries, write_text
 from rsmp_jax.train.config import canonical
 
 CONFIG, LOG, CHECKPOINT = "config.json", "log.jsonl", "checkpoint.npz"
 
 
-def _first_difference(a, b, prefix=""):
-    if isinstance(a, dict) and isinstance(b, dict):
-        for key in sorted(set(a) | set(b)):
-            if a.get(key, "<missing>") != b.get(key, "<missing>"):
-                return _first_difference(a.get(key, "<missing>"), b.get(key, "<missing>"), f"{prefix}{key}.")
-    return f"{prefix[:-1]}: {a!r} here, {b!r} in the new config"
+@contextlib.contextmanager
+def locked(run_dir, create: bool = False):
+    """Hold DIR's lock for the `with` block; create=False: DIR must be a run directory already."""
+    run_dir = Path(run_dir)
+    if create:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    else:
+        read_config(run_dir)
+    with locks.hold(run_dir, "run directory"):
+        remove_stale_temporaries(run_dir)
+        yield run_dir
 
 
 def claim(run_dir, config: dict) -> Path:
-    """Create DIR with config.json, or check that DIR was made by this very config."""
+    """Create DIR with config.json, or check that DIR was made by this very config (and is no dataset folder)."""
     run_dir = Path(run_dir)
+    found = [name for name in ("manifest.json", "build.json") if (run_dir / name).is_file()]
+    if found:
+        raise UserError(f"--run-dir {run_dir}: is a dataset folder (it holds {found[0]}); choose another --run-dir")
     existing = read_config(run_dir, required=False)
     if existing is None:
         run_dir.mkdir(parents=True, exist_ok=True)
         write_text(run_dir / CONFIG, json.dumps(config, indent=2, sort_keys=True) + "\n")
     elif canonical(existing) != canonical(config):
         raise UserError(f"{run_dir}: run directory of a different config ({existing.get('name')}; "
-                        f"{_first_difference(existing, config)}); choose another --run-dir")
+                        f"{first_difference(existing, config)}); choose another --run-dir")
     return run_dir
 
 
@@ -47,16 +61,20 @@ def read_config(run_dir, required: bool = True):
             raise UserError(f"{run_dir}: not a run directory (no {CONFIG}); make one with `rsmp train`")
         return None
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise UserError(f"{path}: not valid JSON ({err.msg}, line {err.lineno})") from None
+        config = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise UserError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(config, dict):
+        raise UserError(f"{path}: not a config (a JSON object), got {type(config).__name__}")
+    return config
 
 
-def read_log(run_dir) -> list:
-    path = Path(run_dir) / LOG
+def _read_log(path: Path) -> tuple:
+    """-> (records, clean): clean is False when the last line is half-written (no newline, or not JSON)."""
     if not path.is_file():
-        return []
-    lines = [line for line in path.read_text().splitlines() if line.strip()]
+        return [], True
+    text = path.read_text()
+    lines = [line for line in text.splitlines() if line.strip()]
     records = []
     for number, line in enumerate(lines, start=1):
         try:
@@ -64,12 +82,18 @@ def read_log(run_dir) -> list:
         except json.JSONDecodeError:
             if number < len(lines):  # only the last line can be half-written by a killed run
                 raise UserError(f"{path}:{number}: not a JSON record") from None
-    return records
+    return records, not text or (len(records) == len(lines) and text.endswith("\n"))
+
+
+def read_log(run_dir) -> list:
+    """The log's records; a half-written last line (a run killed while writing it) is left out."""
+    return _read_log(Path(run_dir) / LOG)[0]
 
 
 def truncate_log(run_dir, step: int) -> None:
-    """Keep the log records up to `step` (a resumed run re-logs what came after its checkpoint)."""
-    records = read_log(run_dir)
+    """Keep the log records up to `step` (a resumed run re-logs what came after its checkpoint) and
+    drop a half-written last line, so that the resumed run appends after whole records only."""
+    records, clean = _read_log(Path(run_dir) / LOG)
     kept = [r for r in records if r["step"] <= step]
-    if len(kept) != len(records):
+    if len(kept) != len(records) or not clean:
         write_text(Path(run_dir) / LOG, "".join(json.dumps(r) + "\n" for r in kept))
