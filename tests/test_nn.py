@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rsmp_jax.nn import init as initializers
+from rsmp_jax.nn import layers
 from rsmp_jax.nn.layers import conv2d, dense, max_pool, sequential
 from rsmp_jax.nn.norm import batch_norm, group_norm, layer_norm
 from rsmp_jax.nn.resize import interpolation_matrix, resize_bilinear
@@ -48,6 +49,25 @@ def test_conv2d_equals_numpy_reference(stride, padding, dilation):
     pads = ((padding, padding), (padding, padding)) if isinstance(padding, int) else padding
     want = numpy_conv(x, np.asarray(params["w"]), np.asarray(params["b"]), stride, pads, dilation)
     np.testing.assert_allclose(layer.apply(params, jnp.asarray(x)), want, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("in_hw,stride,padding,dilation", [((2, 2), 1, 1, 1), ((4, 3), 2, 1, 1), ((2, 2), 1, 2, 2)])
+def test_conv2d_small_output_matmul_path_equals_reference_with_gradients(in_hw, stride, padding, dilation):
+    """Outputs of <= IM2COL_MAX_PIXELS pixels take the im2col matmul path: the numpy sum and XLA's
+    convolution's gradients agree with it."""
+    layer = conv2d(4, 3, stride, padding, dilation, b_init=initializers.normal(1.0))
+    out_shape, params = layer.init(KEY, (*in_hw, 3))
+    assert out_shape[0] * out_shape[1] <= layers.IM2COL_MAX_PIXELS
+    x = np.random.default_rng(8).normal(size=(2, *in_hw, 3)).astype(np.float32)
+    pads = ((padding, padding), (padding, padding))
+    want = numpy_conv(x, np.asarray(params["w"]), np.asarray(params["b"]), stride, pads, dilation)
+    np.testing.assert_allclose(layer.apply(params, jnp.asarray(x)), want, rtol=1e-5, atol=1e-5)
+    xla = lambda p, x: jax.lax.conv_general_dilated(x, p["w"], (stride, stride), pads, rhs_dilation=(dilation, dilation),
+                                                    dimension_numbers=("NHWC", "HWIO", "NHWC")) + p["b"]
+    g = jnp.asarray(np.random.default_rng(9).normal(size=want.shape), jnp.float32)
+    got = jax.vjp(layer.apply, params, jnp.asarray(x))[1](g)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(jax.vjp(xla, params, jnp.asarray(x))[1](g))):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("window,stride,padding", [(2, None, 0), (3, 2, 1), (3, 1, 0), (2, 2, "SAME")])
@@ -117,6 +137,30 @@ def test_batch_norm_train_and_eval():
     assert same is new_stats
     want = (x - np.asarray(new_stats["mean"])) / np.sqrt(np.asarray(new_stats["var"]) + 1e-5)
     np.testing.assert_allclose(y_eval, want, rtol=1e-4, atol=1e-4)
+
+
+def two_pass_batch_norm(params, x, eps=1e-5):
+    """The obvious batch norm in training mode: mean, then the variance around it."""
+    mean = jnp.mean(x, (0, 1, 2))
+    var = jnp.mean(jnp.square(x - mean), (0, 1, 2))
+    return (x - mean) / jnp.sqrt(var + eps) * params["scale"] + params["bias"]
+
+
+@pytest.mark.parametrize("loc,running_mean", [(2.0, 0.0), (50.0, 49.0)])
+def test_batch_norm_one_pass_equals_two_pass_with_gradients(loc, running_mean):
+    layer = batch_norm()
+    _, params, stats = layer.init(KEY, (6, 5, 3))
+    stats = {**stats, "mean": jnp.full((3,), running_mean)}
+    params = {"scale": jnp.asarray([0.5, 1.0, 2.0]), "bias": jnp.asarray([0.1, -0.2, 0.3])}
+    x = jnp.asarray(np.random.default_rng(6).normal(loc, 3.0, size=(4, 6, 5, 3)), jnp.float32)
+    g = jnp.asarray(np.random.default_rng(7).normal(size=x.shape), jnp.float32)
+    fast = jax.vjp(lambda p, x: layer.apply(p, stats, x, train=True)[0], params, x)
+    slow = jax.vjp(two_pass_batch_norm, params, x)
+    np.testing.assert_allclose(fast[0], slow[0], rtol=1e-4, atol=1e-4)
+    for got, want in zip(jax.tree.leaves(fast[1](g)), jax.tree.leaves(slow[1](g))):
+        np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+    y, _ = layer.apply(params, stats, x.astype(jnp.bfloat16), train=True)
+    assert y.dtype == jnp.bfloat16
 
 
 def test_layer_and_group_norm_equal_numpy():
