@@ -21,7 +21,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from rsmp_jax.files import write_text
 from rsmp_jax.models import build_model

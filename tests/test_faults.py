@@ -320,7 +320,7 @@ def test_bad_arguments_and_inputs_of_eval_and_predict(tmp_path, capsys):
     assert not (run / "predictions").exists()
     np.savez(tmp_path / "good.npz", map=maps)
     assert main(["predict", "--run-dir", str(run), str(tmp_path / "good.npz"), "--count", "1"]) == 0
-    assert sorted(p.name for p in (run / "predictions").iterdir()) == ["good.png"]  # was: a .tmp PNG left beside it
+    assert sorted(p.name for p in (run / "predictions").iterdir()) == ["good.npz", "good.png"]  # was: a .tmp PNG left beside it
 
 
 def test_train_refuses_a_dataset_folder_and_build_a_run_directory(tmp_path, capsys):

@@ -1,21 +1,18 @@
 """`rsmp nav all` end to end on the `smoke` config: collect -> train -> run and its reports (rsmp_jax/nav/experiment.py)."""
 
-import importlib.util
 import json
 import os
 
 import numpy as np
 import pytest
 
+from rsmp_jax.configs import load_config
 from rsmp_jax.errors import UserError
 from rsmp_jax.nav import collect, efficientnet, experiment
 
 
 def _config(name):
-    spec = importlib.util.spec_from_file_location("nav_cfg", os.path.join(os.path.dirname(__file__), "..", "experiments", "nav.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return json.loads(json.dumps(mod.get_config(name)))
+    return load_config(f"{os.path.join(os.path.dirname(__file__), '..', 'experiments', 'nav.py')}:{name}")
 
 
 def test_smoke_pipeline_writes_consistent_reports(tmp_path):

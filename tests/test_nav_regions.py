@@ -1,25 +1,19 @@
 """Region labels, topology and planner, Table 2 control and a short closed loop (rsmp_jax/nav)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from rsmp_jax.configs import load_attribute, load_config
 from rsmp_jax.errors import UserError
 from rsmp_jax.nav import building as bld
 from rsmp_jax.nav import closed_loop, collect, controller, regions, robot, topology
 from rsmp_jax.nav.regions import SRM_NAMES, prm_names, rrm_names
 
 
-def _paper_building():
-    import importlib.util
-    import os
-
-    spec = importlib.util.spec_from_file_location("nav_cfg", os.path.join(os.path.dirname(__file__), "..", "experiments", "nav.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.get_config("smoke")
-
-
-CFG = _paper_building()
+NAV_CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "nav.py"
+CFG = load_config(f"{NAV_CONFIGS}:smoke")
 B = bld.make_building(CFG["building"])
 GRID = bld.rasterise(B)
 WORLD = robot.make_world(GRID, CFG["robot"]["radius"])
@@ -212,3 +206,11 @@ def test_building_variants_differ_and_stay_valid():
     for lane in bld.lanes(v):  # every lane centre is walkable
         for p in collect.lane_points(lane, 0.5):
             assert w.free(p), (lane.name, p)
+
+
+def test_every_nav_config_passes_the_key_check():
+    """The key schema of rsmp_jax/nav/config.py and the configs of experiments/nav.py move together."""
+    from rsmp_jax.nav.config import check_config
+
+    for name in load_attribute(NAV_CONFIGS, "SIZES"):
+        check_config(load_config(f"{NAV_CONFIGS}:{name}"), f"nav.py:{name}")

@@ -234,14 +234,14 @@ def test_resnet_unet_parameter_count_equals_l2m():
     assert set(state["decoder"]) == set(params["decoder"]) - {"head"}
 
 
-@pytest.mark.parametrize("skips,width,hw", [(True, 0.125, (32, 64)), (False, 0.25, (64, 32))])
-def test_resnet_unet_shapes(skips, width, hw):
-    net = resnet_unet(5, width, skips)
+@pytest.mark.parametrize("width,hw", [(0.125, (32, 64)), (0.25, (64, 32))])
+def test_resnet_unet_shapes(width, hw):
+    net = resnet_unet(5, width)
     out_shape, params, state = abstract_init(net, (*hw, 27))
     logits, new_state, aux = jax.eval_shape(lambda p, s, x: net.apply(p, s, x, train=True), params, state,
                                             jax.ShapeDtypeStruct((2, *hw, 27), jnp.float32))
     assert out_shape == (*hw, 5) and logits.shape == (2, *hw, 5) and aux == {}
     assert jax.tree.structure(new_state) == jax.tree.structure(state)
-    assert ("lat0" in params["decoder"]) == skips and ("orig0" in params["decoder"]) == skips
+    assert "lat0" in params["decoder"] and "orig0" in params["decoder"]
     with pytest.raises(ValueError):
         net.init(KEY, (48, 64, 27))

@@ -182,7 +182,7 @@ def predict(cfg: dict, work: str, path: str, params=None, top: int = 3) -> list:
     from rsmp_jax.nav import images
 
     params = params or efficientnet.load_params(cfg.get("weights"))
-    tree, meta = load_heads(work, params, cfg["features"])
+    tree, meta = load_heads(work, params, cfg["features"], required=())
     cam = meta.get("camera", cfg["camera"])
     names, imgs = images.read_inputs(path, (cam["width"], cam["height"]))
     x = col.extract_features(params, lambda batch: batch, imgs, cfg["collect"]["batch"], cfg["features"])
@@ -194,7 +194,9 @@ def predict(cfg: dict, work: str, path: str, params=None, top: int = 3) -> list:
     return out
 
 
-def load_heads(work: str, params, pooling: str, name: str = "heads.npz") -> tuple:
+def load_heads(work: str, params, pooling: str, name: str = "heads.npz", required=HEADS) -> tuple:
+    """-> (heads tree, meta) of work/name, refused when corrupt, made on other features, or missing one
+    of the `required` heads (the closed loop needs all three; `rsmp nav predict` takes any)."""
     path = os.path.join(work, name)
     if not os.path.isfile(path):
         raise UserError(f"{path}: trained heads not found (run `rsmp nav train` first)")
@@ -209,8 +211,9 @@ def load_heads(work: str, params, pooling: str, name: str = "heads.npz") -> tupl
                 tree.setdefault(head, {}).setdefault(group, {})[leaf] = jax.numpy.asarray(z[name])
     except Exception as err:  # zipfile, numpy and json raise many types for bad bytes
         raise UserError(f"{path}: corrupt heads file ({type(err).__name__}); re-run `rsmp nav train`") from None
-    if sorted(tree) != sorted(HEADS):
-        raise UserError(f"{path}: holds the heads {sorted(tree)}, expected {sorted(HEADS)}; re-run `rsmp nav train`")
+    if not tree or set(tree) - set(HEADS) or set(required) - set(tree):
+        expected = sorted(required) if required else f"some of {sorted(HEADS)}"
+        raise UserError(f"{path}: holds the heads {sorted(tree)}, expected {expected}; re-run `rsmp nav train`")
     if meta.get("weights") != efficientnet.weights_digest(params) or meta.get("network") != efficientnet.fingerprint(pooling):
         raise UserError(f"{path}: heads were trained on features of another network; re-run `rsmp nav train`")
     return tree, meta

@@ -8,6 +8,6 @@ Shapes given to init are per example ((H, W, C) or (D,)); apply takes a batch.
 
 Modules: `init` (initialisers), `layers` (conv2d, dense, max_pool, relu, lift, sequential),
 `norm` (batch_norm, layer_norm, group_norm), `resize` (bilinear resize_bilinear, align_corners=True),
-`resnet` (ResNet-18 stages), `unet` (L2M's ResNetUNet and the skip-free encoder-decoder, with
-per-block hooks for the relationship layers).
+`resnet` (ResNet-18 stages), `unet` (L2M's ResNetUNet, with per-block hooks for the relationship
+layers). Layers also has `BlockHook`, the type of those hooks.
 """

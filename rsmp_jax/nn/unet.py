@@ -1,11 +1,11 @@
-"""L2M's ResNetUNet (Georgakis et al. 2021, after usuyama/pytorch-unet) and its skip-free twin, NHWC.
+"""L2M's ResNetUNet (Georgakis et al. 2021, after usuyama/pytorch-unet), NHWC.
 
-    net = resnet_unet(num_classes=27, width=1.0, skips=True, hooks=None)
+    net = resnet_unet(num_classes=27, width=1.0, hooks=None)
     out_shape, params, state = net.init(key, (H, W, C_in))           # H, W multiples of 32
     logits, new_state, aux = net.apply(params, state, x, train=True)  # x (B, H, W, C_in)
 
 Encoder: ResNet-18 stages layer0..layer4 (`rsmp_jax.nn.resnet`), at strides 2, 4, 8, 16, 32.
-Decoder with skips (L2M): lateral 1x1 conv-BN-ReLU on every encoder output; at each scale the
+Decoder (L2M): lateral 1x1 conv-BN-ReLU on every encoder output; at each scale the
 decoder map is upsampled x2 (bilinear, align_corners) and concatenated with the lateral of the
 same resolution, then a 3x3 conv-BN-ReLU (L2M's convrelu is Conv2d -> BatchNorm2d -> ReLU):
 
@@ -18,9 +18,7 @@ same resolution, then a 3x3 conv-BN-ReLU (L2M's convrelu is Conv2d -> BatchNorm2
 | full  | up(up0) ++ orig1(orig0(x))            | 64                     | H          |
 | head  | 1x1 conv of full                      | num_classes            | H          |
 
-orig0, orig1 are the full-resolution branch (3x3 conv-BN-ReLU, 64 channels each). With skips=False
-(the SSCNav-style encoder-decoder) there are no laterals, no concatenations and no full-resolution
-branch: the same blocks see only the upsampled decoder map.
+orig0, orig1 are the full-resolution branch (3x3 conv-BN-ReLU, 64 channels each).
 
 hooks: optional `hooks(block_name) -> BlockHook | None`, asked once for each of the ten blocks
 layer0..layer4, up3..up0, full; a hook is initialised with that block's feature shape and runs on that block's output (before any
@@ -70,16 +68,15 @@ def _upsample2(x):
     return resize_bilinear(x, (2 * x.shape[1], 2 * x.shape[2]))
 
 
-def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
+def resnet_unet(num_classes: int, width: float = 1.0,
                 hooks: Callable[[str], "BlockHook | None"] | None = None) -> Module:
     c = lambda n: scaled(n, width)
     encoder = resnet18_stages(width)
     layers = {"up3": conv_relu(c(512), 3, 1), "up2": conv_relu(c(256), 3, 1),
               "up1": conv_relu(c(256), 3, 1), "up0": conv_relu(c(128), 3, 1),
-              "full": conv_relu(c(64), 3, 1)}
-    if skips:
-        layers.update({f"lat{name[-1]}": conv_relu(c(ch), 1, 0) for name, ch in _LATERAL.items()})
-        layers.update({"orig0": conv_relu(c(64), 3, 1), "orig1": conv_relu(c(64), 3, 1)})
+              "full": conv_relu(c(64), 3, 1),
+              "orig0": conv_relu(c(64), 3, 1), "orig1": conv_relu(c(64), 3, 1),
+              **{f"lat{name[-1]}": conv_relu(c(ch), 1, 0) for name, ch in _LATERAL.items()}}
     head = conv2d(num_classes, 1, 1, 0)
     hook_of = {name: hooks(name) for name in ENCODER_BLOCKS + DECODER_BLOCKS} if hooks else {}
     hook_of = {name: hook for name, hook in hook_of.items() if hook is not None}
@@ -106,15 +103,13 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
             shape, params["encoder"][name], state["encoder"][name] = stage.init(next(keys), shape)
             add_hook(name, shape)
             shapes[name] = shape
-        if skips:
-            shapes = {name: dec(f"lat{name[-1]}", s) for name, s in shapes.items()}
-            full_shape = dec("orig1", dec("orig0", tuple(in_shape)))
+        shapes = {name: dec(f"lat{name[-1]}", s) for name, s in shapes.items()}
+        full_shape = dec("orig1", dec("orig0", tuple(in_shape)))
         shape = shapes["layer4"]
         for name, (joins, _) in _UP.items():
-            shape = (2 * shape[0], 2 * shape[1], shape[2] + (shapes[joins][2] if skips else 0))
-            shape = dec(name, shape)
+            shape = dec(name, (2 * shape[0], 2 * shape[1], shape[2] + shapes[joins][2]))
             add_hook(name, shape)
-        shape = (2 * shape[0], 2 * shape[1], shape[2] + (full_shape[2] if skips else 0))
+        shape = (2 * shape[0], 2 * shape[1], shape[2] + full_shape[2])
         shape = dec("full", shape)
         add_hook("full", shape)
         shape, params["decoder"]["head"] = head.init(next(keys), shape)
@@ -143,15 +138,11 @@ def resnet_unet(num_classes: int, width: float = 1.0, skips: bool = True,
             y, new_state["encoder"][name] = stage.apply(params["encoder"][name], state["encoder"][name],
                                                         y, train=train)
             y = feats[name] = hooked(name, y)
-        if skips:
-            feats = {name: dec(f"lat{name[-1]}", f) for name, f in feats.items()}
+        feats = {name: dec(f"lat{name[-1]}", f) for name, f in feats.items()}
         y = feats["layer4"]
         for name, (joins, _) in _UP.items():
-            y = _upsample2(y)
-            y = hooked(name, dec(name, jnp.concatenate([y, feats[joins]], -1) if skips else y))
-        y = _upsample2(y)
-        if skips:
-            y = jnp.concatenate([y, dec("orig1", dec("orig0", x))], -1)
+            y = hooked(name, dec(name, jnp.concatenate([_upsample2(y), feats[joins]], -1)))
+        y = jnp.concatenate([_upsample2(y), dec("orig1", dec("orig0", x))], -1)
         y = hooked("full", dec("full", y))
         return head.apply(params["decoder"]["head"], y), new_state, aux
 
