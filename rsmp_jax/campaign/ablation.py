@@ -53,14 +53,12 @@ def val_curve(config: dict, run_dir: Path, points: int = CURVE_POINTS):
     """An on_checkpoint callback that scores the val split about `points` times along the run (at
     checkpoints) and keeps run_dir/curve-val.jsonl: one {"step", "all_mIoU", ..., "unobserved_mAcc"}
     a line. Steps already in the file (a resumed run) are not scored again."""
-    model = build_model(config)
-    evaluator = Evaluator(open_checked_split(config, "val"), model, config["train"]["eval_batch_size"])
-    tc = config["train"]
-    total = tc["epochs"] * (open_checked_split(config, config["data"]["train_split"]).num_maps // tc["batch_size"])
-    every = tc["checkpoint_every"] * max(1, round(total / points / tc["checkpoint_every"]))
+    evaluator = Evaluator(open_checked_split(config, "val"), build_model(config), config["train"]["eval_batch_size"])
+    every_checkpoint = config["train"]["checkpoint_every"]
     path = Path(run_dir) / CURVE
 
-    def record(step, params, state):
+    def record(step, total, params, state):
+        every = every_checkpoint * max(1, round(total / points / every_checkpoint))
         curve = read_curve(run_dir)
         if (step % every and step != total) or any(point["step"] == step for point in curve):
             return

@@ -76,7 +76,7 @@ def train(config: dict, run_dir, *, progress: bool = True, on_checkpoint=None) -
 def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None, on_checkpoint=None) -> dict:
     """Train to the end (or resume and finish); -> {"step", "total_steps", last logged metrics}.
     Process 0 holds the run directory's lock throughout (a second `rsmp train` on it exits 2).
-    `on_checkpoint(step, params, state)`, if given, runs on process 0 after each checkpoint is saved
+    `on_checkpoint(step, total_steps, params, state)`, if given, runs on process 0 after each checkpoint is saved
     (rsmp ablation evaluates the val split there for the training curves)."""
     primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
     with rundir.locked(run_dir, create=True) if primary else contextlib.nullcontext():
@@ -145,7 +145,7 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
                     save_checkpoint(ckpt, jax.device_get(train_state), {**meta, "step": step})
                     last_saved = step
                     if on_checkpoint is not None:
-                        on_checkpoint(step, train_state["params"], train_state["state"])
+                        on_checkpoint(step, total, train_state["params"], train_state["state"])
     summary["step"] = step
     return summary
 
