@@ -1,22 +1,29 @@
-"""Sizing the cpu protocol's training budget on the val split (issue 11), never on test.
+"""Sizing the cpu protocol's training budget and schedule on the val split (issue 11), never on test.
 
     rsmp train --config experiments/cpu_budget.py:m0-e6 --run-dir runs/cpu_budget-m0-e6
     rsmp eval --run-dir runs/cpu_budget-m0-e6 --split val
 
-ARG is VARIANT-eEPOCHS: the cpu protocol's config of VARIANT (experiments/map_prediction.py) trained
-for EPOCHS epochs instead of the protocol's, under its own protocol name "cpu_budget" so that its
-runs never fill the cpu tables. Its eval split is val.
+ARG is VARIANT-eEPOCHS[-dDECAY]: the cpu protocol's config of VARIANT (experiments/map_prediction.py)
+trained for EPOCHS epochs instead of the protocol's, optionally with the learning rate multiplied by
+DECAY after every epoch (train key "lr_decay_per_epoch"), under its own protocol name "cpu_budget" so
+that its runs never fill the cpu tables. Its eval split is val.
 """
+
+import re
 
 from map_prediction import make_config
 
+ARG = re.compile(r"(?P<variant>.+)-e(?P<epochs>[1-9][0-9]*)(-d(?P<decay>0\.[0-9]+|1))?")
+
 
 def get_config(arg=None):
-    variant, sep, epochs = (arg or "m0-e3").rpartition("-e")
-    if not sep or not epochs.isdigit() or int(epochs) < 1:
-        raise ValueError(f"expected VARIANT-eEPOCHS (e.g. m0-e6), got {arg!r}")
-    config = make_config("cpu", variant)
+    match = ARG.fullmatch(arg or "m0-e3")
+    if match is None:
+        raise ValueError(f"expected VARIANT-eEPOCHS[-dDECAY] (e.g. m0-e6 or m0-e6-d0.7), got {arg!r}")
+    config = make_config("cpu", match["variant"])
     config.update(name=f"cpu_budget.py:{arg}", protocol="cpu_budget")
-    config["train"]["epochs"] = int(epochs)
+    config["train"]["epochs"] = int(match["epochs"])
+    if match["decay"] is not None:
+        config["train"]["lr_decay_per_epoch"] = float(match["decay"])
     config["data"]["eval_split"] = "val"
     return config
