@@ -89,7 +89,7 @@ def test_evaluator_equals_a_numpy_loop_on_all_and_unobserved_cells():
     assert result["maps"] == 7 and result["all"]["cells"] == 7 * 8 * 8
 
 
-def fake_run(root, name, protocol, variant, miou, seed=None):
+def fake_run(root, name, protocol, variant, miou, seed=None, **beyond_paper):
     run = root / name
     run.mkdir()
     config = {"name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant}
@@ -100,7 +100,7 @@ def fake_run(root, name, protocol, variant, miou, seed=None):
     confusion[0, 1] = 1
     result = {"config": variant, "split": "test", "step": 12, "maps": 3, "all": scores(confusion),
               "unobserved": scores(confusion)}
-    result["all"]["mIoU"] = miou
+    result["all"].update(mIoU=miou, **beyond_paper)
     (run / "metrics-test.json").write_text(json.dumps(result))
     return result
 
@@ -108,17 +108,20 @@ def fake_run(root, name, protocol, variant, miou, seed=None):
 def test_tables_come_from_run_directories(tmp_path):
     runs = tmp_path / "runs"
     runs.mkdir()
-    result = fake_run(runs, "cpu-m0", "cpu", "m0", 0.1234)
+    result = fake_run(runs, "cpu-m0", "cpu", "m0", 0.1234, objects_through_walls=0.05, ece=0.031)
+    fake_run(runs, "cpu-m1", "cpu", "m1", 0.2)  # evaluated before the columns beyond the paper existed
     fake_run(runs, "paper-m0", "paper", "m0", 0.9)  # another protocol: not in the cpu tables
     tables = {"t": {"title": "T", "figures": ("iou",), "rows": [("M0", "m0", "base", (24.87, 0.3845, 33.18)),
-                                                                ("M1", "m1", "more", (25.79, 0.3959, 33.83))]}}
+                                                                ("M1", "m1", "more", (25.79, 0.3959, 33.83)),
+                                                                ("M2", "m2", "", (25.97, 0.3987, 34.20))]}}
     path, figure = write_tables(tables, runs, "cpu", tmp_path / "out")
     assert figure.name == "t-iou.png" and figure.read_bytes()[:4] == b"\x89PNG"
     text = path.read_text()
     m0 = next(line for line in text.splitlines() if line.startswith("| M0 "))
     assert "| 12.34 |" in m0 and f"{result['all']['mF1']:.4f}" in m0 and "24.87" in m0 and "90.00" not in text
-    assert "../runs/cpu-m0" in m0
-    assert "not run" in next(line for line in text.splitlines() if line.startswith("| M1 "))
+    assert "../runs/cpu-m0" in m0 and "| 5.00 | 3.10 |" in m0  # objects through walls, ECE
+    assert "| - | - |" in next(line for line in text.splitlines() if line.startswith("| M1 "))
+    assert "not run" in next(line for line in text.splitlines() if line.startswith("| M2 "))
     assert "| cells |" in per_class_table(result, "x") and "| 26 | clothes |" in per_class_table(result, "x")
     fake_run(runs, "cpu-m0-again", "cpu", "m0", 0.2)
     with pytest.raises(UserError, match="two runs of cpu.py:m0"):

@@ -27,6 +27,7 @@ from rsmp_jax.train.rundir import read_config, read_log
 
 SPLIT = "test"
 CURVE = "curve-val.jsonl"  # val scores along a run (rsmp_jax.campaign.ablation.val_curve)
+BEYOND_PAPER = ("objects_through_walls", "ece")  # columns after the paper's (rsmp_jax.eval.metrics)
 METRIC_NAMES = {"iou": "IoU", "f1": "F1", "acc": "Acc"}
 
 
@@ -65,8 +66,12 @@ def curves(seeds: list, read) -> tuple:
 
 
 def summary(runs: list, subset: str, key: str) -> tuple:
-    """(mean, sample standard deviation or None for one run, n) of a metric over seeds."""
-    values = np.array([result[subset][key] for _, result, _ in runs], float)
+    """(mean, sample standard deviation or None for one run, n) of a metric over seeds; a mean of
+    None when a run lacks the metric (evaluated before it existed) or has it undefined."""
+    values = [result[subset].get(key) for _, result, _ in runs]
+    if any(v is None for v in values):
+        return None, None, len(values)
+    values = np.array(values, float)
     return float(values.mean()), (float(values.std(ddof=1)) if len(values) > 1 else None), len(values)
 
 
@@ -112,19 +117,22 @@ def table_markdown(table: dict, runs: dict, protocol: str, out_dir) -> str:
              "directories linked below), mean ± sample standard deviation over n seeds; paper: its "
              "MP3D/Habitat dataset, one run, so only the orderings compare. mIoU and mAcc in %, mF1 as a "
              "fraction; means over the classes present in the ground truth; 'all' counts every cell, "
-             "'unobs.' only cells unobserved in the input.", "",
+             "'unobs.' only cells unobserved in the input. Beyond the paper (docs/training.md), all cells, "
+             "in %: walls = objects through walls (predicted object cells that are structure or void in the "
+             "truth), ECE = expected calibration error of the top-1 probability.", "",
              "| method | | n | mIoU all | mF1 all | mAcc all | mIoU unobs. | mF1 unobs. | mAcc unobs. "
-             "| paper mIoU | paper mF1 | paper mAcc | runs |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| walls | ECE | paper mIoU | paper mF1 | paper mAcc | runs |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, variant, description, paper in table["rows"]:
         if variant in runs:
             seeds = runs[variant]
             ours = [str(len(seeds))] + [mean_std(seeds, subset, key) for subset in ("all", "unobserved")
                                         for key in ("mIoU", "mF1", "mAcc")]
+            ours += [mean_std(seeds, "all", key) for key in BEYOND_PAPER]
             link = ", ".join(f"[{run_dir.name}]({os.path.relpath(run_dir, out_dir)}) (step {result['step']})"
                              for run_dir, result, _ in seeds)
         else:
-            ours, link = ["0", "not run"] + [""] * 5, ""
+            ours, link = ["0", "not run"] + [""] * (5 + len(BEYOND_PAPER)), ""
         theirs = [f"{paper[0]:.2f}", f"{paper[1]:.4f}", f"{paper[2]:.2f}"]
         lines.append(f"| {label} | {description} | " + " | ".join(ours + theirs) + f" | {link} |")
     orderings = table.get("orderings", ())
