@@ -29,7 +29,9 @@ PROTOCOLS = {
     # chosen on val on the current dataset (experiments/cpu_budget.py, records in
     # experiments/results/runs/cpu_budget-*): m0 val mIoU all / unobserved 19.16 / 7.56 after 3
     # epochs, 19.80 / 7.83 after 6, 20.03 / 7.36 after 10, No Prediction 14.37 / 1.00; 6 is the knee
-    # (3,600 steps).
+    # (3,600 steps). A per-epoch rate decay did not help on val (m0, 6 epochs: x0.7 per epoch 19.63 /
+    # 7.60, x0.5 18.39 / 7.22, against 19.80 / 7.83 constant; records cpu_budget-m0-e6-d0.*), so the
+    # rate stays constant.
     "cpu": {"width": 0.25, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
             "checkpoint_every": 100, "log_every": 10},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
