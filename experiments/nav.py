@@ -5,7 +5,8 @@
     rsmp nav all --config experiments/nav.py:full --work data/nav/full --out experiments/results/nav/full
     rsmp nav all --config experiments/nav.py:smoke     # seconds; what the tests run
 
-The paper's building (Figure 9): one corridor, four rooms, two aisles a room. Rooms 1..4 are laid
+The paper's building (Figure 9): one corridor, four rooms, two aisles a room (room "x": metres along
+the corridor from its start; side +1: its left = north). Rooms 1..4 are laid
 out so that the Room 1 -> 2 -> 3 -> 4 run turns as in Figure 10 (exit left, enter right, ...).
 """
 
@@ -13,12 +14,12 @@ BUILDING = dict(
     corridor_length=17.0, corridor_width=2.0, wall=0.2, door_width=1.0, aisle_width=1.2, clearance=0.1,
     resolution=0.05, furniture_seed=0, appearance_seed=0, lighting=1.0,
     rooms=[
-        dict(side=-1, x=12.6, width=4.0, depth=4.6, door_west=True, style="office"),     # Room 1, south-east
-        dict(side=+1, x=9.2, width=4.0, depth=4.6, door_west=True, style="bedroom"),     # Room 2, north
-        dict(side=-1, x=5.0, width=4.0, depth=4.6, door_west=True, style="living"),      # Room 3, south
-        dict(side=+1, x=0.8, width=4.0, depth=4.6, door_west=True, style="kitchen"),     # Room 4, north-west
+        dict(side=-1, x=11.9, width=4.0, depth=4.6, door_west=True, style="office"),     # Room 1, south-east
+        dict(side=+1, x=8.5, width=4.0, depth=4.6, door_west=True, style="bedroom"),     # Room 2, north
+        dict(side=-1, x=4.3, width=4.0, depth=4.6, door_west=True, style="living"),      # Room 3, south
+        dict(side=+1, x=0.1, width=4.0, depth=4.6, door_west=True, style="kitchen"),     # Room 4, north-west
     ],
-    pictures=[(2.5, False), (8.0, True), (11.0, False), (15.5, True)],  # (x, on the north wall) in the corridor
+    pictures=[(1.8, False), (7.3, True), (10.3, False), (14.8, True)],  # (m along the corridor, on its left = north wall)
 )
 
 CAMERA = dict(width=128, height=128, hfov_deg=90.0, height_m=1.0, max_depth=20.0)

@@ -82,9 +82,14 @@ def test_planner_on_the_paper_graph():
 def test_topology_file_gives_the_same_plans_and_refuses_bad_values(tmp_path):
     g = topology.build_graph(B)
     path = tmp_path / "building.json"
-    path.write_text(topology.topology_json(g))
+    path.write_text(topology.topology_json(topology.building_spec(B)))
     h = topology.load_topology(str(path))
     assert h.nodes == g.nodes and h.edges == g.edges and topology.rrm_class_names(h) == rrm_names(B)
+    # the one-corridor form of the file ("corridor", doors without "corridor") reads the same
+    spec = topology.building_spec(B)
+    old = dict({k: v for k, v in spec.items() if k != "corridors"}, corridor="C",
+               doors=[{k: v for k, v in d.items() if k != "corridor"} for d in spec["doors"]])
+    assert topology.graph_from_spec(old) == h
     for start in ("C",) + g.nodes[:-1]:
         for goal in g.nodes[:-1]:
             if goal != start:
@@ -99,7 +104,8 @@ def test_topology_file_gives_the_same_plans_and_refuses_bad_values(tmp_path):
     assert plan.regions == ("office", "hall", "lab", "lab_back")
     assert [leg.expect for leg in plan.legs] == [{"RR13": 1}, {"RR21": -1}, {"L11": 1}, {}]
     for bad, match in ((dict(spec, doors=[{"room": "office", "along_m": 2.0, "side": "up"}]), "doors\\[0\\].side 'up'"),
-                       (dict(spec, regions=["hall", "lab"]), "must end with the corridor"),
+                       (dict(spec, regions=["lab", "office"]), "corridors \\['hall'\\] must be regions"),
+                       (dict(spec, doors=[{"room": "hall", "along_m": 2.0, "side": "left"}]), "other than its corridor"),
                        (dict(spec, corners=[{"from": "lab", "to": "attic", "turn": "left"}]), "'attic'")):
         with pytest.raises(UserError, match=match):
             topology.graph_from_spec(bad)

@@ -1,21 +1,34 @@
-"""The navigation building: one straight corridor, rooms off both sides, two aisles a room.
+"""The navigation building: corridor segments (straight, bent in an L, or branching in a T), rooms
+off both sides of them, two aisles a room.
 
 Geometry is plain data in world metres (frames.py: x, y on the floor, yaw from +x to +y). The
-corridor runs along +x; each room hangs off its south (side = -1) or north (side = +1) wall
-through a door. Inside a room, aisle "A" runs from the door straight into the room along one
-side wall, aisle "B" runs along the far wall, meeting A in an L (the paper's Figure 5); the rest
-of the room is furniture. Every walkable strip has a centre line (a `Lane`), which the side
-labels (SRM) and the controller refer to.
+first corridor segment runs along +x; a later one starts at the far end of an earlier one and
+turns left or right (a bend, an L) or leaves from its side (a branch, a T junction). Each room
+hangs off the left (side = +1) or right (side = -1) wall of its corridor segment, seen walking
+the segment from its start, through a door. Inside a room, aisle "A" runs from the door straight
+into the room along one side wall, aisle "B" runs along the far wall, meeting A in an L (the
+paper's Figure 5); the rest of the room is furniture. Every walkable strip has a centre line (a
+`Lane`), which the side labels (SRM) and the controller refer to; all lanes are axis-aligned.
 
     building = make_building(config)          # config: experiments/nav.py BUILDING-like dict
     scene = to_scene(building)                # a rsmp_jax.sim Scene; render with palette(building, PALETTE)
+
+Config: corridor_length / corridor_width (the first segment), optionally `corridors`: a list of
+segments, the first {"length"}, the others {"length", "parent": index, "joint": "bend" | "branch",
+"side": +1 left / -1 right, "at": m along the parent (branch only)}, each with an optional
+"width"; rooms {"side", "x" (m along the segment from its start), "width", "depth", "door_west"
+(door at the segment-start end of the room), "style", optional "corridor" (segment index, 0),
+"look" (which room appearance, default by index)}; pictures (x along, on the left wall[, segment]).
+`connections(b)` lists the doors (rooms and branches) and corners (room Ls and bends) the
+rotation recognition regions and the topology are made of.
 
 `rasterise` returns the cell rasters of a `rsmp_jax.sim.scene.Scene` (labels uint8 class ids,
 heights / bottoms float32 metres, material / floor_material int32 ids into `MATERIALS`, and the
 resolution m); `to_scene` wraps them as a Scene for the project's renderer and `palette` appends
 the building's appearances to the renderer's palette.
 `variant(config, seed)` draws an unseen building: room order, sizes, door sides, furniture,
-and the appearance seed handed to the renderer (textures, lighting).
+and the appearance seed handed to the renderer (textures, lighting); `generate(base, seed)` draws a
+whole new layout (buildings.py's many-building experiment).
 """
 
 from dataclasses import dataclass
@@ -28,6 +41,7 @@ from rsmp_jax.errors import UserError
 CEILING = 2.6          # walls reach the ceiling, so rays never pass over them
 DOOR_HEIGHT = 2.1      # door openings have a lintel from here to the ceiling
 ROBOT_HEIGHT = 1.2     # solids whose bottom is above this do not block the robot
+MARGIN = 0.5           # void around the building, m
 # The building's own appearances, appended to the renderer's palette (rsmp_jax.sim.materials):
 # (name, colour, second colour, texture pattern, pattern period m). Variants jitter the colours.
 MATERIAL_ROWS = (
@@ -52,9 +66,25 @@ MATERIAL_ROWS = (
     ("white_laminate", (238, 238, 238), (222, 222, 222), "plain", 1.00),
     ("plant_leaves", (55, 125, 50), (30, 80, 30), "noise", 0.04),
     ("screen", (22, 22, 28), (40, 40, 50), "plain", 1.00),
+    # added for generated buildings (rows above keep their ids): more corridor segments and rooms
+    ("corridor2_wall", (190, 206, 214), (176, 192, 200), "noise", 0.08),
+    ("corridor3_wall", (222, 200, 214), (208, 186, 200), "noise", 0.08),
+    ("end_wall_2", (70, 120, 90), (50, 95, 70), "tiles", 0.30),
+    ("end_wall_3", (60, 80, 140), (200, 200, 210), "stripes_z", 0.30),
+    ("room5_floor", (170, 60, 60), (140, 45, 45), "tiles", 0.25),
+    ("room5_wall", (200, 230, 230), (186, 216, 216), "noise", 0.08),
+    ("room6_floor", (60, 110, 70), (45, 90, 55), "noise", 0.04),
+    ("room6_wall", (240, 228, 200), (226, 214, 186), "stripes_z", 0.20),
+    ("room7_floor", (200, 170, 110), (170, 140, 90), "planks", 0.12),
+    ("room7_wall", (150, 150, 185), (138, 138, 172), "noise", 0.08),
+    ("room8_floor", (80, 90, 120), (60, 70, 100), "tiles", 0.45),
+    ("room8_wall", (235, 190, 140), (220, 176, 128), "noise", 0.08),
 )
 MATERIALS = tuple(row[0] for row in MATERIAL_ROWS)
 MATERIAL_ID = {name: i for i, name in enumerate(MATERIALS)}  # ids relative to the appended rows
+LOOKS = 8              # room appearances room<k>_floor / room<k>_wall
+CORRIDOR_WALLS = ("corridor_wall", "corridor2_wall", "corridor3_wall")
+END_WALLS = ("end_wall_east", "end_wall_2", "end_wall_3")
 # Furniture of each room style: (class name, height m, material); pieces are laid along the aisles.
 STYLES = {
     "office": (("table", 0.75, "wood"), ("cabinet", 1.6, "white_laminate"), ("chair", 0.9, "fabric")),
@@ -62,6 +92,7 @@ STYLES = {
     "living": (("sofa", 0.8, "fabric"), ("tv_monitor", 1.2, "screen"), ("table", 0.5, "wood")),
     "kitchen": (("counter", 0.9, "white_laminate"), ("appliances", 1.8, "metal"), ("stool", 0.7, "wood")),
 }
+_DIRS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # quarter-turn directions: +x, +y, -x, -y
 
 
 @dataclass(frozen=True)
@@ -89,10 +120,44 @@ class Lane:
 
 
 @dataclass(frozen=True)
+class _Frame:
+    """A corridor segment's local frame: u along the segment from `origin`, v to its left."""
+    origin: tuple
+    q: int  # direction index into _DIRS
+
+    def point(self, u, v) -> tuple:
+        (dx, dy), (nx, ny) = _DIRS[self.q % 4], _DIRS[(self.q + 1) % 4]
+        return (self.origin[0] + u * dx + v * nx, self.origin[1] + u * dy + v * ny)
+
+    def rect(self, u0, v0, u1, v1) -> tuple:
+        (ax, ay), (bx, by) = self.point(u0, v0), self.point(u1, v1)
+        return (min(ax, bx), min(ay, by), max(ax, bx), max(ay, by))
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """A corridor segment: its `lane` (the semantic region of that name), `floor` rect (the lane's
+    strip, plus the corner square at a bend), the `joint` to its `parent` segment ("" for the
+    first, "bend" at the parent's far end, "branch" from the parent's side at `at` m along it),
+    `side` (+1 left / -1 right: the bend's turn or the branch's side of the parent), the walls
+    `ends` ((rect, material) at dead ends) and its wall `material`."""
+    lane: Lane
+    floor: tuple
+    parent: int
+    joint: str
+    side: int
+    at: float
+    ends: tuple
+    material: str
+
+
+@dataclass(frozen=True)
 class Room:
-    """Room `index` (1-based). `interior` (x0, y0, x1, y1) inside the walls; the door is centred at
-    (door_x, door_y) in the corridor wall; `aisle_a` runs from the door line to the far wall,
-    `aisle_b` along the far wall from the corner (at `aisle_a.end`) to the other side wall."""
+    """Room `index` (1-based) off corridor segment `host`, on its `side`. `interior` (x0, y0, x1, y1)
+    inside the walls; the door is centred at (door_x, door_y) in the corridor wall, `door_u` m
+    along the host segment; `doorway` is the opening, `frame` the opening with its jambs, `leaf` the
+    open door leaf; `aisle_a` runs from the host's centre line to the far wall, `aisle_b` along the
+    far wall from the corner (at `aisle_a.end`) to the other side wall; `look` picks room<look>_*."""
     index: int
     side: int
     interior: tuple
@@ -102,47 +167,60 @@ class Room:
     aisle_b: Lane
     style: str
     furniture: tuple  # ((x0, y0, x1, y1), class id, height m, material id) per piece
+    host: int = 0
+    door_u: float = 0.0
+    doorway: tuple = ()
+    frame: tuple = ()
+    leaf: tuple = ()
+    look: int = 1
 
 
 @dataclass(frozen=True)
 class Building:
     size: tuple            # (width x, height y) of the map, m
-    corridor: Lane         # centre line along +x
+    corridors: tuple       # Corridor segments; the first has no parent, each parent comes before its children
     rooms: tuple           # Room per index 1..n, in index order
     wall: float            # wall thickness, m
     door_width: float
     resolution: float      # m per raster cell
     appearance_seed: int   # colour variant of the materials, for the renderer
     lighting: float        # the renderer's light level (1 = normal)
-    pictures: tuple        # ((x0, y0, x1, y1), material id) wall sections decorated as pictures
+    pictures: tuple        # ((x0, y0, x1, y1), material id) thin frames on the corridor walls' faces
+
+    @property
+    def corridor(self) -> Lane:
+        """The first corridor segment's lane."""
+        return self.corridors[0].lane
 
     def room(self, index: int) -> Room:
         return self.rooms[index - 1]
 
 
-def _room(index, spec, corridor_y0, corridor_y1, cfg, rng) -> Room:
-    side, x0, width, depth = int(spec["side"]), float(spec["x"]), float(spec["width"]), float(spec["depth"])
-    wall, aw = cfg["wall"], cfg["aisle_width"]
-    door_on_west = bool(spec.get("door_west", True))
-    if side < 0:
-        y_near, y_far = corridor_y0 - wall, corridor_y0 - wall - depth
-    else:
-        y_near, y_far = corridor_y1 + wall, corridor_y1 + wall + depth
-    interior = (x0, min(y_near, y_far), x0 + width, max(y_near, y_far))
-    door_x = x0 + aw / 2 if door_on_west else x0 + width - aw / 2
-    door_y = corridor_y0 - wall / 2 if side < 0 else corridor_y1 + wall / 2
-    far_inner = y_far + aw / 2 if side < 0 else y_far - aw / 2  # centre line of aisle B
-    # aisle A's centre line is the door axis, from the corridor centre line to the corner with B
-    a = Lane(f"R{index}A", (door_x, (corridor_y0 + corridor_y1) / 2), (door_x, far_inner), aw / 2)
-    b_end_x = x0 + width - 0.3 if door_on_west else x0 + 0.3
-    b = Lane(f"R{index}B", (door_x, far_inner), (b_end_x, far_inner), aw / 2)
-    furniture = _furnish(interior, a, b, side, door_on_west, spec["style"], cfg, rng)
-    return Room(index, side, interior, door_x, door_y, a, b, spec["style"], furniture)
+@dataclass(frozen=True)
+class Door:
+    """A side opening of corridor lane `host`, `along` m from its start, on its `side`, into `lane`
+    (a room's aisle A or a branch segment), which starts on the host's centre line."""
+    host: Lane
+    lane: Lane
+    side: int
+    along: float
+
+
+def connections(b: Building) -> tuple:
+    """-> (doors, corners): the Doors of the rooms (index order) then of the branches; the corners
+    (lane a, lane b: a ends where b starts, turning 90 degrees) of the rooms (A -> B) then of the bends."""
+    lanes_ = [c.lane for c in b.corridors]
+    doors = [Door(lanes_[r.host], r.aisle_a, r.side, r.door_u) for r in b.rooms]
+    doors += [Door(lanes_[c.parent], c.lane, c.side, c.at) for c in b.corridors if c.joint == "branch"]
+    corners = [(r.aisle_a, r.aisle_b) for r in b.rooms]
+    corners += [(lanes_[c.parent], c.lane) for c in b.corridors if c.joint == "bend"]
+    return tuple(doors), tuple(corners)
 
 
 def _furnish(interior, a: Lane, b: Lane, side, door_on_west, style, cfg, rng) -> tuple:
     """Pieces filling the room outside the aisles, a clearance away from them, in a row along A
-    and a row along B, so the aisle edges are lined with furniture like a real room."""
+    and a row along B, so the aisle edges are lined with furniture like a real room. Coordinates
+    are the host segment's local (u, v) frame."""
     if style not in STYLES:
         raise UserError(f"building config: unknown room style {style!r} (known: {sorted(STYLES)})")
     clear = cfg["clearance"]
@@ -172,35 +250,144 @@ def _furnish(interior, a: Lane, b: Lane, side, door_on_west, style, cfg, rng) ->
     return tuple(pieces)
 
 
+def _corridor_specs(cfg) -> list:
+    specs = cfg.get("corridors") or [dict(length=cfg["corridor_length"])]
+    out = []
+    for k, s in enumerate(specs):
+        s = dict(s, width=float(s.get("width", cfg["corridor_width"])), length=float(s["length"]))
+        if k == 0 and s.get("parent") is not None:
+            raise UserError("building config: corridors[0] is the first segment and has no parent")
+        if k > 0:
+            parent = s.get("parent")
+            if not isinstance(parent, int) or not 0 <= parent < k or s.get("joint") not in ("bend", "branch") \
+                    or s.get("side") not in (1, -1):
+                raise UserError(f"building config: corridors[{k}] needs parent (an earlier index), "
+                                f"joint ('bend' or 'branch') and side (+1 or -1), got {s}")
+            if s["joint"] == "branch" and not 0 < float(s.get("at", -1)) < out[parent]["length"]:
+                raise UserError(f"building config: corridors[{k}].at must lie inside its parent segment")
+        out.append(s)
+    bends = [s["parent"] for s in out[1:] if s["joint"] == "bend"]
+    if len(bends) != len(set(bends)):
+        raise UserError("building config: two bends at the end of one segment")
+    return out
+
+
+def _layout(cfg, origin) -> tuple:
+    """Corridors, rooms and pictures with the first segment's start at `origin`."""
+    rng = np.random.default_rng(int(cfg.get("furniture_seed", 0)))
+    wall, aw = float(cfg["wall"]), float(cfg["aisle_width"])
+    specs = _corridor_specs(cfg)
+    frames, corridors = [], []
+    names = ["C"] if len(specs) == 1 else [s.get("name", f"C{k + 1}") for k, s in enumerate(specs)]
+    bend_child = {s["parent"]: s for s in specs[1:] if s["joint"] == "bend"}
+    for k, s in enumerate(specs):
+        hw = s["width"] / 2
+        if k == 0:
+            f, u_lo, at = _Frame(tuple(origin), 0), 0.0, 0.0
+        else:
+            pf, ps = frames[s["parent"]], specs[s["parent"]]
+            at = ps["length"] if s["joint"] == "bend" else float(s["at"])
+            f = _Frame(pf.point(at, 0.0), pf.q + int(s["side"]))
+            u_lo = -ps["width"] / 2 if s["joint"] == "bend" else 0.0
+        frames.append(f)
+        length = s["length"]
+        u_hi = length + (bend_child[k]["width"] / 2 if k in bend_child else 0.0)
+        ends = []
+        if k == 0:
+            ends.append((f.rect(-wall, -hw, 0.0, hw), "end_wall_west"))
+        if k not in bend_child:
+            ends.append((f.rect(length, -hw, length + wall, hw), END_WALLS[k % len(END_WALLS)]))
+        lane = Lane(names[k], f.point(0.0, 0.0), f.point(length, 0.0), hw)
+        corridors.append(Corridor(lane, f.rect(u_lo, -hw, u_hi, hw), -1 if k == 0 else int(s["parent"]),
+                                  "" if k == 0 else s["joint"], 0 if k == 0 else int(s["side"]), at, tuple(ends),
+                                  CORRIDOR_WALLS[k % len(CORRIDOR_WALLS)]))
+    rooms = []
+    half, jamb = float(cfg["door_width"]) / 2, 0.1
+    for i, spec in enumerate(cfg["rooms"]):
+        host = int(spec.get("corridor", 0))
+        if not 0 <= host < len(specs):
+            raise UserError(f"building config: room {i + 1}'s corridor {host} does not exist")
+        f, hw = frames[host], specs[host]["width"] / 2
+        side, x0, width, depth = int(spec["side"]), float(spec["x"]), float(spec["width"]), float(spec["depth"])
+        near, far = hw + wall, hw + wall + depth
+        door_on_west = bool(spec.get("door_west", True))
+        interior = (x0, near, x0 + width, far) if side > 0 else (x0, -far, x0 + width, -near)
+        door_u = x0 + aw / 2 if door_on_west else x0 + width - aw / 2
+        far_inner = side * (far - aw / 2)  # centre line of aisle B
+        # local lanes; aisle A's centre line is the door axis, from the corridor centre line to the corner with B
+        a = Lane("", (door_u, 0.0), (door_u, far_inner), aw / 2)
+        b_end = x0 + width - 0.3 if door_on_west else x0 + 0.3
+        bb = Lane("", (door_u, far_inner), (b_end, far_inner), aw / 2)
+        pieces = _furnish(interior, a, bb, side, door_on_west, spec["style"], cfg, rng)
+        world = lambda lane, name: Lane(name, f.point(*lane.start), f.point(*lane.end), lane.half_width)
+        wy = (hw, hw + wall) if side > 0 else (-hw - wall, -hw)
+        leaf_v = (near, near + 0.06) if side > 0 else (-near - 0.06, -near)
+        leaf_u = (door_u + half, door_u + half + 2 * half) if door_on_west else (door_u - half - 2 * half, door_u - half)
+        dx, dy = f.point(door_u, side * (hw + wall / 2))
+        rooms.append(Room(i + 1, side, f.rect(*interior), dx, dy, world(a, f"R{i + 1}A"), world(bb, f"R{i + 1}B"),
+                          spec["style"], tuple((f.rect(*rect), c, h, m) for rect, c, h, m in pieces), host, door_u,
+                          f.rect(door_u - half, wy[0], door_u + half, wy[1]),
+                          f.rect(door_u - half - jamb, wy[0], door_u + half + jamb, wy[1]),
+                          f.rect(leaf_u[0], leaf_v[0], leaf_u[1], leaf_v[1]), int(spec.get("look", i % 4 + 1))))
+    res = float(cfg["resolution"])
+    pictures = []
+    for p in cfg.get("pictures", ()):
+        x, left, k = (tuple(p) + (0,))[:3]
+        f, hw = frames[int(k)], specs[int(k)]["width"] / 2
+        v = (hw, hw + res) if left else (-hw - res, -hw)
+        pictures.append((f.rect(x - 0.4, v[0], x + 0.4, v[1]), MATERIAL_ID["picture"]))
+    return tuple(corridors), tuple(rooms), tuple(pictures)
+
+
+def _overlap(a, b, eps=1e-6) -> bool:
+    return a[0] < b[2] - eps and b[0] < a[2] - eps and a[1] < b[3] - eps and b[1] < a[3] - eps
+
+
+def _grow(rect, d) -> tuple:
+    return (rect[0] - d, rect[1] - d, rect[2] + d, rect[3] + d)
+
+
+def layout_problem(corridors, rooms, wall) -> str:
+    """'' when the layout is valid, else what is wrong: a room past its segment's ends, two rooms'
+    walls overlapping, or a room's walls reaching into another segment's floor."""
+    for r in rooms:
+        lane = corridors[r.host].lane
+        u0, u1 = sorted(np.dot(np.subtract(p, lane.start), lane.direction()) for p in (r.interior[:2], r.interior[2:]))
+        if u0 < -1e-6 or u1 > lane.length() + 1e-6:
+            return f"room {r.index} extends past the corridor ends"
+        outer = _grow(r.interior, wall)
+        for s in rooms[r.index:]:
+            if _overlap(outer, _grow(s.interior, wall)):
+                return f"rooms {r.index} and {s.index} overlap"
+        for k, c in enumerate(corridors):
+            if _overlap(outer, c.floor):
+                return f"room {r.index} reaches into corridor {c.lane.name}"
+    return ""
+
+
 def make_building(cfg: dict) -> Building:
     """BUILDING config (experiments/nav.py) -> Building."""
-    for key in ("corridor_length", "corridor_width", "wall", "door_width", "aisle_width", "rooms", "resolution"):
+    for key in ("corridor_width", "wall", "door_width", "aisle_width", "rooms", "resolution"):
         if key not in cfg:
             raise UserError(f"building config: missing {key!r}")
-    rng = np.random.default_rng(int(cfg.get("furniture_seed", 0)))
-    margin = 0.5
-    length, cw, wall = float(cfg["corridor_length"]), float(cfg["corridor_width"]), float(cfg["wall"])
-    depth_s = max([r["depth"] for r in cfg["rooms"] if r["side"] < 0] + [0.0])
-    depth_n = max([r["depth"] for r in cfg["rooms"] if r["side"] > 0] + [0.0])
-    cy0 = margin + 2 * wall + depth_s
-    cy1 = cy0 + cw
-    corridor = Lane("C", (margin + wall, (cy0 + cy1) / 2), (margin + wall + length, (cy0 + cy1) / 2), cw / 2)
-    rooms = tuple(_room(i + 1, spec, cy0, cy1, cfg, rng) for i, spec in enumerate(cfg["rooms"]))
-    for room in rooms:
-        x0, _, x1, _ = room.interior
-        if x0 < corridor.start[0] or x1 > corridor.end[0]:
-            raise UserError(f"building config: room {room.index} extends past the corridor ends")
-    pictures = tuple(
-        ((x - 0.4, cy1, x + 0.4, cy1 + wall) if north else (x - 0.4, cy0 - wall, x + 0.4, cy0), MATERIAL_ID["picture"])
-        for x, north in cfg.get("pictures", ()))
-    size = (length + 2 * (margin + wall), cy1 + 2 * wall + depth_n + margin)
-    return Building(size, corridor, rooms, wall, float(cfg["door_width"]), float(cfg["resolution"]),
+    if "corridor_length" not in cfg and not cfg.get("corridors"):
+        raise UserError("building config: missing 'corridor_length' (or 'corridors')")
+    wall = float(cfg["wall"])
+    corridors, rooms, _ = _layout(cfg, (0.0, 0.0))
+    rects = [_grow(c.floor, wall) for c in corridors] + [_grow(r.interior, wall) for r in rooms]
+    lo, hi = np.min([r[:2] for r in rects], 0), np.max([r[2:] for r in rects], 0)
+    corridors, rooms, pictures = _layout(cfg, tuple(float(v) for v in MARGIN - lo))
+    problem = layout_problem(corridors, rooms, wall)
+    if problem:
+        raise UserError(f"building config: {problem}")
+    size = tuple(float(v) for v in hi - lo + 2 * MARGIN)
+    return Building(size, corridors, rooms, wall, float(cfg["door_width"]), float(cfg["resolution"]),
                     int(cfg.get("appearance_seed", 0)), float(cfg.get("lighting", 1.0)), pictures)
 
 
 def lanes(building: Building) -> tuple:
-    """All walkable lanes: the corridor, then A and B of each room."""
-    return (building.corridor,) + tuple(lane for r in building.rooms for lane in (r.aisle_a, r.aisle_b))
+    """All walkable lanes: the corridor segments, then A and B of each room."""
+    return tuple(c.lane for c in building.corridors) + tuple(lane for r in building.rooms for lane in (r.aisle_a, r.aisle_b))
 
 
 def rasterise(building: Building) -> dict:
@@ -221,43 +408,33 @@ def rasterise(building: Building) -> dict:
         if floor is not None:
             grid["floor_material"][m] = MATERIAL_ID[floor]
 
-    wall, half, jamb = building.wall, building.door_width / 2, 0.1
-    cx0, cy0, cx1, cy1 = building.corridor.rect()
-    outer = (cx0 - wall, cy0 - wall, cx1 + wall, cy1 + wall)
-    fill(outer, classes.STRUCTURE, "corridor_wall", CEILING)
+    wall = building.wall
+    for c in building.corridors:
+        fill(_grow(c.floor, wall), classes.STRUCTURE, c.material, CEILING)
     for room in building.rooms:
-        x0, y0, x1, y1 = room.interior
-        fill((x0 - wall, y0 - wall, x1 + wall, y1 + wall), classes.STRUCTURE, f"room{_look(room)}_wall", CEILING)
-    # the corridor face of shared walls (half their thickness) looks like the corridor
-    fill((cx0 - wall, cy0 - wall / 2, cx1 + wall, cy1 + wall / 2), classes.STRUCTURE, "corridor_wall", CEILING)
-    fill((cx0 - wall, cy0, cx0, cy1), classes.STRUCTURE, "end_wall_west", CEILING)
-    fill((cx1, cy0, cx1 + wall, cy1), classes.STRUCTURE, "end_wall_east", CEILING)
-    for (x0, y0, x1, y1), _ in building.pictures:  # a frame on the wall's corridor face, 0.9-1.7 m
-        y0, y1 = (y0, y0 + res) if y0 >= cy1 else (y1 - res, y1)
-        fill((x0, y0, x1, y1), classes.ID["picture"], "picture", 1.7, 0.9)
-    fill((cx0, cy0, cx1, cy1), classes.FREE_SPACE, "corridor_floor", floor="corridor_floor")
+        fill(_grow(room.interior, wall), classes.STRUCTURE, f"room{room.look}_wall", CEILING)
+    for c in building.corridors:  # the corridor face of shared walls (half their thickness) looks like the corridor
+        x0, y0, x1, y1 = c.floor
+        along_x = abs(c.lane.end[1] - c.lane.start[1]) < 1e-9
+        face = (x0 - wall, y0 - wall / 2, x1 + wall, y1 + wall / 2) if along_x else (x0 - wall / 2, y0 - wall, x1 + wall / 2, y1 + wall)
+        fill(face, classes.STRUCTURE, c.material, CEILING)
+    for c in building.corridors:
+        for rect, material in c.ends:
+            fill(rect, classes.STRUCTURE, material, CEILING)
+    for rect, _ in building.pictures:  # a frame on the wall's corridor face, 0.9-1.7 m
+        fill(rect, classes.ID["picture"], "picture", 1.7, 0.9)
+    for c in reversed(building.corridors):
+        fill(c.floor, classes.FREE_SPACE, "corridor_floor", floor="corridor_floor")
     for room in building.rooms:
-        look = _look(room)
+        look = room.look
         fill(room.interior, classes.FREE_SPACE, f"room{look}_floor", floor=f"room{look}_floor")
-        wy0, wy1 = room.door_y - wall / 2, room.door_y + wall / 2
-        fill((room.door_x - half - jamb, wy0, room.door_x + half + jamb, wy1), classes.DOOR, "door_frame", CEILING)
-        fill((room.door_x - half, wy0, room.door_x + half, wy1), classes.DOOR, "door_frame", CEILING, DOOR_HEIGHT,
-             floor=f"room{look}_floor")
-        # the open door leaf, flat against the inner face of the wall beside the opening
-        inner = wy1 if room.side > 0 else wy0
-        leaf_y = (inner, inner + 0.06) if room.side > 0 else (inner - 0.06, inner)
-        west = room.aisle_b.end[0] < room.door_x
-        lx = (room.door_x - half - building.door_width, room.door_x - half) if west else \
-            (room.door_x + half, room.door_x + half + building.door_width)
-        fill((lx[0], leaf_y[0], lx[1], leaf_y[1]), classes.DOOR, "door_leaf", DOOR_HEIGHT)
+        fill(room.frame, classes.DOOR, "door_frame", CEILING)
+        fill(room.doorway, classes.DOOR, "door_frame", CEILING, DOOR_HEIGHT, floor=f"room{look}_floor")
+        fill(room.leaf, classes.DOOR, "door_leaf", DOOR_HEIGHT)  # the open leaf, flat against the wall's inner face
         for rect, cls, height, mat in room.furniture:
             fill(rect, cls, MATERIALS[mat], height)
     grid["resolution"] = res
     return grid
-
-
-def _look(room: Room) -> int:
-    return (room.index - 1) % 4 + 1
 
 
 def palette(building: Building, base: dict) -> dict:

@@ -89,7 +89,7 @@ def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radi
     "images at the same pose state are put together", each state is a representative pose (offset
     halfway into its position bin, heading 20 degrees off for the side orientations) with jitter
     that stays inside the state's bins. Stations: every `spacing` m on every lane, and two on the
-    corridor part of each door axis (at 0.2 and 0.6 of the corridor's half width from its centre
+    corridor part of each door axis (at 0.2 and 0.6 of the host corridor's half width from its centre
     line), whose side states spread over the whole `door_approaches` strip, 0.05 m past the centre
     bin to 0.1 m short of the corridor's half width: what a robot sees after turning early or late."""
     stations = []  # (lane, points, centre bin half width t, side offset range)
@@ -97,8 +97,7 @@ def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radi
         t = tol.position_frac * lane.half_width
         e_max = max(lane.half_width - radius, t + 0.05)
         stations.append((lane, lane_points(lane, spacing), t, (t + (e_max - t) / 4, e_max - (e_max - t) / 4)))
-    hw = b.corridor.half_width
-    for lane, _ in regions.door_approaches(b):
+    for lane, _, hw in regions.door_approaches(b):
         t = tol.position_frac * lane.half_width
         points = np.asarray(lane.start) + np.array([[0.2 * hw], [0.6 * hw]]) * lane.direction()
         stations.append((lane, points, t, (t + 0.05, hw - 0.1)))

@@ -171,8 +171,8 @@ def train_images(cfg: dict, root: str, work: str, params=None) -> dict:
 
 
 def write_topology(cfg: dict, path: str) -> str:
-    """The config building's topology as a user-editable JSON file (topology.topology_json) -> path."""
-    write_text(path, topology.topology_json(topology.build_graph(bld.make_building(cfg["building"]))))
+    """The config building's topology as a user-editable JSON file (topology.building_spec) -> path."""
+    write_text(path, topology.topology_json(topology.building_spec(bld.make_building(cfg["building"]))))
     return path
 
 

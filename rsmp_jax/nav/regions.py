@@ -2,15 +2,17 @@
 
 Poses are (x, y, yaw) in world metres / radians. Three label sets (the paper's section 2.2.1):
 
-- PRM, semantic regions (Eq. 1): the corridor and each room's two aisles, N_Sem = sum n_i + n_Corr
-  = 9 for four rooms. `semantic_region(b, xy)` -> index into `prm_names(b)` or -1 (outside).
-  A room point belongs to the aisle whose centre line is nearer; the doorway belongs to aisle A.
-- 3RM, rotation recognition regions (Eqs. 6-8): at each door RR_i1 (entering from the corridor
-  while travelling +x, "from the left side"), RR_i2 (travelling -x) and RR_i3 (exiting, facing the
-  corridor), all centred on the corridor centre line at the door axis; in each room the regions of
-  its one L connection, L_i1 (end of aisle A, turning into B) and L_i2 (aisle B, turning back into A)
-  (n_Rot^i = 3 n_T + 2 n_L = 2). N'_Rot = sum n_Rot^i + 3 n + 1 = 21 with the non-recognition class
-  "none" last. A pose is in a region when its position lies in a window around the region's centre
+- PRM, semantic regions (Eq. 1): each room's two aisles and the corridor segments, N_Sem = sum n_i
+  + n_Corr = 9 for four rooms and one corridor. `semantic_region(b, xy)` -> index into
+  `prm_names(b)` or -1 (outside). A room point belongs to the aisle whose centre line is nearer;
+  the doorway belongs to aisle A.
+- 3RM, rotation recognition regions (Eqs. 6-8): at each door (building.connections: the rooms',
+  then a T junction's branch, which is a door without a leaf) RR_k1 (entering while travelling
+  along the host segment's direction, "from the left side"), RR_k2 (travelling against it) and
+  RR_k3 (exiting, facing the host), all centred on the host's centre line at the door axis; at each
+  corner (a room's L, then a corridor bend) L_k1 (end of the first lane, turning into the second)
+  and L_k2 (the second lane, turning back) (n_Rot^i = 3 n_T + 2 n_L = 2). N'_Rot = sum n_Rot^i
+  + 3 n + 1 = 21 for the paper's building with the non-recognition class "none" last. A pose is in a region when its position lies in a window around the region's centre
   (from `before` m behind to `after` m ahead along the region's heading, within `lateral` m of
   it) and its yaw within `yaw_tol` of that heading.
 - SRM, the nine pose states of Table 1: position P{R,C,L} and orientation O{R,C,L} relative to the
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rsmp_jax.nav.building import Building, Lane, lanes
+from rsmp_jax.nav.building import Building, Lane, connections, lanes
 
 SRM_NAMES = tuple(f"P{p}O{o}" for p in ("L", "C", "R") for o in ("R", "C", "L"))  # Table 2 order (1..9)
 NONE = "none"
@@ -59,26 +61,32 @@ def wrap(angle):
 
 
 def prm_names(b: Building) -> tuple:
-    return tuple(n for r in b.rooms for n in (r.aisle_a.name, r.aisle_b.name)) + (b.corridor.name,)
+    """Each room's aisles A and B in room order, then the corridor segments."""
+    return tuple(n for r in b.rooms for n in (r.aisle_a.name, r.aisle_b.name)) + tuple(c.lane.name for c in b.corridors)
+
+
+def _heading(v) -> float:
+    return float(np.arctan2(v[1], v[0]))
 
 
 def rotation_regions(b: Building) -> tuple:
-    """The N_Rot rotation recognition regions, doors first (RR_i1, RR_i2, RR_i3 per room), then L."""
-    yc = b.corridor.start[1]
+    """The N_Rot rotation recognition regions (building.connections): doors first (RR_k1, RR_k2,
+    RR_k3 per door: rooms, then corridor branches), then corners (L_k1, L_k2: rooms, then bends)."""
     doors, corners = [], []
-    for r in b.rooms:
-        a, bb = r.aisle_a, r.aisle_b
-        centre = (r.door_x, yc)
+    sign = lambda u, v: int(np.sign(u[0] * v[1] - u[1] * v[0]))
+    door_list, corner_list = connections(b)
+    for k, d in enumerate(door_list, 1):
+        h = _heading(d.host.direction())
         doors += [
-            RotationRegion(f"RR{r.index}1", centre, 0.0, int(r.side), "C", a.name),
-            RotationRegion(f"RR{r.index}2", centre, np.pi, -int(r.side), "C", a.name),
-            RotationRegion(f"RR{r.index}3", centre, -r.side * np.pi / 2, 0, a.name, "C"),
+            RotationRegion(f"RR{k}1", d.lane.start, h, int(d.side), d.host.name, d.lane.name),
+            RotationRegion(f"RR{k}2", d.lane.start, float(wrap(h + np.pi)), -int(d.side), d.host.name, d.lane.name),
+            RotationRegion(f"RR{k}3", d.lane.start, _heading(-d.lane.direction()), 0, d.lane.name, d.host.name),
         ]
+    for k, (a, bb) in enumerate(corner_list, 1):
         da, db = a.direction(), bb.direction()
-        cross = lambda u, v: int(np.sign(u[0] * v[1] - u[1] * v[0]))
         corners += [
-            RotationRegion(f"L{r.index}1", a.end, float(np.arctan2(da[1], da[0])), cross(da, db), a.name, bb.name),
-            RotationRegion(f"L{r.index}2", a.end, float(np.arctan2(-db[1], -db[0])), cross(-db, -da), bb.name, a.name),
+            RotationRegion(f"L{k}1", a.end, _heading(da), sign(da, db), a.name, bb.name),
+            RotationRegion(f"L{k}2", a.end, _heading(-db), sign(-db, -da), bb.name, a.name),
         ]
     return tuple(doors + corners)
 
@@ -99,17 +107,18 @@ def _inside(rect, xy) -> np.ndarray:
 
 
 def semantic_region(b: Building, xy) -> np.ndarray:
-    """(..., 2) world xy -> (...,) int index into prm_names(b), -1 outside every region."""
+    """(..., 2) world xy -> (...,) int index into prm_names(b), -1 outside every region. A corridor
+    floor wins over a room's (its doorway belongs to aisle A), an earlier segment's over a later
+    one's (the corner square of a bend and a branch's mouth belong to the parent segment)."""
     xy = np.asarray(xy, np.float64)
     out = np.full(xy.shape[:-1], -1, np.int64)
-    half = b.door_width / 2
     for k, r in enumerate(b.rooms):
-        x0, y0, x1, y1 = r.interior
-        doorway = (r.door_x - half, r.door_y - b.wall / 2, r.door_x + half, r.door_y + b.wall / 2)
-        inside = _inside(r.interior, xy) | _inside(doorway, xy)
-        nearer_b = _segment_distance(r.aisle_b, xy) < _segment_distance(r.aisle_a, xy)
+        inside = _inside(r.interior, xy) | _inside(r.doorway, xy)
+        nearer_b = _segment_distance(r.aisle_b, xy) <= _segment_distance(r.aisle_a, xy) + 1e-9  # ties (the corner pocket): B
         out = np.where(inside, 2 * k + nearer_b.astype(np.int64), out)
-    return np.where(_inside(b.corridor.rect(), xy), 2 * len(b.rooms), out)
+    for k in reversed(range(len(b.corridors))):
+        out = np.where(_inside(b.corridors[k].floor, xy), 2 * len(b.rooms) + k, out)
+    return out
 
 
 def rotation_region(b: Building, poses, tol: Tolerances = Tolerances()) -> np.ndarray:
@@ -138,13 +147,17 @@ def lane_frame(lane: Lane, pose, reverse: bool):
 
 
 def door_approaches(b: Building) -> tuple:
-    """Per room, (aisle A, rect): the corridor part of its door axis widened to `corridor.half_width`
-    either side. A robot that turned towards a door too early or too late stands here beside the
-    axis, off aisle A's strip; its SRM state is still its side of the door axis (aisle A's
-    thresholds), so Table 2's lateral move brings it onto the axis before the doorway."""
-    _, y0, _, y1 = b.corridor.rect()
-    hw = b.corridor.half_width
-    return tuple((r.aisle_a, (r.door_x - hw, y0, r.door_x + hw, y1)) for r in b.rooms)
+    """Per door (building.connections), (its lane, rect, reach): the host corridor's part of the
+    door axis widened to the host's half width (the reach) either side. A robot that turned towards
+    a door too early or too late stands here beside the axis, off the lane's strip; its SRM state
+    is still its side of the door axis (the lane's thresholds), so Table 2's lateral move brings it
+    onto the axis before the doorway."""
+    out = []
+    for d in connections(b)[0]:
+        hw = d.host.half_width
+        x, y = d.lane.start
+        out.append((d.lane, (x - hw, y - hw, x + hw, y + hw), hw))
+    return tuple(out)
 
 
 def _nearest_heading_frame(strips, pose, max_heading):
@@ -167,8 +180,7 @@ def pose_state(b: Building, pose, tol: Tolerances = Tolerances()) -> int:
     pose = np.asarray(pose, np.float64)
     best = _nearest_heading_frame([(lane, lane.rect(), lane.half_width) for lane in lanes(b)], pose, tol.max_heading)
     if best is None:  # beside a door axis in the corridor (a turn started early or late)?
-        approaches = [(lane, rect, b.corridor.half_width) for lane, rect in door_approaches(b)]
-        best = _nearest_heading_frame(approaches, pose, tol.max_heading)
+        best = _nearest_heading_frame(door_approaches(b), pose, tol.max_heading)
     if best is None:
         return -1
     lane, e, phi = best
