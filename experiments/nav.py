@@ -27,7 +27,7 @@ CAMERA = dict(width=128, height=128, hfov_deg=90.0, height_m=1.0, max_depth=20.0
 ROBOT = dict(radius=0.22, dt=0.2, noise_scale=0.1, noise_yaw=0.02)
 # Decision process (section 2.2.2) and Table 2 gains
 CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, turn_rate=1.2,
-               localise=3, confirm=2, rrm_min_prob=0.5, arrive_confirm=3, arrive_steps=10)
+               localise=3, confirm=2, rrm_min_prob=0.5, arrive_confirm=3, arrive_steps=10, relocalise=True)
 # seed: the test runs' start jitter and actuation noise; 1215 was never used while developing (rounds 1-3 of
 # this file used seed 0 for the test runs and 50 for the validation runs)
 RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_depth=1.0, seed=1215)
@@ -40,6 +40,13 @@ RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_de
 VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=2), dict(confirm=3)],
                   heads=[dict(), dict(features="halves"), dict(features="mean"), dict(relu_logits=True),
                          dict(weight_decay=1e-3), dict(weight_decay=1e-2)])
+
+# `rsmp nav buildings` (nav/buildings.py): building 0 (validation) and 1..test, generated with seed + k
+# (building.generate; shapes cycled), rooms per building, repeats of each Table 4 start (goals alternate
+# between aisles A and B over the starts and repeats) and of the Room 1 tour, steps allowed per goal, and the candidate CONTROL
+# overrides compared on the validation building (the best one drives every test building)
+BUILDINGS = dict(seed=300, test=5, shapes=["T", "straight", "L"], rooms=[4, 5], table4_seeds=1, figure10_seeds=2,
+                 max_steps=500, control=[dict(), dict(relocalise=False)])
 
 SIZES = {
     # circle_headings: PRM views per stop; rr_poses: 3RM poses per recognition region;
@@ -64,6 +71,10 @@ SIZES = {
     # token PRM / 3RM sets, `layout4` features (finer strips) and one seed: does the SRM reach the paper's level?
     "srm": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.25, srm_per_state=2,
                 epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
+    # `buildings`: each generated building's own collection (`rsmp nav buildings`, ~3,500 images a building: sized
+    # for a shared 2-core machine)
+    "buildings": dict(prm_spacing=0.75, circle_headings=8, rr_poses=25, none_poses=300, srm_spacing=1.0, srm_per_state=1,
+                      epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=500, batch=8, variant={}),
     "smoke": dict(prm_spacing=4.0, circle_headings=4, rr_poses=2, none_poses=16, srm_spacing=4.0, srm_per_state=1,
                   epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }
@@ -74,6 +85,8 @@ def get_config(arg: str = "small") -> dict:
         raise KeyError(f"unknown nav config {arg!r}; known: {sorted(SIZES)}")
     return dict(
         name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL, runs=RUNS, validation=VALIDATION, collect=SIZES[arg],
+        buildings=BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
+                                                         max_steps=40, control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
         # training set (86% train accuracy; 3RM test 85.1% with it vs 92.0% without on the `medium` set)
         # protocols: the collections (0 PRM, 1 3RM, 2 SRM) each head trains and is tested on; the SRM on its own

@@ -487,3 +487,71 @@ def variant(cfg: dict, seed: int) -> dict:
             break
     return dict(cfg, rooms=out, furniture_seed=int(rng.integers(1 << 30)), appearance_seed=int(rng.integers(1 << 30)),
                 lighting=float(rng.uniform(0.75, 1.2)))
+
+
+SHAPES = ("straight", "L", "T")
+
+
+def _door_clear(spec, corridors, cfg) -> bool:
+    """A candidate room's door is >= 1.8 m along its segment from every other door there and from
+    the segment's joints (a branch's mouth, a bend's corner), so rotation windows never overlap."""
+    aw, host = cfg["aisle_width"], spec["corridor"]
+    door = spec["x"] + (aw / 2 if spec["door_west"] else spec["width"] - aw / 2)
+    others = [r["x"] + (aw / 2 if r["door_west"] else r["width"] - aw / 2) for r in cfg["rooms"] if r["corridor"] == host]
+    joints = [c.get("at", corridors[host]["length"]) for c in corridors[1:] if c["parent"] == host]
+    joints += [0.0] if host > 0 else []
+    lo = corridors[host]["width"] / 2 + 1.0 if host > 0 else 0.0
+    return door > lo and all(abs(door - p) >= 1.8 for p in others + joints)
+
+
+def generate(base: dict, seed: int, shape: str = None, rooms: tuple = (4, 6)) -> dict:
+    """A new building config from `base` (its wall, door, aisle, clearance and resolution): a
+    corridor of `shape` ("straight"; "L": a bend left or right; "T": a branch from the side of the
+    first segment; default SHAPES[seed % 3]), segment lengths and width drawn, rooms[0]..rooms[1]
+    rooms on random segments and sides (sizes, door ends, styles and distinct looks drawn; their
+    numbering is their placement order, so room order along the corridor is random), pictures,
+    furniture, colours and light level. Rejection-sampled until make_building accepts it."""
+    rng = np.random.default_rng(seed)
+    shape = SHAPES[seed % len(SHAPES)] if shape is None else shape
+    width = float(rng.uniform(1.8, 2.2))
+    if shape == "straight":
+        corridors = [dict(length=float(rng.uniform(15.0, 20.0)))]
+    elif shape == "L":
+        corridors = [dict(length=float(rng.uniform(10.0, 13.0))),
+                     dict(length=float(rng.uniform(8.0, 11.0)), parent=0, joint="bend", side=int(rng.choice([-1, 1])))]
+    elif shape == "T":
+        first = float(rng.uniform(15.0, 19.0))
+        corridors = [dict(length=first), dict(length=float(rng.uniform(7.0, 10.0)), parent=0, joint="branch",
+                                             side=int(rng.choice([-1, 1])), at=float(rng.uniform(0.4, 0.6) * first))]
+    else:
+        raise UserError(f"building generator: unknown shape {shape!r} (known: {', '.join(SHAPES)})")
+    corridors = [dict(c, width=width) for c in corridors]
+    keep = {k: base[k] for k in ("wall", "door_width", "aisle_width", "clearance", "resolution")}
+    cfg = dict(keep, corridor_width=width, corridors=corridors, rooms=[], furniture_seed=int(rng.integers(1 << 30)),
+               appearance_seed=int(rng.integers(1 << 30)), lighting=float(rng.uniform(0.8, 1.15)))
+    n_rooms = int(rng.integers(rooms[0], rooms[1] + 1))
+    lengths = np.array([c["length"] for c in corridors])
+    looks = rng.permutation(LOOKS) + 1
+    for _ in range(2000):
+        if len(cfg["rooms"]) == n_rooms:
+            break
+        host = int(rng.choice(len(corridors), p=lengths / lengths.sum()))
+        w = float(rng.uniform(3.4, 4.4))
+        if corridors[host]["length"] < w + 0.4:
+            continue
+        spec = dict(side=int(rng.choice([-1, 1])), x=float(rng.uniform(0.1, corridors[host]["length"] - w - 0.1)), width=w,
+                    depth=float(rng.uniform(3.6, 5.0)), door_west=bool(rng.random() < 0.5),
+                    style=str(rng.choice(sorted(STYLES))), corridor=host, look=int(looks[len(cfg["rooms"])]))
+        if not _door_clear(spec, corridors, cfg):
+            continue
+        trial = dict(cfg, rooms=cfg["rooms"] + [spec])
+        try:
+            make_building(trial)
+        except UserError:
+            continue
+        cfg = trial
+    if len(cfg["rooms"]) < rooms[0]:
+        raise UserError(f"building generator: seed {seed} ({shape}) fits only {len(cfg['rooms'])} rooms")
+    cfg["pictures"] = [(float(rng.uniform(0.5, c["length"] - 0.5)), bool(rng.random() < 0.5), k)
+                       for k, c in enumerate(corridors) for _ in range(int(c["length"] // 4))]
+    return cfg

@@ -5,7 +5,8 @@ cfg["batch"] (padded, so one shape compiles, the same as the collection's). Per 
 camera image at the true pose -> PRM / 3RM / SRM probabilities -> controller.step (which never
 sees the pose) -> noisy robot.step. An episode is a start pose and a sequence of goal regions
 (Table 4: one goal; Figure 10: R2A, R3A, R4A); after reaching a goal the next task begins by
-turning round. A goal counts as reached when the controller says "done" and the robot truly
+turning round, then localising again with the PRM (control setting `relocalise`) or starting from
+the goal just reached. A goal counts as reached when the controller says "done" and the robot truly
 stands in the goal region; an episode succeeds when all its goals are reached within
 `max_steps` steps each.
 
@@ -142,7 +143,8 @@ def run(tasks, env: dict, perceive, names: dict, cfg: dict, desc: str = None) ->
                     finished[i] = True
                     bar.update(1)
                 else:
-                    ctrls[i] = controller.init(tasks[i].goals[goal_idx[i]], turn_first=np.pi)
+                    known = "" if cfg["control"]["relocalise"] else tasks[i].goals[goal_idx[i] - 1]
+                    ctrls[i] = controller.init(tasks[i].goals[goal_idx[i]], turn_first=np.pi, start=known)
                     steps_on_goal[i] = 0
     bar.close()
     out = []

@@ -4,6 +4,7 @@
     rsmp nav train --images DIR --work W        # heads from a folder-per-class image set (DIR/<head>/<class>/*)
     rsmp nav predict IMG|DIR|REC.mcap --work W  # each head's top classes and probabilities
     rsmp nav topology --out FILE.json           # the config building's topology file, to edit for your building
+    rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
 
 collect renders the paper's three image collections and caches frozen EfficientNet-Lite0 features
 in --work; train fits the PRM / 3RM / SRM heads there; validate compares the config's candidate
@@ -27,7 +28,7 @@ def _config(spec: str) -> dict:
 
 def _run(args) -> int:
     from rsmp_jax.errors import UserError
-    from rsmp_jax.nav import efficientnet, experiment
+    from rsmp_jax.nav import buildings, efficientnet, experiment
     from rsmp_jax.nav.reports import TITLES
 
     if args.stage == "predict" and not args.input:
@@ -53,6 +54,10 @@ def _run(args) -> int:
                 print(f"train {h}: {r['classes']} classes, {r['images']} images; test ({r['test']} images, by image) accuracy "
                       f"{100 * r['accuracy']:.1f} %, balanced {100 * r['balanced_accuracy']:.1f} %")
             print(f"-> {args.work}/heads.npz, {args.work}/heads_eval.npz ({time.time() - t0:.0f} s)")
+        elif stage == "buildings":
+            only = [int(k) for k in args.only.split(",")] if args.only else None
+            buildings.run(cfg, args.work, args.out, params, only, prepare_only=args.prepare_only)
+            print(f"buildings: -> {args.out}/buildings.md ({time.time() - t0:.0f} s)")
         elif stage == "collect":
             counts = experiment.collect(cfg, args.work, params)
             print(f"collect: {counts} images -> {args.work} ({time.time() - t0:.0f} s)")
@@ -79,14 +84,17 @@ def _run(args) -> int:
 def register(subparsers) -> None:
     parser = subparsers.add_parser("nav", help="visual semantic navigation: collect, train, run",
                                    description=__doc__.splitlines()[0])
-    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all", "predict", "topology"),
+    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all", "predict", "topology", "buildings"),
                         help="all = collect, train, run; validate compares settings on validation data and runs; "
-                             "predict: the heads on INPUT; topology: write the building's topology file to --out")
+                             "predict: the heads on INPUT; topology: write the building's topology file to --out; "
+                             "buildings: collect, train and run in each generated building (docs/navigation.md)")
     parser.add_argument("input", nargs="?", help="predict: an image, a folder of images or an .mcap recording")
     parser.add_argument("--images", default=None, help="train: a folder-per-class image set DIR/<prm|rrm|srm>/<class>/*")
     parser.add_argument("--topology", default=None, help="a building/topology JSON file for the planner (docs/navigation.md)")
     parser.add_argument("--table3-only", action="store_true", help="run: Table 3 only (no closed-loop runs)")
     parser.add_argument("--heads-only", action="store_true", help="validate: only the head settings (no closed-loop runs)")
+    parser.add_argument("--only", default=None, help="buildings: comma-separated building indices (0 = validation; default all)")
+    parser.add_argument("--prepare-only", action="store_true", help="buildings: only collect and train (no closed loop)")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")

@@ -9,7 +9,7 @@ nothing else: no pose, odometry or map. Its memory is a frozen `ControllerState`
                                                               # command: body (vx, vy, wz), m/s, rad/s
 
 Modes: "localise" (the PRM's majority over the first `localise` frames, standing still, gives the
-start region; the plan follows), "follow" (Table 2 on the SRM state; the
+start region, unless the state knows it: `init(..., start=)`; the plan follows), "follow" (Table 2 on the SRM state; the
 3RM must name an expected region of the current leg `confirm` frames in a row to start a turn),
 "turn" (the 3RM's top class counts only with probability >= `rrm_min_prob`; rotate in place by pi/2 in the commanded direction, open loop), "arrive" (the PRM has
 named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_steps` more steps),
@@ -49,6 +49,7 @@ def strategy(pose_state: str, cfg: dict) -> np.ndarray:
 @dataclass(frozen=True)
 class ControllerState:
     goal: str
+    start: str = ""              # a region the robot knows it stands in (it just arrived there): no localising
     plan: object = None          # topology.Plan once localised
     leg: int = 0
     mode: str = "localise"
@@ -59,11 +60,12 @@ class ControllerState:
     events: tuple = ()           # (step, text) log of decisions, for the report
 
 
-def init(goal: str, turn_first: float = 0.0) -> ControllerState:
+def init(goal: str, turn_first: float = 0.0, start: str = "") -> ControllerState:
     """A fresh controller for `goal`. `turn_first` (rad) rotates in place before localising: after
     arriving in a room facing into it, the next task first turns round (what the robot did, not
-    where it is)."""
-    return ControllerState(goal, mode="turn" if turn_first else "localise", turn_left=float(turn_first))
+    where it is). `start`: the region the robot just arrived in (the previous goal), taken as the
+    start region instead of the PRM's vote (control setting `relocalise` off)."""
+    return ControllerState(goal, start=start, mode="turn" if turn_first else "localise", turn_left=float(turn_first))
 
 
 def _bump(streak, name):
@@ -80,9 +82,9 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
     zero = np.zeros(3)
     if state.mode == "localise":
         votes = state.votes + (prm,)
-        if len(votes) < cfg["localise"]:
+        if len(votes) < cfg["localise"] and not state.start:
             return replace(state, votes=votes), zero
-        start = Counter(votes).most_common(1)[0][0]
+        start = state.start or Counter(votes).most_common(1)[0][0]
         plan = plan_fn(start, state.goal)
         mode = "arrive" if start == state.goal else "follow"
         return replace(state, plan=plan, votes=votes, mode=mode, countdown=cfg["arrive_steps"],

@@ -243,7 +243,8 @@ def srm_arbitrary_poses(b, arrays, splits, srm_params, relu_logits, split_cfg, p
             for name, m in (("near_edge", edge), ("away_from_edge", ~edge), ("all", np.ones_like(edge)))}
 
 
-def _loop_setup(cfg, work, params):
+def loop_setup(cfg, work, params):
+    """-> (models, heads meta, closed-loop cfg) for driving with work/heads.npz."""
     head_params, meta = load_heads(work, params, cfg["features"])
     models = {"features": params, "heads": head_params}
     loop_cfg = dict(control=cfg["control"], robot=cfg["robot"], relu_logits=cfg["heads"]["relu_logits"],
@@ -300,7 +301,7 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
     towards other rooms (cfg["validation"]["rooms"]) with other seeds, once per candidate override
     of cfg["control"] in cfg["validation"]["control"]; writes out/validation.md, returns the rows."""
     params = params or efficientnet.load_params(cfg.get("weights"))
-    models, meta, loop_cfg = _loop_setup(cfg, work, params)
+    models, meta, loop_cfg = loop_setup(cfg, work, params)
     val = cfg["validation"]
     env = environment(cfg["building"], cfg)
     tasks = [t for room in val["rooms"] for t in table4_tasks(env["building"], cfg, val["seeds"], room=room, seed=val["seed"])]
@@ -329,7 +330,7 @@ def run(cfg: dict, work: str, out: str, params=None, closed: bool = True) -> dic
     """Closed-loop experiments and all reports; returns the summary dict (also out/results.json).
     closed=False: Table 3 only (out/table3.md, the confusion PNGs, out/results.json)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
-    models, meta, loop_cfg = _loop_setup(cfg, work, params)
+    models, meta, loop_cfg = loop_setup(cfg, work, params)
     head_params, relu = models["heads"], cfg["heads"]["relu_logits"]
     arrays, _ = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
     os.makedirs(out, exist_ok=True)

@@ -20,18 +20,27 @@ def _jitter(cfg, rng):
     return np.array([jx, jy]), rng.normal(0, np.deg2rad(cfg["start_jitter"]["yaw_deg"]))
 
 
+def walkable(b: bld.Building, host: int, margin: float = 0.5) -> tuple:
+    """(u0, u1): the part of corridor segment `host`'s lane (m from its start) that is its own
+    semantic region, `margin` m clear of its ends (a later segment's first half-width of floor is
+    its parent's: a bend's corner square, a branch's mouth)."""
+    c = b.corridors[host]
+    start = b.corridors[c.parent].lane.half_width if c.parent >= 0 else 0.0
+    return start + margin, c.lane.length() - margin
+
+
 def table4_tasks(b: bld.Building, cfg: dict, seeds: int, room: int = None, seed: int = None, aisles=("A",)) -> list:
     """The nine corridor starts of Table 4 (Table 1 states), on the target room's corridor segment
     facing along it towards the room's door (default runs.table4_room), `approach` m away (from
     the side with more room); start jitter and actuation noise from `seed` (default runs.seed, the
-    test seeds: never used while developing). Repeat s of a state has its goal in aisle
-    aisles[s % len(aisles)] of the room."""
+    test seeds: never used while developing). Repeat s of the k-th state has its goal in
+    aisle aisles[(s + k) % len(aisles)] of the room (default: aisle A only)."""
     run = cfg["runs"]
     target = b.room(run["table4_room"] if room is None else room)
     seed = run["seed"] if seed is None else seed
     lane = b.corridors[target.host].lane
     d = lane.direction()
-    u0, u1 = 0.5, lane.length() - 0.5
+    u0, u1 = walkable(b, target.host)
     from_far = (u1 - target.door_u) >= (target.door_u - u0)
     u = min(target.door_u + run["approach"], u1) if from_far else max(target.door_u - run["approach"], u0)
     facing = -d if from_far else d
@@ -46,7 +55,8 @@ def table4_tasks(b: bld.Building, cfg: dict, seeds: int, room: int = None, seed:
             jxy, jyaw = _jitter(cfg, rng)
             xy = base + left * e + jxy
             pose = (xy[0], xy[1], regions.wrap(np.arctan2(facing[1], facing[0]) + phi + jyaw))
-            goal = (target.aisle_a if aisles[s % len(aisles)] == "A" else target.aisle_b).name
+            aisle = aisles[(s + SRM_NAMES.index(state)) % len(aisles)]
+            goal = (target.aisle_a if aisle == "A" else target.aisle_b).name
             tasks.append(closed_loop.Task(state, tuple(map(float, pose)), (goal,), int(rng.integers(1 << 31))))
     return tasks
 

@@ -1,0 +1,224 @@
+"""Many buildings: the user's workflow (collect -> train -> run) in generated buildings, one set of
+controller settings chosen on a validation building, one summary table.
+
+    rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
+
+Building 0 is the validation building, 1..n the test buildings (cfg["buildings"]: generator seed,
+shapes cycled over the buildings, room counts). In each: collect and train as `rsmp nav all` does
+(experiment.collect / experiment.train on that building alone), then closed loop: Table 4 (the
+nine corridor starts towards the room with the longest approach, goals alternating between its
+aisles A and B over the repeats) and Figure 10 (from Room 1's aisle A through every other room in
+order, goals alternating B, A, B, ...). The validation building runs every candidate override of
+cfg["control"] in cfg["buildings"]["control"] with the validation seed and the best (most
+successes, then fewest collisions, then the first listed) is written to out/validation.json; the
+test buildings run with it on the test seed (runs.seed) only. Each building's results go to
+out/b<k>.json and out/b<k>_trajectories.png; out/buildings.md and out/buildings.json summarise all
+finished buildings. Collection and heads are cached in work/b<k> and redone when their settings change.
+"""
+
+import hashlib
+import json
+import os
+import time
+
+from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_text
+from rsmp_jax.nav import building as bld
+from rsmp_jax.nav import closed_loop, collect, efficientnet, experiment, reports
+from rsmp_jax.nav.reports import HEADS
+from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks, walkable
+
+
+def building_config(cfg: dict, k: int) -> dict:
+    """Building k's config (0: the validation building): bld.generate with seed buildings.seed + k."""
+    spec = cfg["buildings"]
+    shapes = spec["shapes"]
+    return bld.generate(cfg["building"], spec["seed"] + k, shapes[k % len(shapes)], tuple(spec["rooms"]))
+
+
+def table4_room(b: bld.Building, approach: float) -> int:
+    """The room whose door has the longest straight approach along its corridor segment (up to
+    `approach` m), the lowest index among ties."""
+    def room_for(r):
+        u0, u1 = walkable(b, r.host)
+        return min(approach, max(u1 - r.door_u, r.door_u - u0))
+    best = max(room_for(r) for r in b.rooms)
+    return next(r.index for r in b.rooms if room_for(r) >= best - 1e-9)
+
+
+def tour(b: bld.Building) -> tuple:
+    """Figure 10's goals: Rooms 2..n in order, aisle B in the even rooms, A in the odd ones."""
+    return tuple((r.aisle_b if r.index % 2 == 0 else r.aisle_a).name for r in b.rooms[1:])
+
+
+def nav_config(cfg: dict, bcfg: dict) -> dict:
+    """The nav config of one building: its geometry, Table 4 room, no variants."""
+    b = bld.make_building(bcfg)
+    return dict(cfg, building=bcfg, runs=dict(cfg["runs"], table4_room=table4_room(b, cfg["runs"]["approach"])),
+                collect=dict(cfg["collect"], variants=0, variant_loop=False))
+
+
+def _digest(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def prepare(bcfg: dict, work: str, params) -> dict:
+    """Collect and train in work (skipped when work/stages.json says they were done with these
+    settings). Returns {"collect": s, "train": s} seconds (0 when cached)."""
+    path = os.path.join(work, "stages.json")
+    done = json.load(open(path)) if os.path.isfile(path) else {}
+    want_c = _digest(bcfg["building"], bcfg["collect"], bcfg["camera"], bcfg["features"], bcfg["jitter"], bcfg["seed"])
+    want_t = _digest(want_c, bcfg["heads"], bcfg["split"])
+    times = {"collect": 0.0, "train": 0.0}
+    if done.get("collect") != want_c:
+        t0 = time.time()
+        experiment.collect(bcfg, work, params)
+        times["collect"] = time.time() - t0
+        done = {"collect": want_c}
+        write_text(path, json.dumps(done))
+    if done.get("train") != want_t:
+        t0 = time.time()
+        experiment.train(bcfg, work, params)
+        times["train"] = time.time() - t0
+        write_text(path, json.dumps(dict(done, train=want_t)))
+    return times
+
+
+def building_tasks(bcfg: dict, seed: int) -> tuple:
+    spec = bcfg["buildings"]
+    b = bld.make_building(bcfg["building"])
+    t4 = table4_tasks(b, bcfg, spec["table4_seeds"], seed=seed, aisles=("A", "B"))
+    f10 = figure10_tasks(b, bcfg, spec["figure10_seeds"], goals=tour(b), seed=seed)
+    return t4, f10
+
+
+def drive(bcfg: dict, work: str, params, tasks: list, control: dict, oracle: bool = False, desc: str = None) -> list:
+    models, meta, loop_cfg = experiment.loop_setup(bcfg, work, params)
+    loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
+    env = experiment.environment(bcfg["building"], bcfg)
+    perceive = closed_loop.oracle_perception(env["building"]) if oracle else closed_loop.image_perception(env["render"], models, loop_cfg)
+    return closed_loop.run(tasks, env, perceive, meta["names"], loop_cfg, desc=desc)
+
+
+def _strip(results):
+    return [{k: v for k, v in r.items() if k != "trajectory"} for r in results]
+
+
+def _choose(rows) -> int:
+    """Index of the best candidate: most successes, then fewest collisions, then the first."""
+    keys = [(-sum(r["success"] for r in res), sum(r["collisions"] for r in res), i) for i, (_, res) in enumerate(rows)]
+    return min(keys)[2]
+
+
+def validate_building(cfg: dict, work: str, out: str, params) -> dict:
+    """Building 0: collect, train, every control candidate on the validation seed -> out/validation.json."""
+    bcfg = nav_config(cfg, building_config(cfg, 0))
+    wk = os.path.join(work, "b0")
+    times = prepare(bcfg, wk, params)
+    t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"])
+    rows = []
+    for over in cfg["buildings"]["control"]:
+        rows.append((over, drive(bcfg, wk, params, t4 + f10, over, desc=f"validation building, control {over}")))
+    best = _choose(rows)
+    result = {"chosen": rows[best][0], "seed": cfg["validation"]["seed"], "times_s": times,
+              "candidates": [{"control": over, "table4": reports.summary(res[:len(t4)]), "figure10": reports.summary(res[len(t4):]),
+                              "runs": _strip(res)} for over, res in rows]}
+    os.makedirs(out, exist_ok=True)
+    write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
+    lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
+             f"Building 0 ({cfg['buildings']['shapes'][0]}), seed {cfg['validation']['seed']} (the test buildings use "
+             f"runs.seed {cfg['runs']['seed']}): Table 4 ({len(t4)} episodes) and Figure 10 ({len(f10)}) per candidate.", "",
+             "| control override | Table 4 success | Figure 10 success | collisions (all runs) |", "|---|---|---|---|"]
+    for c in result["candidates"]:
+        coll = sum(r["collisions"] for r in c["runs"])
+        lines.append(f"| {c['control'] or 'defaults'} | {c['table4']['success']}/{c['table4']['episodes']} | "
+                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {coll} |")
+    lines += ["", f"Chosen: {result['chosen'] or 'defaults'}.", "", "## Failures", "",
+              reports.failures([r for _, res in rows for r in res]) or "none"]
+    write_text(os.path.join(out, "validation.md"), "\n".join(lines) + "\n")
+    return result
+
+
+def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
+    """Test building k >= 1 with the control chosen on the validation building -> out/b<k>.json, PNG."""
+    path = os.path.join(out, "validation.json")
+    if not os.path.isfile(path):
+        raise UserError(f"{path}: no validation result; run building 0 (the validation building) first")
+    chosen = json.load(open(path))["chosen"]
+    bcfg = nav_config(cfg, building_config(cfg, k))
+    wk = os.path.join(work, f"b{k}")
+    times = prepare(bcfg, wk, params)
+    t4, f10 = building_tasks(bcfg, cfg["runs"]["seed"])
+    res = drive(bcfg, wk, params, t4 + f10, chosen, desc=f"test building {k}")
+    oracle = drive(bcfg, wk, params, t4 + f10, chosen, oracle=True)
+    params_eval, meta = experiment.load_heads(wk, params, bcfg["features"], "heads_eval.npz")
+    arrays, _ = collect.load_dataset(os.path.join(wk, "dataset.npz"), params, bcfg["features"])
+    splits = experiment.splits_of(arrays, bcfg)
+    t3 = experiment.table3_rows(arrays, splits, params_eval, bcfg["heads"]["relu_logits"], meta["names"], bcfg["heads"]["protocols"])
+    b = bld.make_building(bcfg["building"])
+    env = experiment.environment(bcfg["building"], bcfg)
+    shape = cfg["buildings"]["shapes"][k % len(cfg["buildings"]["shapes"])]
+    reports.plot_trajectories(res, env, os.path.join(out, f"b{k}_trajectories.png"),
+                              f"Test building {k} ({shape}, {len(b.rooms)} rooms): Table 4 towards Room "
+                              f"{bcfg['runs']['table4_room']} (A/B) + the Room 1 tour {' '.join(tour(b))}")
+    result = {"building": k, "shape": shape, "rooms": len(b.rooms), "corridors": len(b.corridors), "images": len(arrays["poses"]),
+              "control": chosen, "table4_room": bcfg["runs"]["table4_room"], "tour": list(tour(b)), "times_s": times,
+              "table4": reports.summary(res[:len(t4)]), "figure10": reports.summary(res[len(t4):]),
+              "all": reports.summary(res), "collisions": int(sum(r["collisions"] for r in res)),
+              "oracle": reports.summary(oracle), "heads_test_accuracy": {h: t3[h]["accuracy"] for h in HEADS},
+              "heads_test_balanced": {h: t3[h]["balanced_accuracy"] for h in HEADS},
+              "config": bcfg["building"], "runs": _strip(res)}
+    write_text(os.path.join(out, f"b{k}.json"), json.dumps(result, indent=1, default=float))
+    return result
+
+
+def summary_table(cfg: dict, out: str) -> str:
+    """out/buildings.md (and .json) from the finished out/b<k>.json files; returns the text."""
+    spec = cfg["buildings"]
+    rows = [json.load(open(os.path.join(out, f"b{k}.json"))) for k in range(1, spec["test"] + 1)
+            if os.path.isfile(os.path.join(out, f"b{k}.json"))]
+    val = json.load(open(os.path.join(out, "validation.json"))) if os.path.isfile(os.path.join(out, "validation.json")) else {}
+    lines = [f"# Many buildings (config `{cfg['name']}`): collect -> train -> run in each", "",
+             f"{len(rows)} of {spec['test']} test buildings finished. Controller settings chosen on validation building 0: "
+             f"{val.get('chosen', 'not run') or 'defaults'} (`validation.md`). Target: 95 % success over all Table 4 and "
+             "Figure 10 runs of each test building. Success = every goal of the episode reached (the controller stops and "
+             "the robot stands in the goal region). Collisions: blocked robot steps, summed over the building's runs.", "",
+             "| building | shape | rooms | images | Table 4 (A/B goals) | Figure 10 (tour) | all runs | success % | target met | "
+             "collisions | path / shortest | oracle success | PRM / 3RM / SRM test accuracy % |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        a, t4, f10, o = r["all"], r["table4"], r["figure10"], r["oracle"]
+        acc = " / ".join(f"{100 * r['heads_test_accuracy'][h]:.1f}" for h in HEADS)
+        lines.append(f"| {r['building']} (`b{r['building']}_trajectories.png`) | {r['shape']} | {r['rooms']} | {r['images']} | "
+                     f"{t4['success']}/{t4['episodes']} | {f10['success']}/{f10['episodes']} | {a['success']}/{a['episodes']} | "
+                     f"{100 * a['success_rate']:.0f} | {'yes' if a['success_rate'] >= 0.95 else 'no'} | {r['collisions']} | "
+                     f"{a['path_ratio']:.2f} | {o['success']}/{o['episodes']} | {acc} |")
+    if rows:
+        tot = sum(r["all"]["success"] for r in rows), sum(r["all"]["episodes"] for r in rows)
+        lines += ["", f"Over all test buildings: {tot[0]}/{tot[1]} episodes ({100 * tot[0] / max(1, tot[1]):.0f} %); "
+                  f"{sum(r['all']['success_rate'] >= 0.95 for r in rows)} of {len(rows)} buildings reach 95 %."]
+    fails = reports.failures([dict(run, task=f"b{r['building']} {run['task']}") for r in rows for run in r["runs"]])
+    lines += ["", "## Failures (last decisions before the stop)", "", fails or "none"]
+    text = "\n".join(lines) + "\n"
+    write_text(os.path.join(out, "buildings.md"), text)
+    write_text(os.path.join(out, "buildings.json"), json.dumps(
+        {"validation": {k: v for k, v in val.items() if k != "candidates"},
+         "buildings": [{k: v for k, v in r.items() if k != "runs"} for r in rows]}, indent=1, default=float))
+    return text
+
+
+def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False) -> str:
+    """Buildings `only` (default all: 0 = validation, then the test buildings), then the summary
+    table. prepare_only: just collect and train in them (no closed loop; needs no validation result)."""
+    params = params or efficientnet.load_params(cfg.get("weights"))
+    ks = range(cfg["buildings"]["test"] + 1) if only is None else only
+    for k in ks:
+        if not 0 <= k <= cfg["buildings"]["test"]:
+            raise UserError(f"nav buildings: building {k} is not 0 (validation) .. {cfg['buildings']['test']}")
+        if prepare_only:
+            prepare(nav_config(cfg, building_config(cfg, k)), os.path.join(work, f"b{k}"), params)
+        elif k == 0:
+            validate_building(cfg, work, out, params)
+        else:
+            test_building(cfg, k, work, out, params)
+    return summary_table(cfg, out)

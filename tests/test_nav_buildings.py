@@ -1,0 +1,112 @@
+"""Generated buildings (bends, branches), their labels, topology and plans, and `rsmp nav buildings`
+end to end on the smoke config (rsmp_jax/nav/building.py, regions.py, topology.py, buildings.py)."""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rsmp_jax.configs import load_config
+from rsmp_jax.errors import UserError
+from rsmp_jax.nav import building as bld
+from rsmp_jax.nav import buildings, closed_loop, collect, efficientnet, regions, robot, topology
+from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks
+
+NAV_CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "nav.py"
+CFG = load_config(f"{NAV_CONFIGS}:smoke")
+
+
+@pytest.fixture(scope="module", params=bld.SHAPES)
+def generated(request):
+    b = bld.make_building(bld.generate(CFG["building"], 11, request.param))
+    return request.param, b, robot.make_world(bld.rasterise(b), CFG["robot"]["radius"])
+
+
+def test_generated_buildings_have_their_shape_and_walkable_lanes(generated):
+    shape, b, world = generated
+    assert [c.joint for c in b.corridors] == {"straight": [""], "L": ["", "bend"], "T": ["", "branch"]}[shape]
+    assert 4 <= len(b.rooms) <= 6 and len({r.look for r in b.rooms}) == len(b.rooms)
+    for lane in bld.lanes(b):  # every lane centre is walkable and in its own region (or its parent corridor's)
+        for p in collect.lane_points(lane, 0.5):
+            assert world.free(p), (shape, lane.name, p)
+    names = regions.prm_names(b)
+    for r in b.rooms:  # the middle of each aisle is labelled with it
+        for lane in (r.aisle_a, r.aisle_b):
+            mid = (np.asarray(lane.start) + np.asarray(lane.end)) / 2 if lane is r.aisle_b else np.asarray(lane.end) - lane.direction()
+            assert names[regions.semantic_region(b, mid)] == lane.name
+    doors = {}
+    for d in bld.connections(b)[0]:
+        doors.setdefault(d.host.name, []).append(d.along)
+    for along in doors.values():  # rotation windows never overlap along a corridor
+        assert len(along) < 2 or np.min(np.diff(sorted(along))) >= 1.8
+    # each rotation region's centre, at its heading, is labelled as that region
+    for k, reg in enumerate(regions.rotation_regions(b)):
+        assert regions.rotation_region(b, np.array([*reg.centre, reg.heading])) == k, reg.name
+
+
+def test_generated_topology_round_trips_and_its_plans_cross_the_junctions(generated, tmp_path):
+    shape, b, _ = generated
+    g = topology.build_graph(b)
+    path = tmp_path / "t.json"
+    path.write_text(topology.topology_json(topology.building_spec(b)))
+    h = topology.load_topology(str(path))
+    assert h == g and topology.rrm_class_names(h) == regions.rrm_names(b)
+    rooms = [n for n in g.nodes if n not in g.corridors]
+    for start in g.nodes:
+        for goal in rooms:
+            if goal != start:
+                plan = topology.make_plan(g, start, goal)
+                assert plan.regions[0] == start and plan.regions[-1] == goal and not plan.legs[-1].expect
+    if shape != "straight":  # a room on the second segment, from a room on the first: through the joint
+        second = next(r for r in b.rooms if r.host == 1)
+        first = next(r for r in b.rooms if r.host == 0)
+        plan = topology.make_plan(g, first.aisle_a.name, second.aisle_b.name)
+        assert plan.regions == (first.aisle_a.name, "C1", "C2", second.aisle_a.name, second.aisle_b.name)
+
+
+def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
+    """Ground-truth perception: geometry, labels, planner and controller agree in every shape."""
+    shape, b, world = generated
+    env = {"building": b, "world": world}
+    names = {"prm": regions.prm_names(b), "rrm": regions.rrm_names(b), "srm": regions.SRM_NAMES}
+    target = max(b.rooms, key=lambda r: r.host).index
+    t4 = [t for t in table4_tasks(b, CFG, 2, room=target, aisles=("A", "B")) if t.name == "PLOR"]
+    tour = tuple((r.aisle_b if r.index % 2 == 0 else r.aisle_a).name for r in b.rooms[1:])
+    tasks = t4 + figure10_tasks(b, CFG, 1, goals=tour)
+    loop = dict(control=CFG["control"], robot=CFG["robot"], max_steps=500)
+    res = closed_loop.run(tasks, env, closed_loop.oracle_perception(b), names, loop)
+    assert [r["goals"][-1][-1] for r in res[:2]] == ["A", "B"]
+    assert all(r["success"] and r["collisions"] == 0 for r in res), [r["legs"][-1] for r in res if not r["success"]]
+
+
+def test_bad_layouts_are_refused():
+    cfg = bld.generate(CFG["building"], 11, "T")
+    clash = dict(cfg, rooms=cfg["rooms"] + [dict(cfg["rooms"][0])])
+    with pytest.raises(UserError, match="overlap"):
+        bld.make_building(clash)
+    with pytest.raises(UserError, match="corridors\\[1\\] needs parent"):
+        bld.make_building(dict(cfg, corridors=[cfg["corridors"][0], dict(length=5.0)]))
+    with pytest.raises(UserError, match="unknown shape"):
+        bld.generate(CFG["building"], 1, "Z")
+
+
+def test_buildings_driver_on_the_smoke_config(tmp_path):
+    params = efficientnet.load_params()
+    work, out = str(tmp_path / "work"), str(tmp_path / "out")
+    with pytest.raises(UserError, match="no validation result"):
+        buildings.run(CFG, work, out, params, only=[1])
+    text = buildings.run(CFG, work, out, params)
+    val = json.load(open(os.path.join(out, "validation.json")))
+    assert val["chosen"] in CFG["buildings"]["control"] and len(val["candidates"]) == len(CFG["buildings"]["control"])
+    row = json.load(open(os.path.join(out, "b1.json")))
+    n = 9 * CFG["buildings"]["table4_seeds"] + CFG["buildings"]["figure10_seeds"]
+    assert row["all"]["episodes"] == n == len(row["runs"]) and row["control"] == val["chosen"]
+    assert row["all"]["success"] == row["table4"]["success"] + row["figure10"]["success"]
+    assert row["collisions"] == sum(r["collisions"] for r in row["runs"])
+    assert f"| {row['table4']['success']}/9 | {row['figure10']['success']}/1 | {row['all']['success']}/{n} |" in text
+    assert os.path.getsize(os.path.join(out, "b1_trajectories.png")) > 0
+    # a second run finds the collection and heads cached
+    assert buildings.prepare(buildings.nav_config(CFG, buildings.building_config(CFG, 1)), os.path.join(work, "b1"), params) == \
+        {"collect": 0.0, "train": 0.0}
