@@ -75,6 +75,11 @@ SIZES = {
     # for a shared 2-core machine)
     "buildings": dict(prm_spacing=0.75, circle_headings=8, rr_poses=25, none_poses=300, srm_spacing=1.0, srm_per_state=1,
                       epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=500, batch=8, variant={}),
+    # `srm_grid`: experiments/results/nav/srm_grid, the SRM's own collection at the paper's discrete poses (srm_grid:
+    # two fixed poses per state and station instead of random jitter inside the state's bins), stations every 0.5 m
+    # as in `small` (whose SRM set differs only by the jitter), token PRM / 3RM sets, one seed
+    "srm_grid": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.5, srm_per_state=2,
+                     srm_grid=True, epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
     "smoke": dict(prm_spacing=4.0, circle_headings=4, rr_poses=2, none_poses=16, srm_spacing=4.0, srm_per_state=1,
                   epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }

@@ -173,6 +173,15 @@ def test_collection_protocols():
     srm = collect.srm_poses(B, 4.0, 1, regions.Tolerances(), CFG["robot"]["radius"], rng)
     states = np.array([regions.pose_state(B, p) for p in srm])
     assert (states >= 0).mean() > 0.9 and len(np.unique(states[states >= 0])) == 9
+    # the paper's discrete poses (srm_grid): per station and direction the nine states in Table 2
+    # order, each at fixed poses that lie in the state they are collected for, none near a bin edge
+    for per_state in (1, 2):
+        grid = collect.srm_poses(B, 4.0, per_state, regions.Tolerances(), CFG["robot"]["radius"], rng, grid=True)
+        intended = np.tile(np.repeat(np.arange(9), per_state), len(grid) // (9 * per_state))
+        got = np.array([regions.pose_state(B, p) for p in grid])
+        assert (got == intended).all() and not regions.near_bin_edge(B, grid).any()
+        again = collect.srm_poses(B, 4.0, per_state, regions.Tolerances(), CFG["robot"]["radius"], np.random.default_rng(5), grid=True)
+        assert np.array_equal(grid, again)  # no randomness
 
 
 def test_splits_are_spatially_disjoint_with_a_gap():

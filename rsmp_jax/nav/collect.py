@@ -7,7 +7,8 @@ Poses are (N, 3) world (x, y, yaw). The three protocols of the paper:
   orientation range), as many with its heading just before or past the window (hard negatives), plus
   `none_poses` anywhere on the lanes that fall outside every region.
 - SRM: stations every `srm_spacing` m along every lane, both directions; at each, `srm_per_state` poses in
-  each of the nine Table 1 states (around a representative offset and heading of the state).
+  each of the nine Table 1 states (around a representative offset and heading of the state; with
+  `srm_grid`, at fixed discrete poses, as the paper records them).
 PRM and 3RM poses get Gaussian jitter (`jitter`: xy m, yaw degrees); poses where the robot's
 disc would touch an obstacle are dropped. Every image is labelled by all three label functions
 (regions.py), so each head trains on every image where its label is defined (-1 = undefined).
@@ -84,11 +85,13 @@ def rrm_poses(b: Building, per_region: int, n_none: int, tol: Tolerances, rng) -
     return np.concatenate(out)
 
 
-def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radius: float, rng) -> np.ndarray:
+def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radius: float, rng, grid: bool = False) -> np.ndarray:
     """Per station and direction, `per_state` poses in each of the nine states: like the paper's
     "images at the same pose state are put together", each state is a representative pose (offset
     halfway into its position bin, heading 20 degrees off for the side orientations) with jitter
-    that stays inside the state's bins. Stations: every `spacing` m on every lane, and two on the
+    that stays inside the state's bins (random; with `grid`, the paper's discrete poses instead: the
+    representative pose itself for per_state = 1, else per_state poses evenly spread over the
+    middle half of the jitter range, offset and heading together). Stations: every `spacing` m on every lane, and two on the
     corridor part of each door axis (at 0.2 and 0.6 of the host corridor's half width from its centre
     line), whose side states spread over the whole `door_approaches` strip, 0.05 m past the centre
     bin to 0.1 m short of the corridor's half width: what a robot sees after turning early or late."""
@@ -112,8 +115,11 @@ def srm_poses(b: Building, spacing: float, per_state: int, tol: Tolerances, radi
                 normal = np.array([-dd[1], dd[0]])
                 for name in SRM_NAMES:
                     side, turn = sign_of[name[1]], sign_of[name[3]]
-                    e = side * (e_lo + e_hi) / 2 + rng.uniform(-1, 1, per_state) * (t * 0.6 if side == 0 else (e_hi - e_lo) / 2)
-                    phi = turn * side_phi + rng.uniform(-1, 1, per_state) * (tol.orientation * 0.6 if turn == 0 else phi_jit)
+                    ue = np.linspace(-0.5, 0.5, per_state) if grid and per_state > 1 else np.zeros(per_state) if grid \
+                        else rng.uniform(-1, 1, per_state)
+                    uphi = ue[::-1] if grid else rng.uniform(-1, 1, per_state)
+                    e = side * (e_lo + e_hi) / 2 + ue * (t * 0.6 if side == 0 else (e_hi - e_lo) / 2)
+                    phi = turn * side_phi + uphi * (tol.orientation * 0.6 if turn == 0 else phi_jit)
                     xy = p + e[:, None] * normal
                     out.append(np.column_stack([xy, wrap(np.arctan2(dd[1], dd[0]) + phi)]))
     return np.concatenate(out)
@@ -216,7 +222,7 @@ def collect_poses(b: Building, world, sizes: dict, jit_cfg: dict, seed: int, tol
     sets = [
         jitter(prm_poses(b, sizes["prm_spacing"], sizes["circle_headings"], rng), jit_cfg["xy"], jit_cfg["yaw_deg"], rng),
         jitter(rrm_poses(b, sizes["rr_poses"], sizes["none_poses"], tol, rng), jit_cfg["xy"], jit_cfg["yaw_deg"], rng),
-        srm_poses(b, sizes["srm_spacing"], sizes["srm_per_state"], tol, world.radius, rng),
+        srm_poses(b, sizes["srm_spacing"], sizes["srm_per_state"], tol, world.radius, rng, bool(sizes.get("srm_grid", False))),
     ]
     poses = np.concatenate(sets)
     protocol = np.concatenate([np.full(len(s), k) for k, s in enumerate(sets)])

@@ -20,7 +20,7 @@ SECTIONS = {
     "validation": ({"rooms", "seed", "seeds", "control", "heads"}, set()),
     "buildings": ({"seed", "test", "shapes", "rooms", "table4_seeds", "figure10_seeds", "max_steps", "control"}, set()),
     "collect": ({"prm_spacing", "circle_headings", "rr_poses", "none_poses", "srm_spacing", "srm_per_state",
-                 "epochs", "seeds", "variants", "variant_loop", "max_steps", "batch", "variant"}, set()),
+                 "epochs", "seeds", "variants", "variant_loop", "max_steps", "batch", "variant"}, {"srm_grid"}),
     "heads": ({"lr", "epochs", "batch", "relu_logits", "weight_decay", "protocols"}, set()),
     "split": ({"train", "val", "seed", "block", "gap_m", "gap_deg", "sectors"}, set()),
     "jitter": ({"xy", "yaw_deg"}, set()),
