@@ -262,3 +262,12 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
     assert main(["nav", "collect", "--weights", str(tmp_path / "none.pth"), "--work", str(tmp_path)]) == 2
     assert "weights file not found" in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and not (tmp_path / "dataset.npz").exists()
+
+
+def test_features_do_not_depend_on_the_batch_they_are_computed_in(params):
+    """The closed loop featurises at two batch sizes (closed_loop.image_perception); a view's
+    features must be the same in either (padding and batching change nothing)."""
+    imgs = np.random.default_rng(0).integers(0, 256, (5, 64, 64, 3), dtype=np.uint8)
+    one = collect.extract_features(params, lambda batch: batch, imgs, 1, "layout")
+    four = collect.extract_features(params, lambda batch: batch, imgs, 4, "layout")
+    assert one.shape == four.shape and np.allclose(one, four, rtol=1e-4, atol=1e-4), np.abs(one - four).max()

@@ -76,9 +76,14 @@ def geodesic(world: robot.World, a, b) -> float:
 
 
 def image_perception(render, models: dict, cfg: dict):
-    """poses -> camera images -> frozen features -> the three heads' probabilities."""
+    """poses -> camera images -> frozen features -> the three heads' probabilities. Batches of
+    cfg["batch"], or of a quarter of it when at most that many episodes are live (the long tail of
+    multi-goal runs: two compiled shapes instead of padding one or two views to a full batch)."""
+    small = max(1, cfg["batch"] // 4)
+
     def perceive(poses):
-        feats = extract_features(models["features"], render, poses, cfg["batch"], cfg["pooling"])
+        batch = small if len(poses) <= small else cfg["batch"]
+        feats = extract_features(models["features"], render, poses, batch, cfg["pooling"])
         return {k: np.asarray(v) for k, v in _predict_jit(models["heads"], feats, cfg["relu_logits"]).items()}
     return perceive
 
