@@ -4,6 +4,8 @@
     rsmp nav all --config experiments/nav.py:medium --work data/nav/medium --out experiments/results/nav/medium
     rsmp nav all --config experiments/nav.py:full --work data/nav/full --out experiments/results/nav/full
     rsmp nav all --config experiments/nav.py:smoke     # seconds; what the tests run
+    rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
+                                                       # many generated buildings: collect -> train -> run in each
 
 The paper's building (Figure 9): one corridor, four rooms, two aisles a room (room "x": metres along
 the corridor from its start; side +1: its left = north). Rooms 1..4 are laid
@@ -71,10 +73,10 @@ SIZES = {
     # token PRM / 3RM sets, `layout4` features (finer strips) and one seed: does the SRM reach the paper's level?
     "srm": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.25, srm_per_state=2,
                 epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
-    # `buildings`: each generated building's own collection (`rsmp nav buildings`, ~3,500 images a building: sized
-    # for a shared 2-core machine)
+    # `buildings`: each generated building's own collection (`rsmp nav buildings`, ~3,500 images a building) and
+    # 100 head epochs (the best validation epoch is kept): sized for a shared 2-core machine
     "buildings": dict(prm_spacing=0.75, circle_headings=8, rr_poses=25, none_poses=300, srm_spacing=1.0, srm_per_state=1,
-                      epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=500, batch=8, variant={}),
+                      epochs=100, seeds=1, variants=0, variant_loop=False, max_steps=500, batch=8, variant={}),
     # `srm_grid`: experiments/results/nav/srm_grid, the SRM's own collection at the paper's discrete poses (srm_grid:
     # two fixed poses per state and station instead of random jitter inside the state's bins), stations every 0.5 m
     # as in `small` (whose SRM set differs only by the jitter), token PRM / 3RM sets, one seed

@@ -58,6 +58,9 @@ def nav_config(cfg: dict, bcfg: dict) -> dict:
                 collect=dict(cfg["collect"], variants=0, variant_loop=False))
 
 
+COLLECTION_KEYS = ("prm_spacing", "circle_headings", "rr_poses", "none_poses", "srm_spacing", "srm_per_state", "srm_grid")
+
+
 def _digest(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -67,7 +70,8 @@ def prepare(bcfg: dict, work: str, params) -> dict:
     settings). Returns {"collect": s, "train": s} seconds (0 when cached)."""
     path = os.path.join(work, "stages.json")
     done = json.load(open(path)) if os.path.isfile(path) else {}
-    want_c = _digest(bcfg["building"], bcfg["collect"], bcfg["camera"], bcfg["features"], bcfg["jitter"], bcfg["seed"])
+    sizes = {k: v for k, v in bcfg["collect"].items() if k in COLLECTION_KEYS}
+    want_c = _digest(bcfg["building"], sizes, bcfg["camera"], bcfg["features"], bcfg["jitter"], bcfg["seed"])
     want_t = _digest(want_c, bcfg["heads"], bcfg["split"])
     times = {"collect": 0.0, "train": 0.0}
     if done.get("collect") != want_c:
