@@ -204,6 +204,7 @@ def summary_table(cfg: dict, out: str) -> str:
     fails = reports.failures([dict(run, task=f"b{r['building']} {run['task']}") for r in rows for run in r["runs"]])
     lines += ["", "## Failures (last decisions before the stop)", "", fails or "none"]
     text = "\n".join(lines) + "\n"
+    os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "buildings.md"), text)
     write_text(os.path.join(out, "buildings.json"), json.dumps(
         {"validation": {k: v for k, v in val.items() if k != "candidates"},
