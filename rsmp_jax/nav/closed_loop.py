@@ -5,7 +5,8 @@ cfg["batch"] (padded, so one shape compiles, the same as the collection's). Per 
 camera image at the true pose -> PRM / 3RM / SRM probabilities -> controller.step (which never
 sees the pose) -> noisy robot.step. An episode is a start pose and a sequence of goal regions
 (Table 4: one goal; Figure 10: R2A, R3A, R4A); after reaching a goal the next task begins by
-turning round. A goal counts as reached when the controller says "done" and the robot truly
+turning round, then localising again with the PRM (control setting `relocalise`) or starting from
+the goal just reached. A goal counts as reached when the controller says "done" and the robot truly
 stands in the goal region; an episode succeeds when all its goals are reached within
 `max_steps` steps each.
 
@@ -75,9 +76,14 @@ def geodesic(world: robot.World, a, b) -> float:
 
 
 def image_perception(render, models: dict, cfg: dict):
-    """poses -> camera images -> frozen features -> the three heads' probabilities."""
+    """poses -> camera images -> frozen features -> the three heads' probabilities. Batches of
+    cfg["batch"], or of a quarter of it when at most that many episodes are live (the long tail of
+    multi-goal runs: two compiled shapes instead of padding one or two views to a full batch)."""
+    small = max(1, cfg["batch"] // 4)
+
     def perceive(poses):
-        feats = extract_features(models["features"], render, poses, cfg["batch"], cfg["pooling"])
+        batch = small if len(poses) <= small else cfg["batch"]
+        feats = extract_features(models["features"], render, poses, batch, cfg["pooling"])
         return {k: np.asarray(v) for k, v in _predict_jit(models["heads"], feats, cfg["relu_logits"]).items()}
     return perceive
 
@@ -142,7 +148,8 @@ def run(tasks, env: dict, perceive, names: dict, cfg: dict, desc: str = None) ->
                     finished[i] = True
                     bar.update(1)
                 else:
-                    ctrls[i] = controller.init(tasks[i].goals[goal_idx[i]], turn_first=np.pi)
+                    known = "" if cfg["control"]["relocalise"] else tasks[i].goals[goal_idx[i] - 1]
+                    ctrls[i] = controller.init(tasks[i].goals[goal_idx[i]], turn_first=np.pi, start=known)
                     steps_on_goal[i] = 0
     bar.close()
     out = []
