@@ -6,6 +6,7 @@ RSMP   := $(VENV)/bin/rsmp
 CONFIG ?= experiments/cpu.py:m5
 RUN    ?= runs/$(PROTOCOL)-$(word 2,$(subst :, ,$(CONFIG)))
 SPLIT  ?= test
+SHIPPED := rsmp_jax/pretrained
 
 .PHONY: setup demo test train eval nav bench clean-demo
 
@@ -17,7 +18,8 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $@
 
-# The main job on a small default: simulate -> build maps -> train a small RSMPNet -> evaluate -> figures.
+# The main job on a small default: simulate -> build maps -> train a small RSMPNet -> evaluate -> figures,
+# then the shipped model (rsmp_jax/pretrained/, trained on the cpu protocol) beside the demo model in one PNG.
 # It starts from an empty data/demo each time (about 2 minutes on 2 cores after the install).
 demo: setup
 	rm -rf data/demo
@@ -26,6 +28,9 @@ demo: setup
 	$(RSMP) train --config experiments/demo.py:m5 --run-dir data/demo/run-m5
 	$(RSMP) eval --run-dir data/demo/run-m5 --split test
 	$(RSMP) predict --run-dir data/demo/run-m5 data/demo/maps/test/shard-00000.npz
+	@if [ -f $(SHIPPED)/model.npz ]; then \
+	  $(RSMP) predict --beside data/demo/run-m5 data/demo/maps/test/shard-00000.npz --out data/demo/shipped-vs-demo.png; \
+	else echo "make demo: no shipped model is installed yet ($(SHIPPED)/README.md), so only the demo model's prediction above"; fi
 
 test: setup
 	$(PY) -m pytest
@@ -38,7 +43,7 @@ RUNS     ?= runs
 RECORDS  ?= experiments/results/runs
 SEEDS    ?= 0
 VARIANTS ?=
-.PHONY: ablation tables
+.PHONY: ablation tables figures ship
 
 train: setup
 	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
@@ -53,6 +58,15 @@ ablation: setup
 
 tables: setup
 	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
+
+# Figs. 8-9 need the run directories with checkpoints (RUNS), then the tables link them.
+figures: setup
+	$(RSMP) figures --protocol $(PROTOCOL) --runs $(RUNS)
+	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
+
+# Install a finished, test-evaluated run as the shipped model: make ship RUN=runs/cpu-m5-s0
+ship: setup
+	$(RSMP) ship --run-dir $(RUN)
 
 nav: setup
 	$(RSMP) nav all

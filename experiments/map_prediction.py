@@ -114,6 +114,7 @@ TABLES = {
     "comparison": {
         "title": "Comparison (paper Table 3)",
         "figures": ("iou", "acc"),  # per-class bars, the paper's Figs. 6-7
+        "panels": True,  # links the paper's Figs. 8-9 that `rsmp figures` made from the run directories
         "rows": [
             ("No Prediction", "no_prediction", "argmax of the input map", (16.69, 0.2777, 21.48)),
             ("SSCNav", "sscnav", "SSCNav's completion net, H/8 bottleneck", (23.35, 0.3621, 31.37)),

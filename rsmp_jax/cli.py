@@ -5,7 +5,8 @@ The stages, in the order data flows through them (each command's --help says mor
   simulate, preview            houses, an RGB-D-semantic camera and episodes as MCAP recordings
   build-dataset, accumulate    accumulated partial semantic maps + ground truth (or your own recording's maps)
   train                        a map predictor: RSMPNet M0-M5 or a baseline, chosen by a config
-  eval, predict                scores on a split (mIoU, mF1, mAcc); predictions for maps or a recording
+  eval, predict, ship          scores on a split (mIoU, mF1, mAcc); predictions for maps or a recording (by
+                               default with the shipped model); installing a run as the shipped model
   ablation, tables             every run of the paper's Tables 1-3, and the tables
   nav                          the navigation system: collect images, train heads, run closed loop
 

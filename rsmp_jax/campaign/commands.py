@@ -57,8 +57,11 @@ def run_figures(args) -> None:
     from pathlib import Path
 
     from rsmp_jax.campaign.figures import comparison_figure, episode_figure
+    from rsmp_jax.eval.figures import PANELS
 
     out = Path(args.out)
-    for path in (comparison_figure(args.runs, args.protocol, out / "figure8-comparison.png", seed=args.seed),
-                 episode_figure(args.runs, args.protocol, out / "figure9-episode.png", seed=args.seed)):
+    (figure8, _), (figure9, _) = PANELS
+    for path in (comparison_figure(args.runs, args.protocol, out / figure8, seed=args.seed),
+                 episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)):
         print(f"wrote {path}")
+    print("the tables link them: run `rsmp tables` (make tables) to add the links")

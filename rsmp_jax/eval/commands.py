@@ -1,4 +1,4 @@
-"""`rsmp eval` and `rsmp predict` (see docs/training.md): parse the arguments, call rsmp_jax.eval."""
+"""`rsmp eval`, `rsmp predict` and `rsmp ship` (see docs/training.md): parse the arguments, call rsmp_jax.eval."""
 
 import sys
 
@@ -14,15 +14,26 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("predict", help="predicted maps (npz of class probabilities + PNG panels) for maps in an "
                                               ".npz or an MCAP recording")
-    p.add_argument("--run-dir", required=True)
+    p.add_argument("--run-dir", default=None, help="a run directory (its checkpoint) or a shipped-model folder; "
+                                                  "default: the model shipped in the package (`rsmp ship`)")
+    p.add_argument("--beside", action="append", default=[], metavar="RUN_DIR",
+                   help="another model's predictions as one more PNG column (repeatable): a run directory, a "
+                        "shipped-model folder, or 'shipped' for the shipped model")
     p.add_argument("input", help='.npz with "map" (N, H, W, 27), optional "labels", "observed" (e.g. a dataset shard), '
                                  'or an .mcap recording (accumulated as `rsmp accumulate` does, with the same options)')
-    p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/predictions/<input name>.png); the "
-                                               "probabilities go to the same name with .npz")
+    p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/predictions/<input name>.png, for the shipped "
+                                               "model predictions/<input name>.png); the probabilities (of the --run-dir "
+                                               "model) go to the same name with .npz")
     p.add_argument("--start", type=int, default=0, help="first map")
     p.add_argument("--count", type=int, default=4, help="number of maps (rows)")
     add_recording_arguments(p)
     p.set_defaults(run=run_predict)
+
+    p = subparsers.add_parser("ship", help="install a finished, test-evaluated run's model as the package's shipped "
+                                           "model (rsmp_jax/pretrained/), which `rsmp predict` uses by default")
+    p.add_argument("--run-dir", required=True)
+    p.add_argument("--out", default=None, help="default: rsmp_jax/pretrained/ of the package")
+    p.set_defaults(run=run_ship)
 
 
 def run_eval(args) -> None:
@@ -45,6 +56,15 @@ def run_predict(args) -> None:
     from rsmp_jax.eval.predict import predict_file
 
     recording = recording_options(args) if args.input.endswith(".mcap") else None
+    beside = [None if source == "shipped" else source for source in args.beside]
     png, npz = predict_file(args.run_dir, args.input, out=args.out, start=args.start, count=args.count,
-                            recording=recording)
+                            recording=recording, beside=beside)
     print(f"wrote {png} and {npz} (class probabilities)")
+
+
+def run_ship(args) -> None:
+    from rsmp_jax.eval.shipped import MODEL, ship_run
+
+    out = ship_run(args.run_dir, args.out)
+    print(f"installed {args.run_dir} as the shipped model: {out} ({(out / MODEL).stat().st_size / 1e6:.1f} MB "
+          f"model.npz, config.json, metrics-test.json, README.md); commit it with `git add {out}`")

@@ -16,6 +16,10 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.files import save_figure
 
 UNOBSERVED = np.array([0, 0, 0], np.uint8)  # no class is black
+# the qualitative figures of `rsmp figures` (rsmp_jax.campaign.figures), which the tables link: (file, caption)
+PANELS = (("figure8-comparison.png", "Fig. 8: input, SSCNav, L2M, ours (M5) and the truth on test houses"),
+          ("figure9-episode.png", "Fig. 9: one test episode predicted step by step by M5"))
+SMOOTHING = 9  # training curves: moving mean over this many log records
 
 
 def read_maps(path) -> dict:
@@ -76,9 +80,11 @@ def save_panels(path, maps, pred, *, labels=None, observed=None, row_titles=None
                 ax.set_ylabel(row_titles[row], fontsize=8)
     shown_ids = [p.ravel() for p in predictions.values()] + ([labels.ravel()] if labels is not None else [])
     classes = np.unique(np.concatenate(shown_ids))
+    per_column = max(1, int(fig.get_figheight() / 0.16))  # legend rows that fit the figure's height
+    columns_of_legend = -(-len(classes) // per_column)
     fig.legend(handles=[Patch(facecolor=COLORS[c] / 255.0, edgecolor="0.6", linewidth=0.5, label=NAMES[c])
-                        for c in classes], loc="center right", fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0, 0, 1 - 1.6 / fig.get_figwidth(), 1))
+                        for c in classes], loc="center right", fontsize=7, frameon=False, ncol=columns_of_legend)
+    fig.tight_layout(rect=(0, 0, 1 - 1.6 * columns_of_legend / fig.get_figwidth(), 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path, dpi=100)
@@ -112,9 +118,18 @@ def save_per_class_bars(path, series: dict, metric: str, title: str, errors=None
     plt.close(fig)
 
 
-def save_curves(path, val: dict, loss: dict, title: str) -> None:
-    """Training curves side by side: val mIoU (all cells, %) and training loss against step.
-    val, loss = {method: (steps, values)}."""
+def moving_mean(steps, values, window: int = SMOOTHING) -> tuple:
+    """(steps, values) averaged over `window` consecutive points (fewer when there are fewer), each
+    mean drawn at its window's middle step."""
+    window = max(1, min(window, len(values)))
+    kernel = np.ones(window) / window
+    return np.asarray(steps)[window // 2:len(steps) - (window - 1) // 2], np.convolve(values, kernel, mode="valid")
+
+
+def save_curves(path, val: dict, train: dict, title: str) -> None:
+    """Training curves side by side: val mIoU (all cells, %) and the training cross-entropy against
+    step (a moving mean over SMOOTHING log records; the cross-entropy because every model's loss
+    has it, while M3-M5 add lambda-weighted L_A). val, train = {method: (steps, values)}."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,10 +138,11 @@ def save_curves(path, val: dict, loss: dict, title: str) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8))
     for label, (steps, values) in val.items():
         left.plot(steps, [100 * v for v in values], "o-", ms=3, label=label)
-    for label, (steps, values) in loss.items():
-        right.plot(steps, values, lw=0.8, label=label)
+    for label, (steps, values) in train.items():
+        if len(values):
+            right.plot(*moving_mean(steps, values), lw=0.9, label=label)
     left.set(xlabel="step", ylabel="val mIoU, all cells (%)")
-    right.set(xlabel="step", ylabel="training loss", yscale="log")
+    right.set(xlabel="step", ylabel=f"training cross-entropy (mean of {SMOOTHING} logs)", yscale="log")
     left.legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -1,16 +1,21 @@
-"""`rsmp predict`: a trained run's predictions for maps from an .npz or an MCAP recording.
+"""`rsmp predict`: a trained model's predictions for maps from an .npz or an MCAP recording.
 
-    png, npz = predict_file(run_dir, "shard.npz", out=None, start=0, count=4, recording=None)
+    png, npz = predict_file(run_dir, "shard.npz", out=None, start=0, count=4, recording=None, beside=())
 
+The model: `run_dir` (a run directory's checkpoint, or a shipped-model folder), or None for the
+model shipped in the package (rsmp_jax.eval.shipped; a clear error when none is installed).
 Input: an .npz with "map" (N, H, W, 27) and optional "labels", "observed" (a dataset shard, or
 `rsmp accumulate`'s maps.npz), or an .mcap recording accumulated as `rsmp accumulate` does
 (`recording`: the keyword arguments of `data.recording.recording_maps` — mapping settings,
 topics and frames, stride, mpcat40 — default topics when None). Maps [start, start + count) are
 renormalised (shards store float16, which rounds each cell's sum) and run through the model (jit,
 eval mode). Outputs, checked for writability before anything is computed:
-- the PNG `out` (default RUN_DIR/predictions/<input>.png): `figures.save_panels` (input, argmax
-  prediction, ground truth when known);
-- beside it, the same name with .npz, what a robot needs: "probabilities" (N, H, W, 27) float32,
+- the PNG `out` (default RUN_DIR/predictions/<input>.png, or predictions/<input>.png in the
+  current folder for the shipped model): `figures.save_panels` (input, argmax prediction, ground
+  truth when known), with one more prediction column per model in `beside` (run directories or
+  shipped-model folders; None = the shipped model), e.g. the shipped model beside `make demo`'s;
+- beside it, the same name with .npz, what a robot needs (of the main model only):
+  "probabilities" (N, H, W, 27) float32,
   the predicted class distribution of each cell (softmax of the logits); "prediction" (N, H, W)
   uint8, its argmax; "map" (N, H, W, 27) float32, the input; "index" (N,) int64, each map's
   index in the input (a recording's step when the stride is 1); "observed" and "labels" when
@@ -25,7 +30,7 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import read_maps, save_panels
 from rsmp_jax.files import check_writable, write_npz
-from rsmp_jax.train.loop import load_trained
+from rsmp_jax.eval.shipped import load_model
 
 
 def read_input(path, recording=None) -> dict:
@@ -38,9 +43,10 @@ def read_input(path, recording=None) -> dict:
     return read_maps(path)
 
 
-def load_predictor(run_dir) -> tuple:
-    """-> (config, predict): predict(maps (N, H, W, C) probabilities) -> (N, H, W, C) logits, jitted."""
-    config, model, params, state, _ = load_trained(run_dir)
+def load_predictor(source) -> tuple:
+    """-> (config, predict) of a run directory or a shipped-model folder (None: the shipped model):
+    predict(maps (N, H, W, C) probabilities) -> (N, H, W, C) logits, jitted."""
+    config, model, params, state, _ = load_model(source)
     apply = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False)[0])
     return config, lambda maps: np.asarray(apply(params, state, normalised(maps)))
 
@@ -51,24 +57,37 @@ def normalised(maps) -> np.ndarray:
     return maps / maps.sum(axis=-1, keepdims=True)
 
 
-def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4, recording=None) -> tuple:
+def model_title(source, config: dict) -> str:
+    """A column title: where the model comes from and its config, e.g. "shipped: cpu.py:m5, seed 0"."""
+    where = "shipped" if source is None else Path(source).name
+    return f"{where}: {config['name']}, seed {config['train']['seed']}"
+
+
+def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4, recording=None, beside=()) -> tuple:
     if start < 0 or count < 1:
         raise UserError(f"--start must be >= 0 and --count >= 1, got --start {start} --count {count}")
-    out = Path(out) if out else Path(run_dir) / "predictions" / f"{Path(path).stem}.png"
+    folder = Path(run_dir) / "predictions" if run_dir is not None else Path("predictions")
+    out = Path(out) if out else folder / f"{Path(path).stem}.png"
     check_writable(out, "--out", folder=False)
     check_writable(out.with_suffix(".npz"), "--out", folder=False)
-    config, predict = load_predictor(run_dir)
+    models = [(source, *load_predictor(source)) for source in (run_dir, *beside)]
+    titles = [model_title(source, config) for source, config, _ in models]
+    if len(set(titles)) < len(titles):
+        raise UserError(f"--beside: a model given twice ({', '.join(titles)})")
     data = read_input(path, recording)
-    if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
-        raise UserError(f"{path}: maps are {list(data['map'].shape[1:])}, the run expects {config['data']['map_shape']}")
+    for title, (_, config, _) in zip(titles, models):
+        if list(data["map"].shape[1:]) != config["data"]["map_shape"]:
+            raise UserError(f"{path}: maps are {list(data['map'].shape[1:])}, {title} expects "
+                            f"{config['data']['map_shape']}")
     chosen = slice(start, start + count)
     data = {k: v[chosen] for k, v in data.items()}
     if not len(data["map"]):
         raise UserError(f"{path}: no maps from index {start} (it holds fewer)")
     maps = normalised(data["map"])
-    probabilities = np.asarray(jax.nn.softmax(predict(maps), axis=-1), np.float32)
+    probabilities = np.asarray(jax.nn.softmax(models[0][2](maps), axis=-1), np.float32)
     prediction = probabilities.argmax(axis=-1).astype(np.uint8)
-    save_panels(out, maps, prediction, labels=data.get("labels"), observed=data.get("observed"))
+    columns = dict(zip(titles, [prediction] + [predict(maps).argmax(axis=-1) for _, _, predict in models[1:]]))
+    save_panels(out, maps, columns if beside else prediction, labels=data.get("labels"), observed=data.get("observed"))
     arrays = {"probabilities": probabilities, "prediction": prediction, "map": maps,
               "index": np.arange(start, start + len(maps), dtype=np.int64),
               **{k: data[k] for k in ("observed", "labels") if k in data}}
