@@ -69,18 +69,37 @@ def test_code_fingerprint_counts_code_not_docs(tmp_path):
     assert code_fingerprint(tmp_path) != code_fingerprint()
 
 
-def test_ablation_in_parts_writes_records_that_rebuild_the_tables(smoke, tmp_path):
-    from rsmp_jax.campaign.ablation import plan_runs, run_ablation
-    from rsmp_jax.configs import load_attribute
-    from rsmp_jax.eval.tables import write_tables
+@pytest.fixture(scope="module")
+def campaign(smoke, tmp_path_factory):
+    """The smoke campaign in two parts, as `make ablation` runs it: no_prediction, then m0 seed 0 (the
+    one trained run of these tests, shared by the ship, predict and figure tests)."""
+    from rsmp_jax.campaign.ablation import run_ablation
 
     out, _, _ = smoke
+    root = tmp_path_factory.mktemp("campaign")
     repo = Path(__file__).resolve().parents[1] / "experiments"
-    experiments = tmp_path / "experiments"
+    experiments = root / "experiments"
     experiments.mkdir()
     (experiments / "map_prediction.py").write_text(  # the real tables and variants, data in the fixture's dataset
         f"exec(open({str(repo / 'map_prediction.py')!r}).read())\nPROTOCOLS['smoke']['data'] = {str(out)!r}\n")
     (experiments / "smoke.py").write_text((repo / "smoke.py").read_text())
+    paths = {"experiments": experiments, "runs": root / "runs", "records": root / "records", "results": root / "results"}
+    parts = []
+    for variants in (("no_prediction",), ("m0",)):
+        written = run_ablation("smoke", paths["runs"], experiments=experiments, out_dir=paths["results"],
+                               records=paths["records"], seeds=(0, 1) if variants == ("no_prediction",) else (0,),
+                               variants=variants, progress=False)
+        parts.append({p.name: p.read_bytes() for p in written})
+    return paths, parts
+
+
+def test_ablation_in_parts_writes_records_that_rebuild_the_tables(campaign):
+    from rsmp_jax.campaign.ablation import plan_runs
+    from rsmp_jax.configs import load_attribute
+    from rsmp_jax.eval.tables import write_tables
+
+    paths, (first, second) = campaign
+    experiments, records, results = paths["experiments"], paths["records"], paths["results"]
     planned = plan_runs("smoke", experiments, (0, 1), ("m0", "no_prediction"))
     assert [(v, s) for v, s, _ in planned] == [("m0", 0), ("m0", 1), ("no_prediction", 0)]
     assert [c["train"]["seed"] for _, _, c in planned] == [0, 1, 0]
@@ -88,20 +107,107 @@ def test_ablation_in_parts_writes_records_that_rebuild_the_tables(smoke, tmp_pat
         plan_runs("smoke", experiments, (0,), ("m9",))
     with pytest.raises(UserError, match="--seeds"):
         plan_runs("smoke", experiments, (), None)
-    records, results = tmp_path / "records", tmp_path / "results"
-    written = run_ablation("smoke", tmp_path / "runs", experiments=experiments, out_dir=results, records=records,
-                           seeds=(0, 1), variants=("no_prediction",), progress=False)
     assert sorted(p.name for p in (records / "smoke-no_prediction-s0").iterdir()) == [
         "config.json", "metrics-test.json", "metrics-test.md"]
-    comparison = (results / "comparison.md").read_text()
+    comparison = first["comparison.md"].decode()
     assert "[smoke-no_prediction-s0](runs/" not in comparison and "../records/smoke-no_prediction-s0" in comparison
     assert "- RSMPNet > L2M > SSCNav > No Prediction: not run (m0, m5, sscnav missing)" in comparison
-    before = {p.name: p.read_bytes() for p in written}
-    again = write_tables(load_attribute(experiments / "map_prediction.py", "TABLES"), records, "smoke", results)
-    assert {p.name: p.read_bytes() for p in again} == before
     # a trained variant: its val curve (scored at the run's checkpoints) travels with the record
-    run_ablation("smoke", tmp_path / "runs", experiments=experiments, out_dir=results, records=records,
-                 seeds=(0,), variants=("m0",), progress=False)
     curve = [json.loads(line) for line in (records / "smoke-m0-s0" / "curve-val.jsonl").read_text().splitlines()]
     assert [point["step"] for point in curve] == [6] and 0 < curve[0]["all_mIoU"] < 1  # 24 maps / batch 4
-    assert (results / "ablation-curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert second["ablation-curves.png"][:4] == b"\x89PNG" and "ablation-curves.png" not in first
+    assert "![ablation-curves.png](ablation-curves.png)" in second["ablation.md"].decode()  # shown under the table
+    # the records alone rebuild the tables, byte for byte, in another folder (a fresh clone)
+    again = write_tables(load_attribute(experiments / "map_prediction.py", "TABLES"), records, "smoke",
+                         results.parent / "rebuilt")
+    assert {p.name: p.read_bytes() for p in again} == second
+
+
+def test_figures_8_and_9_come_from_the_run_directories_and_the_tables_link_them(campaign, capsys):
+    """`rsmp figures` draws from run directories with checkpoints (here only L2M = m0 is trained, so the
+    methods are narrowed to it); the comparison table then shows both figures, and none before."""
+    from rsmp_jax.campaign.figures import comparison_figure, episode_figure
+    from rsmp_jax.configs import load_attribute
+    from rsmp_jax.eval.figures import PANELS
+    from rsmp_jax.eval.tables import write_tables
+
+    paths, (_, second) = campaign
+    out = paths["results"].parent / "figures"
+    (figure8, _), (figure9, _) = PANELS
+    assert "figure8" not in second["comparison.md"].decode()
+    comparison_figure(paths["runs"], "smoke", out / figure8, methods=(("L2M", "m0"),))
+    episode_figure(paths["runs"], "smoke", out / figure9, variant="m0")
+    for name in (figure8, figure9):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(UserError, match="no trained run .*VARIANTS=m5 SEEDS=0"):
+        episode_figure(paths["runs"], "smoke", out / figure9)  # M5 was not trained
+    write_tables(load_attribute(paths["experiments"] / "map_prediction.py", "TABLES"), paths["records"], "smoke", out)
+    comparison = (out / "comparison.md").read_text()
+    assert f"![{figure8}]({figure8})" in comparison and f"![{figure9}]({figure9})" in comparison
+    assert figure8 not in (out / "ablation.md").read_text()
+
+
+def test_a_shipped_run_predicts_as_its_run_directory(campaign, tmp_path, monkeypatch, capsys):
+    """`rsmp ship` installs params + batch-norm state (no optimiser moments) with config, metrics and
+    provenance; `rsmp predict` without --run-dir then uses it and gives the run's probabilities bit for
+    bit; with none installed it says so in one line; unfinished or unevaluated runs are refused."""
+    import shutil
+
+    from rsmp_jax.cli import main
+    from rsmp_jax.eval import shipped
+    from rsmp_jax.train.checkpoint import read_meta, save_checkpoint
+
+    paths, _ = campaign
+    run = paths["runs"] / "smoke-m0-s0"
+    shard = next((Path(json.loads((run / "config.json").read_text())["data"]["root"]) / "test").glob("*.npz"))
+    monkeypatch.setattr(shipped, "SHIPPED", tmp_path / "pretrained")
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(["predict", str(shard)]) == 2
+    assert "no shipped model is installed" in capsys.readouterr().err and not (tmp_path / "predictions").exists()
+
+    unevaluated = tmp_path / "unevaluated"
+    shutil.copytree(run, unevaluated)
+    (unevaluated / "metrics-test.json").unlink()
+    assert main(["ship", "--run-dir", str(unevaluated)]) == 2
+    assert "no test metrics of step 6; evaluate it first" in capsys.readouterr().err
+    unfinished = tmp_path / "unfinished"
+    shutil.copytree(run, unfinished)
+    with np.load(run / "checkpoint.npz", allow_pickle=False) as npz:
+        arrays = {name: npz[name] for name in npz.files if name != "__header__"}
+    save_checkpoint(unfinished / "checkpoint.npz", arrays, {**read_meta(run / "checkpoint.npz"), "total_steps": 12})
+    assert main(["ship", "--run-dir", str(unfinished)]) == 2
+    assert "the run is unfinished (step 6 of 12); finish it first" in capsys.readouterr().err
+    assert main(["ship", "--run-dir", str(paths["runs"] / "smoke-no_prediction-s0")]) == 2
+    assert "has nothing trained" in capsys.readouterr().err
+    assert not (tmp_path / "pretrained").exists()
+
+    assert main(["ship", "--run-dir", str(run)]) == 0
+    assert "installed" in capsys.readouterr().out
+    files = sorted(p.name for p in (tmp_path / "pretrained").iterdir())
+    assert files == ["README.md", "config.json", "metrics-test.json", "model.npz"]
+    assert "smoke-m0-s0" in (tmp_path / "pretrained" / "README.md").read_text()
+    assert (tmp_path / "pretrained" / "config.json").read_text() == (run / "config.json").read_text()
+    with np.load(tmp_path / "pretrained" / "model.npz", allow_pickle=False) as npz:
+        names = npz.files
+    assert names and all(n.startswith(("params/", "state/")) or n == "__header__" for n in names)
+    assert read_meta(tmp_path / "pretrained" / "model.npz")["run"] == "smoke-m0-s0"
+
+    assert main(["predict", str(shard), "--count", "2"]) == 0  # the shipped model, output in ./predictions
+    assert main(["predict", "--run-dir", str(run), str(shard), "--count", "2", "--out", "run.png",
+                 "--beside", "shipped"]) == 0
+    with np.load(tmp_path / "predictions" / f"{shard.stem}.npz", allow_pickle=False) as a, \
+            np.load(tmp_path / "run.npz", allow_pickle=False) as b:
+        np.testing.assert_array_equal(a["probabilities"], b["probabilities"])
+    assert main(["predict", str(shard), "--beside", "shipped"]) == 2
+    assert "a model given twice" in capsys.readouterr().err
+    # CHUNK maps a call, the last padded: each map's logits as if predicted alone
+    from rsmp_jax.eval.figures import read_maps
+    from rsmp_jax.eval.predict import CHUNK, load_predictor
+
+    maps = read_maps(shard)["map"][:CHUNK + 1]
+    _, predict = load_predictor(run)
+    together = predict(maps)
+    assert together.shape == maps.shape
+    for k in (0, CHUNK - 1, CHUNK):
+        np.testing.assert_allclose(together[k], predict(maps[k:k + 1])[0], atol=1e-5)

@@ -11,7 +11,7 @@ topics and frames, stride, mpcat40 — default topics when None). Maps [start, s
 renormalised (shards store float16, which rounds each cell's sum) and run through the model (jit,
 eval mode). Outputs, checked for writability before anything is computed:
 - the PNG `out` (default RUN_DIR/predictions/<input>.png, or predictions/<input>.png in the
-  current folder for the shipped model): `figures.save_panels` (input, argmax prediction, ground
+  current folder for a shipped model): `figures.save_panels` (input, argmax prediction, ground
   truth when known), with one more prediction column per model in `beside` (run directories or
   shipped-model folders; None = the shipped model), e.g. the shipped model beside `make demo`'s;
 - beside it, the same name with .npz, what a robot needs (of the main model only):
@@ -22,6 +22,7 @@ eval mode). Outputs, checked for writability before anything is computed:
   the input has them.
 """
 
+import json
 from pathlib import Path
 
 import jax
@@ -30,7 +31,7 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import read_maps, save_panels
 from rsmp_jax.files import check_writable, write_npz
-from rsmp_jax.eval.shipped import load_model
+from rsmp_jax.eval.shipped import is_shipped, load_model
 
 
 def read_input(path, recording=None) -> dict:
@@ -43,12 +44,27 @@ def read_input(path, recording=None) -> dict:
     return read_maps(path)
 
 
+_APPLY = {}  # model config (JSON) -> its jitted eval-mode apply, so loading a model again does not recompile
+CHUNK = 4  # maps per call, the last chunk padded: one compiled shape for any number of maps
+
+
 def load_predictor(source) -> tuple:
     """-> (config, predict) of a run directory or a shipped-model folder (None: the shipped model):
-    predict(maps (N, H, W, C) probabilities) -> (N, H, W, C) logits, jitted."""
+    predict(maps (N >= 1, H, W, C) probabilities) -> (N, H, W, C) logits, jitted, CHUNK maps a call
+    (in eval mode every map's prediction is its own, so padding changes nothing)."""
     config, model, params, state, _ = load_model(source)
-    apply = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False)[0])
-    return config, lambda maps: np.asarray(apply(params, state, normalised(maps)))
+    key = json.dumps(config["model"], sort_keys=True)
+    if key not in _APPLY:
+        _APPLY[key] = jax.jit(lambda p, s, m: model.apply(p, s, m, train=False)[0])
+    apply = _APPLY[key]
+
+    def predict(maps):
+        maps = normalised(maps)
+        padded = np.concatenate([maps, np.repeat(maps[-1:], -len(maps) % CHUNK, axis=0)])
+        logits = [np.asarray(apply(params, state, padded[i:i + CHUNK])) for i in range(0, len(padded), CHUNK)]
+        return np.concatenate(logits)[:len(maps)]
+
+    return config, predict
 
 
 def normalised(maps) -> np.ndarray:
@@ -66,7 +82,8 @@ def model_title(source, config: dict) -> str:
 def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4, recording=None, beside=()) -> tuple:
     if start < 0 or count < 1:
         raise UserError(f"--start must be >= 0 and --count >= 1, got --start {start} --count {count}")
-    folder = Path(run_dir) / "predictions" if run_dir is not None else Path("predictions")
+    shipped = run_dir is None or is_shipped(run_dir)  # never write into the package's folder
+    folder = Path("predictions") if shipped else Path(run_dir) / "predictions"
     out = Path(out) if out else folder / f"{Path(path).stem}.png"
     check_writable(out, "--out", folder=False)
     check_writable(out.with_suffix(".npz"), "--out", folder=False)
