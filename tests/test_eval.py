@@ -169,3 +169,15 @@ def test_panels_show_several_methods_side_by_side(tmp_path):
     width = matplotlib.image.imread(tmp_path / "p.png").shape[1]
     save_panels(tmp_path / "one.png", maps, labels, labels=labels)
     assert width > matplotlib.image.imread(tmp_path / "one.png").shape[1]  # one more column
+
+
+def test_moving_mean_equals_a_loop_over_windows():
+    from rsmp_jax.eval.figures import moving_mean
+
+    steps, values = np.arange(10, 110, 10), np.random.default_rng(0).random(10)
+    for window in (1, 2, 3, 9, 10, 25):
+        w = min(window, len(values))
+        got_steps, got = moving_mean(steps, values, window)
+        want = [values[i:i + w].mean() for i in range(len(values) - w + 1)]
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+        assert list(got_steps) == [steps[i + w // 2] for i in range(len(values) - w + 1)]
