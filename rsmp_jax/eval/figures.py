@@ -136,13 +136,15 @@ def save_curves(path, val: dict, train: dict, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8))
+    color = {label: f"C{i}" for i, label in enumerate(dict.fromkeys([*val, *train]))}  # one per method, both panels
     for label, (steps, values) in val.items():
-        left.plot(steps, [100 * v for v in values], "o-", ms=3, label=label)
+        if len(values):  # a method without a curve (No Prediction) is left out, not given a colour of another
+            left.plot(steps, [100 * v for v in values], "o-", ms=3, label=label, color=color[label])
     for label, (steps, values) in train.items():
         if len(values):
-            right.plot(*moving_mean(steps, values), lw=0.9, label=label)
+            right.plot(*moving_mean(steps, values), lw=0.9, label=label, color=color[label])
     left.set(xlabel="step", ylabel="val mIoU, all cells (%)")
-    right.set(xlabel="step", ylabel=f"training cross-entropy (mean of {SMOOTHING} logs)", yscale="log")
+    right.set(xlabel="step", ylabel=f"training cross-entropy (mean of {SMOOTHING} logs)")
     left.legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
