@@ -51,23 +51,36 @@ def test_conv2d_equals_numpy_reference(stride, padding, dilation):
     np.testing.assert_allclose(layer.apply(params, jnp.asarray(x)), want, rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("in_hw,stride,padding,dilation", [((2, 2), 1, 1, 1), ((4, 3), 2, 1, 1), ((2, 2), 1, 2, 2)])
-def test_conv2d_small_output_matmul_path_equals_reference_with_gradients(in_hw, stride, padding, dilation):
-    """Outputs of <= IM2COL_MAX_PIXELS pixels take the im2col matmul path: the numpy sum and XLA's
-    convolution's gradients agree with it."""
-    layer = conv2d(4, 3, stride, padding, dilation, b_init=initializers.normal(1.0))
-    out_shape, params = layer.init(KEY, (*in_hw, 3))
-    assert out_shape[0] * out_shape[1] <= layers.IM2COL_MAX_PIXELS
-    x = np.random.default_rng(8).normal(size=(2, *in_hw, 3)).astype(np.float32)
+def assert_equals_numpy_and_xla_gradients(layer, in_hw, channels, stride, padding, dilation, seed):
+    """layer.apply equals the numpy sum, and its gradients XLA's convolution's."""
+    _, params = layer.init(KEY, (*in_hw, channels))
+    x = np.random.default_rng(seed).normal(size=(2, *in_hw, channels)).astype(np.float32)
     pads = ((padding, padding), (padding, padding))
     want = numpy_conv(x, np.asarray(params["w"]), np.asarray(params["b"]), stride, pads, dilation)
     np.testing.assert_allclose(layer.apply(params, jnp.asarray(x)), want, rtol=1e-5, atol=1e-5)
     xla = lambda p, x: jax.lax.conv_general_dilated(x, p["w"], (stride, stride), pads, rhs_dilation=(dilation, dilation),
                                                     dimension_numbers=("NHWC", "HWIO", "NHWC")) + p["b"]
-    g = jnp.asarray(np.random.default_rng(9).normal(size=want.shape), jnp.float32)
+    g = jnp.asarray(np.random.default_rng(seed + 1).normal(size=want.shape), jnp.float32)
     got = jax.vjp(layer.apply, params, jnp.asarray(x))[1](g)
     for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(jax.vjp(xla, params, jnp.asarray(x))[1](g))):
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("in_hw,stride,padding,dilation", [((2, 2), 1, 1, 1), ((4, 3), 2, 1, 1), ((2, 2), 1, 2, 2)])
+def test_conv2d_small_output_matmul_path_equals_reference_with_gradients(in_hw, stride, padding, dilation):
+    """Outputs of <= IM2COL_MAX_PIXELS pixels take the im2col matmul path."""
+    layer = conv2d(4, 3, stride, padding, dilation, b_init=initializers.normal(1.0))
+    out_shape, _ = layer.init(KEY, (*in_hw, 3))
+    assert out_shape[0] * out_shape[1] <= layers.IM2COL_MAX_PIXELS
+    assert_equals_numpy_and_xla_gradients(layer, in_hw, 3, stride, padding, dilation, seed=8)
+
+
+@pytest.mark.parametrize("in_hw,stride", [((6, 5), 1), ((7, 6), 2), ((8, 8), 2)])
+def test_conv2d_pointwise_matmul_path_equals_reference_with_gradients(in_hw, stride):
+    """Unpadded 1 x 1 kernels (the UNet's laterals, head and downsampling shortcuts) take the
+    matmul path, also where the output has more than IM2COL_MAX_PIXELS pixels."""
+    layer = conv2d(4, 1, stride, 0, b_init=initializers.normal(1.0))
+    assert_equals_numpy_and_xla_gradients(layer, in_hw, 3, stride, 0, 1, seed=10)
 
 
 @pytest.mark.parametrize("window,stride,padding", [(2, None, 0), (3, 2, 1), (3, 1, 0), (2, 2, "SAME")])

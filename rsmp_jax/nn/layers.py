@@ -75,13 +75,21 @@ def _im2col_conv(x, w, strides, pads, dilations, out_hw):
     return jnp.concatenate(taps, -1) @ w.reshape(kh * kw * c, f)
 
 
+def _pointwise_conv(x, w, strides):
+    """An unpadded 1 x 1 convolution as one matrix product over the channels of the strided pixels:
+    XLA's CPU convolution computes its kernel gradient ~6.8x slower than the same matrix product
+    (8x64x64x16 -> 27, side by side, load ~5.5; benchmarks/bench_layers.py)."""
+    return x[:, ::strides[0], ::strides[1]] @ w[0, 0]
+
+
 def conv2d(features: int, kernel_size=3, stride=1, padding=0, dilation=1, bias: bool = True,
            w_init=initializers.he_uniform(5 ** 0.5), b_init=initializers.zeros) -> Layer:
     """2-D convolution, NHWC input, HWIO kernel "w" (kh, kw, C_in, features), optional bias "b".
 
     padding: int, (ph, pw), ((top, bottom), (left, right)), "SAME" or "VALID"; dilation spaces the
     kernel taps (atrous convolution). Output size per axis: (n + pads - d (k - 1) - 1) // s + 1.
-    Outputs of at most IM2COL_MAX_PIXELS pixels are computed as one matmul (the same sums).
+    Outputs of at most IM2COL_MAX_PIXELS pixels, and unpadded 1 x 1 kernels, are computed as one
+    matmul (the same sums).
     """
     kernel, strides, dilations = _pair(kernel_size), _pair(stride), _pair(dilation)
 
@@ -101,7 +109,9 @@ def conv2d(features: int, kernel_size=3, stride=1, padding=0, dilation=1, bias: 
     def apply(params, x):
         pads = _padding_pairs(padding, kernel, dilations, strides, x.shape[1:3])
         out_hw = [_out_size(n, p, k, s, d) for n, p, k, s, d in zip(x.shape[1:3], pads, kernel, strides, dilations)]
-        if out_hw[0] * out_hw[1] <= IM2COL_MAX_PIXELS:
+        if kernel == (1, 1) and pads == ((0, 0), (0, 0)):
+            y = _pointwise_conv(x, params["w"], strides)
+        elif out_hw[0] * out_hw[1] <= IM2COL_MAX_PIXELS:
             y = _im2col_conv(x, params["w"], strides, pads, dilations, out_hw)
         else:
             y = jax.lax.conv_general_dilated(
