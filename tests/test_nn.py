@@ -132,6 +132,16 @@ def test_resize_bilinear_equals_reference(in_hw, out_hw):
                                    rtol=1e-6)
 
 
+def test_resize_bilinear_gradient_equals_one_einsum():
+    """The rows-then-columns products (separable_matmul) against the obvious three-operand einsum."""
+    x = jnp.asarray(np.random.default_rng(4).normal(size=(2, 4, 5, 3)), jnp.float32)
+    g = jnp.asarray(np.random.default_rng(5).normal(size=(2, 8, 10, 3)), jnp.float32)
+    rows, cols = interpolation_matrix(8, 4), interpolation_matrix(10, 5)
+    reference = lambda x: jnp.einsum("Hh,Ww,bhwc->bHWc", rows, cols, x)
+    got, want = (jax.vjp(f, x)[1](g)[0] for f in (lambda x: resize_bilinear(x, (8, 10)), reference))
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+
+
 def test_interpolation_matrix_rows_sum_to_one():
     np.testing.assert_allclose(interpolation_matrix(9, 4).sum(1), 1.0, rtol=1e-6)
 

@@ -33,6 +33,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from rsmp_jax.nn.resize import separable_matmul
+
 DENSE_MAX_NODES = 1024
 DEFAULT_BLOCK = 256
 HARD = ("zero", "uniform")
@@ -46,14 +48,9 @@ def _manhattan_kernel(n: int, temperature: float):
 
 
 def spatial_propagate(v, temperature: float = 1.0):
-    """softmax_rows(-manhattan / T) . v for v (B, h, w, D); exact, separable.
-
-    Rows first, as one (h x h) @ (h x w D) product per map (no transpose), then the columns:
-    measured ~1.7x faster than one three-operand einsum (side by side, load ~8)."""
-    n, h, w, d = v.shape
-    rows, cols = _manhattan_kernel(h, temperature), _manhattan_kernel(w, temperature)
-    mixed_rows = jnp.matmul(rows, v.reshape(n, h, w * d)).reshape(v.shape)
-    return jnp.einsum("cd,nbdk->nbck", cols, mixed_rows)
+    """softmax_rows(-manhattan / T) . v for v (B, h, w, D); exact, separable (rsmp_jax.nn.resize's
+    separable_matmul: rows first, then columns)."""
+    return separable_matmul(_manhattan_kernel(v.shape[1], temperature), _manhattan_kernel(v.shape[2], temperature), v)
 
 
 def type_logits(m, a_obj, hard: str):
