@@ -11,12 +11,24 @@ bfloat16). Then the other candidates of the step: batch norm (train mode) at eve
 shape, the decoder's concatenations and x2 bilinear resizes, Adam on the full parameter tree, and
 the whole jitted train step, so the table's sum can be held against the step. Times are the best of
 `--repeats` runs after a warm-up; on a shared machine read the ratios, not the absolute figures.
+
+Then the whole step op by op (`--trace-steps` steps under jax.profiler, into a temporary directory
+deleted afterwards): every operation XLA runs, its shortest time over the traced steps, matched to
+the compiled program's HLO for its shape and source op; the table lists the most expensive ones
+and how much time the many small ones (< 0.1 ms: Adam and the norms leaf by leaf, scalar adds)
+take together.
 """
 
 import argparse
+import collections
+import glob
+import gzip
+import json
 import os
 import platform
+import re
 import sys
+import tempfile
 import time
 
 import jax
@@ -95,8 +107,62 @@ def matmul_peaks(repeats) -> dict:
     return peaks
 
 
-def profile(width: float, repeats: int, peak: float) -> tuple[list[str], float]:
-    """Table rows for one width and the sum of their fwd+bwd times."""
+SMALL_OP_MS = 0.1
+TOP_OPS = 20
+
+
+def op_kind(name: str, hlo_line: str) -> str:
+    source = re.search(r'op_name="([^"]*)"', hlo_line)
+    source = source.group(1) if source else ""
+    backward = "transpose(" in source
+    if "conv_general_dilated" in source or " convolution(" in hlo_line:
+        return "conv " + ("backward" if backward else "forward")
+    if "dot_general" in source:
+        return "matmul " + ("backward" if backward else "forward")
+    if name.startswith("copy") or "transpose" in name:
+        return "copy / transpose"
+    return "elementwise / reduction / other"
+
+
+def op_profile(step, state, batch, steps: int) -> tuple[list[str], object]:
+    """Per-op rows of the whole step (shortest time of each op over `steps` traced steps); -> (rows, state)."""
+    hlo = step.as_text()
+    defining = {}
+    for line in hlo.splitlines():
+        match = re.match(r"\s*(?:ROOT )?%?([\w.\-]+) = (.*)", line)
+        if match and match.group(1) not in defining:
+            defining[match.group(1)] = match.group(2)
+    with tempfile.TemporaryDirectory() as trace_dir:
+        jax.profiler.start_trace(trace_dir, create_perfetto_trace=True)
+        for _ in range(steps):
+            state, metrics = step(state, batch)
+            jax.block_until_ready(metrics)
+        jax.profiler.stop_trace()
+        with gzip.open(glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True)[0]) as f:
+            events = json.load(f)["traceEvents"]
+    times = collections.defaultdict(list)
+    for event in events:
+        if event.get("ph") == "X" and event["name"] in defining:
+            times[event["name"]].append(event["dur"] / 1e3)
+    shortest = {name: min(ms) for name, ms in times.items()}
+    kinds = collections.Counter()
+    for name, ms in shortest.items():
+        kinds[op_kind(name, defining[name])] += ms
+    small = [ms for ms in shortest.values() if ms < SMALL_OP_MS]
+    rows = [f"{len(shortest)} ops per step; the sum of their shortest times is {sum(shortest.values()):.1f} ms; "
+            f"{len(small)} of them take < {SMALL_OP_MS} ms each, {sum(small):.1f} ms together. By kind: "
+            + ", ".join(f"{kind} {ms:.1f} ms" for kind, ms in kinds.most_common()) + ".", "",
+            "| op (XLA) | kind | output shape | source | shortest ms |", "|---|---|---|---|---:|"]
+    for name, ms in sorted(shortest.items(), key=lambda item: -item[1])[:TOP_OPS]:
+        line = defining[name]
+        source = re.search(r'op_name="([^"]*)"', line)
+        rows.append(f"| {name} | {op_kind(name, line)} | {re.match(r'[(]?([a-z0-9]+[[][0-9,]*[]])', line).group(1)} | "
+                    f"{source.group(1).split('/', 1)[-1] if source else '-'} | {ms:.2f} |")
+    return rows, state
+
+
+def profile(width: float, repeats: int, peak: float, trace_steps: int) -> tuple[list[str], list[str]]:
+    """Table rows for one width and the per-op profile of its whole step."""
     key = jax.random.key(1)
     rows, total = [], 0.0
     model = build_model({"name": "m0", "width": width})
@@ -172,20 +238,25 @@ def profile(width: float, repeats: int, peak: float) -> tuple[list[str], float]:
     rows.append(f"| {width} | **whole M0 train step** (jit, donated) | batch {BATCH} | 1 | - | {1e3 * best:.1f} | "
                 f"{1e3 * best:.1f} | {step_flops / 1e9:.2f} | 100 | {step_flops / best / 1e9:.0f} | "
                 f"{100 * step_flops / best / 1e9 / peak:.0f} | - |")
-    return rows, total
+    ops, _ = op_profile(step, state, batch, trace_steps)
+    return rows, ops
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--widths", type=float, nargs="+", default=[1.0, 0.25])
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--trace-steps", type=int, default=5)
     parser.add_argument("--out", default="experiments/results/bench/layers.md")
     args = parser.parse_args()
     load_start = os.getloadavg()[0]
     peaks = matmul_peaks(args.repeats)
-    rows = []
+    rows, op_sections = [], []
     for width in args.widths:
-        rows += profile(width, args.repeats, peaks["float32"])[0]
+        width_rows, ops = profile(width, args.repeats, peaks["float32"], args.trace_steps)
+        rows += width_rows
+        op_sections += ["", f"## The whole M0 step op by op, width {width} (jax.profiler, shortest of "
+                        f"{args.trace_steps} steps)", "", *ops]
     lines = [f"# Per-layer profile of the M0 train step (`benchmarks/bench_layers.py {' '.join(sys.argv[1:])}`)", "",
              f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores, load average "
              f"{load_start:.1f} at the start and {os.getloadavg()[0]:.1f} at the end (a shared machine: read "
@@ -198,7 +269,7 @@ def main() -> None:
              "the whole step's) does not depend on the load.", "",
              "| width | layer | shape | count | fwd ms | fwd+bwd ms | count x fwd+bwd ms | GFLOP (fwd+bwd) | "
              "% of step FLOPs | GFLOP/s | % peak | f32 / bf16 |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
-             *rows]
+             *rows, *op_sections]
     text = "\n".join(lines) + "\n"
     print(text)
     write_text(args.out, text)
