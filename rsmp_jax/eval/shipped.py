@@ -24,8 +24,7 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.files import check_writable, make_folder, write_text
 from rsmp_jax.train import rundir
 from rsmp_jax.train.checkpoint import load_checkpoint, read_meta, save_checkpoint
-from rsmp_jax.train.config import check_config
-from rsmp_jax.train.loop import build_model, check_checkpoint_meta, load_trained
+from rsmp_jax.train.loop import check_checkpoint_meta, load_trained, read_model
 
 SHIPPED = Path(__file__).resolve().parents[1] / "pretrained"
 MODEL, METRICS = "model.npz", "metrics-test.json"
@@ -44,10 +43,7 @@ def load_model(source=None) -> tuple:
     if not is_shipped(folder):
         raise UserError(f"no shipped model is installed ({folder} holds no {MODEL}); pass --run-dir RUN "
                         "(a run of yours), or install one with `rsmp ship --run-dir RUN` (docs/training.md)")
-    config = rundir.read_config(folder)
-    check_config(config, str(folder / rundir.CONFIG))
-    model = build_model(config)
-    key, shape = jax.random.PRNGKey(config["train"]["seed"]), tuple(config["data"]["map_shape"])
+    config, model, key, shape = read_model(folder)
     like = jax.eval_shape(lambda k: dict(zip(("params", "state"), model.init(k, shape))), key)
     tree, meta = load_checkpoint(folder / MODEL, like)
     check_checkpoint_meta(folder / MODEL, meta, config)
@@ -73,8 +69,8 @@ def ship_run(run_dir, out=None) -> Path:
     """Install run_dir's finished, test-evaluated model into `out` (default SHIPPED) -> `out`."""
     run_dir, out = Path(run_dir), Path(SHIPPED if out is None else out)
     check_writable(out, "--out", folder=True)
-    config = rundir.read_config(run_dir)
-    if not build_model(config).trainable:
+    config, model, _, _ = read_model(run_dir)
+    if not model.trainable:
         raise UserError(f"{run_dir}: model {config['model']['name']!r} has nothing trained; ship a trained run")
     ckpt = run_dir / rundir.CHECKPOINT
     if not ckpt.is_file():

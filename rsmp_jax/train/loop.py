@@ -182,13 +182,19 @@ def check_checkpoint_meta(ckpt, meta: dict, config: dict) -> None:
                         f"{digest[:12]}); not loaded")
 
 
+def read_model(folder) -> tuple:
+    """-> (config, model, init key, map shape) of a folder's checked config.json (a run directory or
+    a shipped-model folder)."""
+    config = rundir.read_config(folder)
+    check_config(config, str(Path(folder) / rundir.CONFIG))  # edited by hand?
+    key, shape = jax.random.PRNGKey(config["train"]["seed"]), tuple(config["data"]["map_shape"])
+    return config, build_model(config), key, shape
+
+
 def load_trained(run_dir) -> tuple:
     """-> (config, model, params, state, step) of a run directory's latest checkpoint; a model with
     nothing to train (no_prediction) needs no checkpoint and gets its init params."""
-    config = rundir.read_config(run_dir)
-    check_config(config, str(Path(run_dir) / rundir.CONFIG))  # edited by hand?
-    model = build_model(config)
-    key, shape = jax.random.PRNGKey(config["train"]["seed"]), tuple(config["data"]["map_shape"])
+    config, model, key, shape = read_model(run_dir)
     if not model.trainable:
         params, state = model.init(key, shape)
         return config, model, params, state, 0
