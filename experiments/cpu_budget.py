@@ -3,27 +3,31 @@
     rsmp train --config experiments/cpu_budget.py:m0-e6 --run-dir runs/cpu_budget-m0-e6
     rsmp eval --run-dir runs/cpu_budget-m0-e6 --split val
 
-ARG is VARIANT-eEPOCHS[-dDECAY]: the cpu protocol's config of VARIANT (experiments/map_prediction.py)
-trained for EPOCHS epochs instead of the protocol's, optionally with the learning rate multiplied by
-DECAY after every epoch (train key "lr_decay_per_epoch"), under its own protocol name "cpu_budget" so
-that its runs never fill the cpu tables. Its eval split is val.
+ARG is VARIANT-eEPOCHS[-dDECAY][-lRATE]: the cpu protocol's config of VARIANT
+(experiments/map_prediction.py) trained for EPOCHS epochs instead of the protocol's, optionally with
+the learning rate multiplied by DECAY after every epoch (train key "lr_decay_per_epoch") and with
+learning rate RATE instead of the protocol's, under its own protocol name "cpu_budget" so that its
+runs never fill the cpu tables. Its eval split is val.
 """
 
 import re
 
 from map_prediction import make_config
 
-ARG = re.compile(r"(?P<variant>.+)-e(?P<epochs>[1-9][0-9]*)(-d(?P<decay>0\.[0-9]+|1))?")
+ARG = re.compile(r"(?P<variant>.+?)-e(?P<epochs>[1-9][0-9]*)(-d(?P<decay>0\.[0-9]+|1))?(-l(?P<rate>[0-9.]+e-[0-9]+))?")
 
 
 def get_config(arg=None):
     match = ARG.fullmatch(arg or "m0-e3")
     if match is None:
-        raise ValueError(f"expected VARIANT-eEPOCHS[-dDECAY] (e.g. m0-e6 or m0-e6-d0.7), got {arg!r}")
+        raise ValueError(f"expected VARIANT-eEPOCHS[-dDECAY][-lRATE] (e.g. m0-e6, m0-e6-d0.7 or sscnav-e1-l2e-4), "
+                         f"got {arg!r}")
     config = make_config("cpu", match["variant"])
     config.update(name=f"cpu_budget.py:{arg}", protocol="cpu_budget")
     config["train"]["epochs"] = int(match["epochs"])
     if match["decay"] is not None:
         config["train"]["lr_decay_per_epoch"] = float(match["decay"])
+    if match["rate"] is not None:
+        config["train"]["learning_rate"] = float(match["rate"])
     config["data"]["eval_split"] = "val"
     return config
