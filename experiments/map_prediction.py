@@ -43,7 +43,7 @@ PROTOCOLS = {
 
 # optional train keys (rsmp_jax.train.config.OPTIONAL): a protocol that leaves them out keeps Adam's
 # b1 = 0.9 and a constant rate, and its configs stay as they were
-OPTIONAL_TRAIN_KEYS = ("beta1", "lr_decay_per_epoch", "max_grad_norm")
+OPTIONAL_TRAIN_KEYS = ("beta1", "lr_decay_per_epoch")
 
 # a protocol's "pooling" (rsmp_jax.graph.pooling) goes to the variants with SeGRM that name none;
 # without it they keep the model default ("majority")
@@ -61,14 +61,7 @@ VARIANTS = {
     "m5": {"name": "m5", "lambda": 0.3},
     **{f"m5_lambda{lam}": {"name": "m5", "lambda": lam} for lam in LAMBDAS if lam != 0.3},
     **{f"m5_{mode}": {"name": "m5", "lambda": 0.3, "pooling": mode} for mode in ("majority_uniform", "soft_max")},
-    "sscnav_clip": {"name": "sscnav"},
 }
-
-# variant -> train keys it sets over the protocol's. `sscnav_clip`: SSCNav with its gradients clipped to
-# global norm 1 before Adam, our deviation (docs/models.md): at PyTorch's default init its gradients
-# reach ~1e7 at the stem against ~3 at the head (the same in a torch build of the net), Adam's second
-# moments keep that scale for ~1,000 steps, and within the cpu budget the encoder never moves.
-TRAIN_OVERRIDES = {"sscnav_clip": {"max_grad_norm": 1.0}}
 
 
 def make_config(protocol: str, variant: str) -> dict:
@@ -88,8 +81,7 @@ def make_config(protocol: str, variant: str) -> dict:
         "data": {"root": p["data"], "map_shape": [64, 64, 27], "train_split": "train", "eval_split": "test"},
         "train": {"batch_size": p["batch_size"], "epochs": p["epochs"], "learning_rate": p["learning_rate"], "seed": 0,
                   "checkpoint_every": p["checkpoint_every"], "log_every": p["log_every"],
-                  "eval_batch_size": 32, **{k: p[k] for k in OPTIONAL_TRAIN_KEYS if k in p},
-                  **TRAIN_OVERRIDES.get(variant, {})},
+                  "eval_batch_size": 32, **{k: p[k] for k in OPTIONAL_TRAIN_KEYS if k in p}},
     }
 
 

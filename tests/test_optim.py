@@ -5,7 +5,7 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.train.config import check_config, load_config
-from rsmp_jax.train.optim import adam, apply_updates, clip_by_global_norm, epoch_decay, from_train_config
+from rsmp_jax.train.optim import adam, apply_updates, epoch_decay, from_train_config
 
 
 def numpy_adam(params, grads_seq, lr, b1=0.9, b2=0.999, eps=1e-8):
@@ -81,41 +81,12 @@ def test_train_config_without_the_optional_keys_is_todays_adam():
     ({"beta1": 1.0}, r"'train.beta1' must be a number in \[0, 1\)"),
     ({"lr_decay_per_epoch": 0}, r"'train.lr_decay_per_epoch' must be a number in \(0, 1\]"),
     ({"lr_decay": 0.99}, "unknown config key 'train.lr_decay'"),
-    ({"max_grad_norm": 0.0}, r"'train.max_grad_norm' must be a finite number > 0"),
 ])
 def test_optional_train_keys_are_checked(train, message):
     config = load_config("experiments/cpu.py:m0")
     config["train"].update(train)
     with pytest.raises(UserError, match=message):
         check_config(config, "x.py:m0")
-
-
-def test_max_grad_norm_clips_the_whole_tree_then_adam_matches_numpy():
-    """Clipping rescales all leaves by one factor min(1, c / ||g||) (a tree of norm 5 to norm 1;
-    one of norm 0.5 unchanged); Adam then runs on the clipped gradients (numpy reference)."""
-    rng = np.random.default_rng(3)
-    grads = {"a": jnp.asarray([3.0, 0.0]), "b": {"c": jnp.asarray([[4.0]])}}
-    clipped = clip_by_global_norm(grads, 1.0)
-    np.testing.assert_allclose(np.asarray(clipped["a"]), [0.6, 0.0], rtol=1e-6)
-    np.testing.assert_allclose(np.asarray(clipped["b"]["c"]), [[0.8]], rtol=1e-6)
-    small = clip_by_global_norm({"a": jnp.asarray([0.3, 0.4])}, 1.0)
-    np.testing.assert_array_equal(np.asarray(small["a"]), np.asarray([0.3, 0.4], np.float32))
-    w0 = rng.normal(size=(6,)).astype(np.float32)
-    seq = [rng.normal(size=(6,)).astype(np.float32) * scale for scale in (1e5, 1e2, 0.1, 1.0)]
-    opt = from_train_config({"learning_rate": 1e-2, "max_grad_norm": 1.0}, steps_per_epoch=10)
-    params, state = jnp.asarray(w0), opt.init(jnp.asarray(w0))
-    for g in seq:
-        updates, state = opt.update(jnp.asarray(g), state)
-        params = apply_updates(params, updates)
-    expected = numpy_adam(w0.astype(np.float64), [g * min(1.0, 1.0 / np.linalg.norm(g.astype(np.float64)))
-                                                  for g in seq], 1e-2)
-    np.testing.assert_allclose(np.asarray(params), expected, rtol=1e-5, atol=1e-6)
-
-
-def test_sscnav_clip_variant_is_sscnav_with_clipping_only():
-    plain, clip = load_config("experiments/cpu.py:sscnav"), load_config("experiments/cpu.py:sscnav_clip")
-    assert clip["model"] == plain["model"] and clip["train"].pop("max_grad_norm") == 1.0
-    assert clip["train"] == plain["train"] and "max_grad_norm" not in load_config("experiments/cpu.py:m5")["train"]
 
 
 def test_paper_protocol_has_the_released_optimiser_and_the_others_do_not():

@@ -7,10 +7,9 @@
 
     opt = from_train_config(config["train"], steps_per_epoch)   # what `rsmp train` uses
 
-A config's train section may set "beta1" (Adam's b1, default 0.9), "lr_decay_per_epoch" (the
+A config's train section may set "beta1" (Adam's b1, default 0.9) and "lr_decay_per_epoch" (the
 rate is multiplied by it after every epoch, PyTorch's ExponentialLR stepped once per epoch; default
-1.0, a constant rate) and "max_grad_norm" (gradients rescaled to at most this global L2 norm before
-Adam sees them, torch.nn.utils.clip_grad_norm_; default none). The paper protocol uses the released code's values, 0.5 and 0.99
+1.0, a constant rate). The paper protocol uses the released code's values, 0.5 and 0.99
 (jws39/semantic-map-prediction: train_options.py, pytorch_utils/base_trainer.py).
 
 Each rule is written for one array and lifted to pytrees with `jax.tree.map`; a gradient tree whose
@@ -40,19 +39,7 @@ def _check_same_structure(grads, reference, what: str) -> None:
         raise ValueError(f"gradient tree does not match the {what}: got {got}, expected {want}")
 
 
-TRAIN_DEFAULTS = {"beta1": 0.9, "lr_decay_per_epoch": 1.0, "max_grad_norm": None}
-
-
-def global_norm(tree) -> jax.Array:
-    """() float32: the L2 norm of all leaves together."""
-    leaves = jax.tree.leaves(tree)
-    return jnp.sqrt(sum(jnp.sum(jnp.square(x.astype(jnp.float32))) for x in leaves)) if leaves else jnp.zeros(())
-
-
-def clip_by_global_norm(grads, max_norm: float):
-    """grads scaled by min(1, max_norm / global_norm(grads)), each leaf keeping its dtype."""
-    scale = jnp.minimum(1.0, max_norm / jnp.maximum(global_norm(grads), 1e-30))
-    return jax.tree.map(lambda g: (g * scale).astype(g.dtype), grads)
+TRAIN_DEFAULTS = {"beta1": 0.9, "lr_decay_per_epoch": 1.0}
 
 
 def epoch_decay(learning_rate: float, decay: float, steps_per_epoch: int) -> Callable:
@@ -66,10 +53,9 @@ def epoch_decay(learning_rate: float, decay: float, steps_per_epoch: int) -> Cal
 
 
 def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.999,
-         eps: float = 1e-8, max_grad_norm: Union[float, None] = None) -> GradientTransformation:
+         eps: float = 1e-8) -> GradientTransformation:
     """Adam (Kingma & Ba 2015, Algorithm 1) with bias correction; updates are to be added to params.
-    learning_rate: a number, or a function of the number of updates taken before this one;
-    max_grad_norm: if set, the gradients are first clipped to this global norm."""
+    learning_rate: a number, or a function of the number of updates taken before this one."""
     rate = learning_rate if callable(learning_rate) else (lambda count: learning_rate)
 
     def init(params) -> AdamState:
@@ -79,8 +65,6 @@ def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.9
     def update(grads, state: AdamState, params=None):
         del params
         _check_same_structure(grads, state.mu, "optimizer state")
-        if max_grad_norm is not None:
-            grads = clip_by_global_norm(grads, max_grad_norm)
         count = state.count + 1
         mu = jax.tree.map(lambda m, g: b1 * m + (1 - b1) * g, state.mu, grads)
         nu = jax.tree.map(lambda v, g: b2 * v + (1 - b2) * jnp.square(g), state.nu, grads)
@@ -97,12 +81,12 @@ def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.9
 
 
 def from_train_config(train: dict, steps_per_epoch: int) -> GradientTransformation:
-    """Adam of a config's train section: "learning_rate", optional "beta1", "lr_decay_per_epoch", "max_grad_norm"."""
+    """Adam of a config's train section: "learning_rate", optional "beta1" and "lr_decay_per_epoch"."""
     options = {**TRAIN_DEFAULTS, **{k: train[k] for k in TRAIN_DEFAULTS if k in train}}
     rate = train["learning_rate"]
     if options["lr_decay_per_epoch"] != 1.0:
         rate = epoch_decay(rate, options["lr_decay_per_epoch"], steps_per_epoch)
-    return adam(rate, b1=options["beta1"], max_grad_norm=options["max_grad_norm"])
+    return adam(rate, b1=options["beta1"])
 
 
 def apply_updates(params, updates):

@@ -17,13 +17,18 @@ check for finiteness.
 import jax
 import jax.numpy as jnp
 
-from rsmp_jax.train.optim import apply_updates, global_norm
+from rsmp_jax.train.optim import apply_updates
 from rsmp_jax.train.sharding import batch_sharded, replicated
 
 
 def init_train_state(model, optimizer, key, input_shape) -> dict:
     params, state = model.init(key, tuple(input_shape))
     return {"params": params, "state": state, "opt": optimizer.init(params), "step": jnp.zeros((), jnp.int32)}
+
+
+def global_norm(tree) -> jax.Array:
+    leaves = jax.tree.leaves(tree)
+    return jnp.sqrt(sum(jnp.sum(jnp.square(x.astype(jnp.float32))) for x in leaves)) if leaves else jnp.zeros(())
 
 
 def make_train_step(model, optimizer, mesh=None):
