@@ -61,6 +61,8 @@ VARIANTS = {
     "m5": {"name": "m5", "lambda": 0.3},
     **{f"m5_lambda{lam}": {"name": "m5", "lambda": lam} for lam in LAMBDAS if lam != 0.3},
     **{f"m5_{mode}": {"name": "m5", "lambda": 0.3, "pooling": mode} for mode in ("majority_uniform", "soft_max")},
+    # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
+    "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
 }
 
 

@@ -10,8 +10,8 @@ from rsmp_jax.graph.dense import relation_bce_dense
 from rsmp_jax.classes import VOID
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
-from rsmp_jax.models.sscnav import (DOWN, UP, conv_transpose2d, ignore_label_cross_entropy, pointwise,
-                                   sscnav_network)
+from rsmp_jax.models.sscnav import (DOWN, UP, _plain, conv_transpose2d, ignore_label_cross_entropy, pointwise,
+                                   repeated, sscnav_network)
 from rsmp_jax.nn.layers import conv2d
 
 KEY = jax.random.key(0)
@@ -45,6 +45,8 @@ def test_registry_names_and_defaults():
     ({"name": "m1", "pooling": "max"}, "one of majority, majority_uniform, average, soft_max"),
     ({"name": "m0", "width": 0}, "width=0"),
     ({"name": "m0", "num_classes": True}, "num_classes=True"),
+    ({"name": "m0", "residual_bn_init": "zero"}, "applies only to sscnav, not m0"),
+    ({"name": "sscnav", "residual_bn_init": "half"}, "one of one, zero"),
 ])
 def test_bad_config_is_a_one_line_user_error(config, message):
     with pytest.raises(UserError, match=message) as err:
@@ -206,6 +208,25 @@ def test_pointwise_equals_a_1x1_convolution():
         shape, params = fast.init(KEY, x.shape[1:])
         assert shape == conv.init(KEY, x.shape[1:])[0]
         np.testing.assert_allclose(fast.apply(params, x), conv.apply(params, x), atol=1e-5)
+
+
+def test_sscnav_zero_residual_init_starts_every_block_as_its_shortcut():
+    """residual_bn_init "zero": bn3's scale starts at 0, so a stack of identity-shortcut blocks maps x
+    to leaky(leaky(leaky(x))) at init (train-mode BN); with "one" (PyTorch's default) it does not,
+    and the two inits differ only in bn3's scale."""
+    x = np.random.default_rng(6).normal(size=(2, 4, 4, 8)).astype(np.float32)
+    leaky = lambda v: np.where(v > 0, v, 0.01 * v)
+    outs = {}
+    for name, scale in (("one", 1.0), ("zero", 0.0)):
+        stack = repeated(_plain(8, False, scale), 3)
+        _, params, state = stack.init(KEY, x.shape[1:])
+        outs[name] = params, np.asarray(stack.apply(params, state, x, train=True)[0])
+    (one, y_one), (zero, y_zero) = outs["one"], outs["zero"]
+    np.testing.assert_allclose(y_zero, leaky(leaky(leaky(x))), atol=1e-6)
+    assert np.abs(y_one - leaky(leaky(leaky(x)))).max() > 0.1
+    assert np.all(np.asarray(zero["bn3"]["scale"]) == 0) and np.all(np.asarray(one["bn3"]["scale"]) == 1)
+    zero["bn3"]["scale"] = one["bn3"]["scale"]
+    jax.tree.map(np.testing.assert_array_equal, zero, one)
 
 
 def test_sscnav_loss_is_cross_entropy_ignoring_void():

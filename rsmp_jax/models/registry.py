@@ -34,7 +34,10 @@ VARIANTS = {
 }
 
 DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
-            "temperature": 1.0, "block": None}
+            "temperature": 1.0, "block": None, "residual_bn_init": "one"}
+
+# keys that only some variants read: any other variant must leave them at their default
+ONLY_FOR = {"residual_bn_init": ("sscnav",)}
 
 # key -> (predicate on the value, what a valid value is)
 _CHECKS = {
@@ -44,6 +47,7 @@ _CHECKS = {
     "pooling": (lambda v: v in MODES, f"one of {', '.join(MODES)}"),
     "temperature": (lambda v: isinstance(v, (int, float)) and v > 0, "a number > 0"),
     "block": (lambda v: v is None or (isinstance(v, int) and v >= 1), "None or an integer >= 1"),
+    "residual_bn_init": (lambda v: v in sscnav.RESIDUAL_BN_INITS, f"one of {', '.join(sscnav.RESIDUAL_BN_INITS)}"),
 }
 
 
@@ -61,5 +65,8 @@ def build_model(config: dict) -> Model:
     for key, (valid, what) in _CHECKS.items():
         if isinstance(full[key], bool) or not valid(full[key]):
             raise UserError(f"model config: {key}={full[key]!r}: expected {what}")
+    for key, names in ONLY_FOR.items():
+        if name not in names and full[key] != DEFAULTS[key]:
+            raise UserError(f"model config: {key}={full[key]!r} applies only to {', '.join(names)}, not {name}")
     variant = VARIANTS[name]
     return variant.build(full, **variant.options)

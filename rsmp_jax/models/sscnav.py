@@ -29,7 +29,10 @@ in the released code only the first block of a down stage and the last of an up 
 convolutions. Down stages always have a 1x1 conv + BN shortcut in their first block; an up block's
 shortcut is 1x1 conv + BN where the channel count changes, then bilinear resizing (align_corners)
 to the block's output size. No convolution has a bias; weights start from PyTorch's defaults (the
-released training script defines a N(0, 0.02) init but never applies it).
+released training script defines a N(0, 0.02) init but never applies it). `residual_bn_init`
+"zero" (our deviation, docs/models.md) starts the scale of every block's last BN (bn3) at 0 instead
+of 1 (Goyal et al. 2017; torchvision's zero_init_residual), so each block starts as its shortcut: at
+PyTorch's init the gradient norm is ~5e7 at the stem against ~3 at the head, with it ~5 and ~0.7.
 
 The repeated 1x1 blocks of a stage share one shape, so their parameters are stacked along a
 leading axis and run by `jax.lax.scan`: one compiled body per stage, not 133 blocks.
@@ -61,6 +64,7 @@ UP = ((12, 512, 3, 1, 1, 0, 1), (24, 256, 3, 1, 1, 0, 1), (16, 128, 3, 1, 1, 0, 
 TOP = (3, 2, 1, 1)                        # kernel, stride, padding, output padding
 DOWNSAMPLING = 8
 LEAKY_SLOPE = 0.01
+RESIDUAL_BN_INITS = ("one", "zero")     # the starting scale of each block's last batch norm
 
 
 def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int = 0, output_padding: int = 0) -> Layer:
@@ -99,9 +103,11 @@ def _leaky(x):
     return jax.nn.leaky_relu(x, LEAKY_SLOPE)
 
 
-def bottleneck(features: int, middle: Layer, shortcut: Layer | None, resize: bool = False) -> Module:
+def bottleneck(features: int, middle: Layer, shortcut: Layer | None, resize: bool = False,
+               last_scale: float = 1.0) -> Module:
     """leaky(bn3(conv3(leaky(bn2(middle(leaky(bn1(conv1(x)))))))) + shortcut(x)), conv1/conv3 1x1.
-    shortcut: None (identity) or a conv whose output gets its own BN; resize: bilinear to the output size."""
+    shortcut: None (identity) or a conv whose output gets its own BN; resize: bilinear to the output
+    size; last_scale: bn3's starting scale."""
     convs = {"conv1": pointwise(features), "conv2": middle, "conv3": pointwise(features)}
     bn = batch_norm()
 
@@ -111,6 +117,7 @@ def bottleneck(features: int, middle: Layer, shortcut: Layer | None, resize: boo
         for name, k in zip(("conv1", "conv2", "conv3"), jax.random.split(key, 3)):
             shape, params[name] = convs[name].init(k, shape)
             _, params[f"bn{name[-1]}"], state[f"bn{name[-1]}"] = bn.init(None, shape)
+        params["bn3"]["scale"] = params["bn3"]["scale"] * last_scale
         if shortcut is not None:
             short_shape, params["short"] = shortcut.init(jax.random.fold_in(key, 3), in_shape)
             _, params["short_bn"], state["short_bn"] = bn.init(None, short_shape)
@@ -152,30 +159,31 @@ def repeated(block: Module, count: int) -> Module:
     return Module(init, apply)
 
 
-def _plain(features: int, up: bool) -> Module:
+def _plain(features: int, up: bool, last_scale: float) -> Module:
     """The repeated block of a stage: three 1x1 convolutions (the released code's kernel_size=1 default;
     a 1x1 transposed convolution with as many inputs as outputs is a 1x1 convolution)."""
-    return bottleneck(features, pointwise(features), None, resize=up)
+    return bottleneck(features, pointwise(features), None, resize=up, last_scale=last_scale)
 
 
-def _down_stage(info, c) -> tuple[list, int]:
+def _down_stage(info, c, last_scale: float) -> tuple[list, int]:
     blocks, channels, kernel, stride, padding, dilation = info
     out = c(channels)
     first = bottleneck(out, conv2d(out, kernel, stride, padding, dilation, bias=False),
-                       pointwise(out, stride))
-    return [("first", first), ("rest", repeated(_plain(out, False), blocks - 1))], out
+                       pointwise(out, stride), last_scale=last_scale)
+    return [("first", first), ("rest", repeated(_plain(out, False, last_scale), blocks - 1))], out
 
 
-def _up_stage(in_channels: int, info, c) -> tuple[list, int]:
+def _up_stage(in_channels: int, info, c, last_scale: float) -> tuple[list, int]:
     blocks, channels, kernel, stride, padding, output_padding, _ = info
     out = c(channels)
     shortcut = pointwise(out) if out != in_channels else None
-    last = bottleneck(out, conv_transpose2d(out, kernel, stride, padding, output_padding), shortcut, resize=True)
-    return [("rest", repeated(_plain(in_channels, True), blocks - 1)), ("last", last)], out
+    last = bottleneck(out, conv_transpose2d(out, kernel, stride, padding, output_padding), shortcut, resize=True,
+                      last_scale=last_scale)
+    return [("rest", repeated(_plain(in_channels, True, last_scale), blocks - 1)), ("last", last)], out
 
 
-def sscnav_network(num_classes: int, width: float = 1.0) -> list:
-    """[(stage name, [(part name, Module)])] in order."""
+def sscnav_network(num_classes: int, width: float = 1.0, last_scale: float = 1.0) -> list:
+    """[(stage name, [(part name, Module)])] in order; last_scale: every block's bn3 starting scale."""
     c = lambda n: scaled(n, width)
     channels, kernel, stride, padding = STEM
     leaky = Layer(lambda key, in_shape: (tuple(in_shape), {}), lambda params, x: _leaky(x))
@@ -184,13 +192,14 @@ def sscnav_network(num_classes: int, width: float = 1.0) -> list:
               ("pool", [("pool", lift(max_pool(*POOL)))])]
     current = c(channels)
     for i, info in enumerate(DOWN, start=1):
-        parts, current = _down_stage(info, c)
+        parts, current = _down_stage(info, c, last_scale)
         stages.append((f"down{i}", parts))
     for i, info in enumerate(UP, start=1):
-        parts, current = _up_stage(current, info, c)
+        parts, current = _up_stage(current, info, c, last_scale)
         stages.append((f"up{i}", parts))
     kernel, stride, padding, output_padding = TOP
-    top = bottleneck(current, conv_transpose2d(current, kernel, stride, padding, output_padding), None, resize=True)
+    top = bottleneck(current, conv_transpose2d(current, kernel, stride, padding, output_padding), None, resize=True,
+                     last_scale=last_scale)
     stages += [("top", [("last", top)]), ("head", [("head", lift(conv2d(num_classes, 1, bias=False)))])]
     return stages
 
@@ -205,7 +214,7 @@ def ignore_label_cross_entropy(logits, labels, ignore: int):
 
 def build(config: dict, *, ignore_label: int) -> Model:
     name, classes = config["name"], config["num_classes"]
-    stages = sscnav_network(classes, config["width"])
+    stages = sscnav_network(classes, config["width"], {"one": 1.0, "zero": 0.0}[config["residual_bn_init"]])
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
