@@ -2,8 +2,9 @@
 
 A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[variant] (which model).
 Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `m5_<pooling>`
-(M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet), `sscnav` and
-`no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
+(M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet), `sscnav`,
+`sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation)
+and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
 Protocols:
@@ -122,11 +123,15 @@ TABLES = {
         "rows": [
             ("No Prediction", "no_prediction", "argmax of the input map", (16.69, 0.2777, 21.48)),
             ("SSCNav", "sscnav", "SSCNav's completion net, H/8 bottleneck", (23.35, 0.3621, 31.37)),
+            # our deviation, no paper figures: SSCNav's init freezes its encoder within the cpu budget
+            ("SSCNav, zero-init", "sscnav_zero_init", "the same, each block's last BN starting at 0 (ours)", None),
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],
         "orderings": [("RSMPNet > L2M > SSCNav > No Prediction",
-                       [("m5", "m0"), ("m0", "sscnav"), ("sscnav", "no_prediction")])],
+                       [("m5", "m0"), ("m0", "sscnav"), ("sscnav", "no_prediction")]),
+                      ("the same with SSCNav zero-init",
+                       [("m5", "m0"), ("m0", "sscnav_zero_init"), ("sscnav_zero_init", "no_prediction")])],
         "deterministic": ("no_prediction",),
     },
 }

@@ -137,7 +137,7 @@ def table_markdown(table: dict, runs: dict, protocol: str, out_dir, figures=()) 
                              for run_dir, result, _ in seeds)
         else:
             ours, link = ["0", "not run"] + [""] * (5 + len(BEYOND_PAPER)), ""
-        theirs = [f"{paper[0]:.2f}", f"{paper[1]:.4f}", f"{paper[2]:.2f}"]
+        theirs = [f"{paper[0]:.2f}", f"{paper[1]:.4f}", f"{paper[2]:.2f}"] if paper else ["-"] * 3
         lines.append(f"| {label} | {description} | " + " | ".join(ours + theirs) + f" | {link} |")
     orderings = table.get("orderings", ())
     if orderings:
