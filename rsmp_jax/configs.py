@@ -2,7 +2,8 @@
 
 A config file (experiments/*.py) defines `get_config(arg)` (or another named attribute) and is run
 with its own folder on `sys.path`, so configs can share a module beside them
-(experiments/map_prediction.py). What comes back is plain JSON-able data; tuples become lists, as in
+(experiments/map_prediction.py); such sibling modules are imported afresh for every load, so two
+folders that each hold a `map_prediction.py` never see each other's. What comes back is plain JSON-able data; tuples become lists, as in
 a run directory's config.json. A missing file or attribute, or a KeyError / ValueError raised by
 get_config (an unknown name), is a UserError naming the spec; so is a file that is not valid Python.
 """
@@ -24,16 +25,27 @@ def load_attribute(path, name: str):
         raise UserError(f"{path}: no such config file (expected experiments/NAME.py[:VARIANT])")
     module_spec = importlib.util.spec_from_file_location(f"rsmp_config_{file.stem}", file)
     module = importlib.util.module_from_spec(module_spec)
-    sys.path.insert(0, str(file.parent.resolve()))
+    folder = file.parent.resolve()
+    before = set(sys.modules)
+    sys.path.insert(0, str(folder))
     try:
         module_spec.loader.exec_module(module)
     except SyntaxError as err:
         raise UserError(f"{path}:{err.lineno}: not valid Python ({err.msg})") from None
     finally:
         sys.path.pop(0)
+        _forget_modules_from(folder, set(sys.modules) - before)
     if not hasattr(module, name):
         raise UserError(f"{path}: defines no {name}")
     return getattr(module, name)
+
+
+def _forget_modules_from(folder: Path, names) -> None:
+    """Drop from sys.modules those of `names` imported from `folder` (a config's sibling modules)."""
+    for name in names:
+        source = getattr(sys.modules[name], "__file__", None)
+        if source is not None and Path(source).resolve().parent == folder:
+            del sys.modules[name]
 
 
 def load_config(spec: str, default_arg=None, where=None):

@@ -2,6 +2,7 @@
 contracts: overfitting, bit-for-bit resume, NaN stop, bad input. (test_sharding.py imports the doubles.)"""
 
 import json
+import sys
 from typing import Callable, NamedTuple
 
 import jax
@@ -206,6 +207,19 @@ def test_config_files_load_as_plain_data():
         load_config("experiments/cpu.py:m9")
     with pytest.raises(UserError, match="no such config file"):
         load_config("experiments/nope.py:m5")
+
+
+def test_configs_in_two_folders_each_use_their_own_sibling_module(tmp_path):
+    """Two experiments folders, each with a `shared.py` beside its config: loaded one after the other
+    in one process, each config sees its own (a cached sibling would silently give the first's)."""
+    from rsmp_jax.configs import load_config
+
+    for name in ("one", "two"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "shared.py").write_text(f"VALUE = {name!r}\n")
+        (tmp_path / name / "exp.py").write_text("from shared import VALUE\n\ndef get_config(arg):\n    return {'v': VALUE}\n")
+    assert [load_config(tmp_path / name / "exp.py")["v"] for name in ("one", "two", "one")] == ["one", "two", "one"]
+    assert "shared" not in sys.modules
 
 
 def test_cli_reports_bad_input_in_one_line(tmp_path, monkeypatch, capsys):
