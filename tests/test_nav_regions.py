@@ -136,6 +136,31 @@ def test_each_table_2_strategy_moves_the_robot_the_right_way(state):
         assert abs(phi1) < 1e-9
 
 
+def test_look_around_localises_on_the_sum_over_one_full_turn():
+    """With `look_around` the robot turns once round in place (the commands' yaw sums to 2 pi) and
+    takes the region with the largest summed PRM probability; standing still, the first frames'
+    majority names another region when the PRM is wrong looking one way."""
+    names = {"prm": ["A", "B", "C"], "rrm": ["none"], "srm": list(SRM_NAMES)}
+    cfg = dict(CFG["control"], dt=CFG["robot"]["dt"], localise=3)
+    plan_fn = lambda start, goal: topology.Plan((start,), ())
+
+    def localise(look):
+        state, yaw, frames = controller.init("C"), 0.0, 0
+        while state.mode == "localise":
+            facing_b = abs(np.angle(np.exp(1j * yaw))) < 0.5           # wrong (B, confidently) facing its start way
+            prm = np.array([0.0, 0.9, 0.1]) if facing_b else np.array([0.6, 0.0, 0.4])
+            probs = {"prm": prm, "rrm": np.ones(1), "srm": np.eye(9)[SRM_NAMES.index("PCOC")]}
+            state, command = controller.step(state, probs, names, plan_fn, dict(cfg, look_around=look))
+            assert command[0] == command[1] == 0.0
+            yaw += command[2] * cfg["dt"]
+            frames += 1
+        return state.plan.regions[0], yaw, frames
+
+    assert localise(False) == ("B", 0.0, 3)
+    start, yaw, frames = localise(True)
+    assert start == "A" and yaw == pytest.approx(2 * np.pi) and frames == int(np.ceil(2 * np.pi / (cfg["turn_rate"] * cfg["dt"]))) + 1
+
+
 def test_robot_is_blocked_by_walls_and_counts_the_collision():
     s = robot.init((5.0, YC + 0.7, np.pi / 2))  # 0.3 m from the north wall, facing it
     quiet = dict(CFG["robot"], noise_scale=0.0, noise_yaw=0.0)

@@ -15,7 +15,7 @@ SECTIONS = {
     "camera": ({"width", "height", "hfov_deg", "height_m", "max_depth"}, set()),
     "robot": ({"radius", "dt", "noise_scale", "noise_yaw"}, set()),
     "control": ({"speed", "correct_forward", "strafe", "correct_rate", "turn_rate", "localise", "confirm",
-                 "rrm_min_prob", "arrive_confirm", "arrive_steps", "relocalise"}, set()),
+                 "rrm_min_prob", "arrive_confirm", "arrive_steps", "relocalise", "look_around"}, set()),
     "runs": ({"table4_room", "approach", "offset", "yaw_deg", "room_start_depth", "seed"}, set()),
     "validation": ({"rooms", "seed", "seeds", "control", "heads"}, set()),
     "buildings": ({"seed", "test", "shapes", "rooms", "table4_seeds", "figure10_seeds", "max_steps", "control"}, set()),

@@ -8,8 +8,10 @@ nothing else: no pose, odometry or map. Its memory is a frozen `ControllerState`
     state, command = step(state, probs, names, plan_fn, cfg, t)  # plan_fn(start, goal) -> topology.Plan
                                                               # command: body (vx, vy, wz), m/s, rad/s
 
-Modes: "localise" (the PRM's majority over the first `localise` frames, standing still, gives the
-start region, unless the state knows it: `init(..., start=)`; the plan follows), "follow" (Table 2 on the SRM state; the
+Modes: "localise" (the start region, unless the state knows it: `init(..., start=)`; the plan
+follows: with `look_around` off, the PRM's majority over the first `localise` frames, standing
+still; with it on, the robot turns once round in place and the region with the largest sum of PRM
+probabilities over the turn's frames wins, the paper's PRM views being full circles too), "follow" (Table 2 on the SRM state; the
 3RM must name an expected region of the current leg `confirm` frames in a row to start a turn),
 "turn" (the 3RM's top class counts only with probability >= `rrm_min_prob`; rotate in place by pi/2 in the commanded direction, open loop), "arrive" (the PRM has
 named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_steps` more steps),
@@ -54,6 +56,7 @@ class ControllerState:
     leg: int = 0
     mode: str = "localise"
     votes: tuple = ()            # PRM argmax names seen while localising
+    tally: object = None         # sum of the PRM probability vectors seen while localising (look_around)
     streak: tuple = ("", 0)      # (name, consecutive frames) of the last 3RM / PRM detection
     turn_left: float = 0.0       # rad of the current turn still to rotate (signed)
     countdown: int = 0           # steps left in "arrive"
@@ -82,9 +85,19 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
     zero = np.zeros(3)
     if state.mode == "localise":
         votes = state.votes + (prm,)
-        if len(votes) < cfg["localise"] and not state.start:
+        tally = probs["prm"] if state.tally is None else state.tally + probs["prm"]
+        if state.start:
+            start = state.start
+        elif cfg["look_around"]:
+            left = 2 * np.pi if not state.votes else state.turn_left
+            if left > 1e-9:  # one full turn in place; the last frame faces the first one's way again
+                delta = min(cfg["turn_rate"] * cfg["dt"], left)
+                return replace(state, votes=votes, tally=tally, turn_left=left - delta), np.array([0.0, 0.0, delta / cfg["dt"]])
+            start = names["prm"][int(np.argmax(tally))]
+        elif len(votes) < cfg["localise"]:
             return replace(state, votes=votes), zero
-        start = state.start or Counter(votes).most_common(1)[0][0]
+        else:
+            start = Counter(votes).most_common(1)[0][0]
         plan = plan_fn(start, state.goal)
         mode = "arrive" if start == state.goal else "follow"
         return replace(state, plan=plan, votes=votes, mode=mode, countdown=cfg["arrive_steps"],
