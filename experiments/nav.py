@@ -50,8 +50,8 @@ VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=2), dict
 # look_around: localise on one full turn in place (summed PRM probabilities) instead of 3 frames standing still
 # (added after the first many-building run, whose test failures were all mislocalisations)
 BUILDINGS = dict(seed=300, test=5, shapes=["T", "straight", "L"], rooms=[4, 5], table4_seeds=1, figure10_seeds=2,
-                 max_steps=500, control=[dict(), dict(relocalise=False), dict(look_around=True),
-                                         dict(look_around=True, relocalise=False), dict(look_around=True, confirm=3)])
+                 max_steps=500, control=[dict(), dict(look_around=True), dict(look_around=True, relocalise=False),
+                                         dict(look_around=True, confirm=1), dict(look_around=True, arrive_steps=5)])
 
 SIZES = {
     # circle_headings: PRM views per stop; rr_poses: 3RM poses per recognition region;
@@ -85,6 +85,11 @@ SIZES = {
     # as in `small` (whose SRM set differs only by the jitter), token PRM / 3RM sets, one seed
     "srm_grid": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.5, srm_per_state=2,
                      srm_grid=True, epochs=300, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
+    # `srm_exact`: experiments/results/nav/srm_exact, the paper's exact discrete poses (srm_grid with one pose per
+    # state, station and direction: the state's representative pose itself) at twice the stations (every 0.25 m), so
+    # as many SRM images as `srm_grid`; 100 epochs (the SRM's validation accuracy peaked within 10-40 epochs)
+    "srm_exact": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.25, srm_per_state=1,
+                      srm_grid=True, epochs=100, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
     "smoke": dict(prm_spacing=4.0, circle_headings=4, rr_poses=2, none_poses=16, srm_spacing=4.0, srm_per_state=1,
                   epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }
