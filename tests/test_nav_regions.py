@@ -169,14 +169,15 @@ def test_robot_is_blocked_by_walls_and_counts_the_collision():
     assert s.collisions >= 3 and s.pose[1] < YC + 1.0 - CFG["robot"]["radius"] + 1e-6
 
 
-def test_short_closed_loop_run_reaches_its_goal():
+@pytest.mark.parametrize("look_around", [False, True])
+def test_short_closed_loop_run_reaches_its_goal(look_around):
     """Corridor -> Room 2 with the ground-truth perception (the controller only ever sees the
-    three label vectors) and 10% actuation noise."""
+    three label vectors) and 10% actuation noise, localising standing still or on a full turn."""
     r2 = B.room(2)
     tasks = [closed_loop.Task("near", (r2.door_x - 1.6, YC - 0.3, 0.15), ("R2A",), 3)]
     names = {"prm": list(prm_names(B)), "rrm": list(rrm_names(B)), "srm": list(SRM_NAMES)}
     env = {"building": B, "world": WORLD}
-    cfg = dict(control=CFG["control"], robot=CFG["robot"], max_steps=120, batch=1, relu_logits=True)
+    cfg = dict(control=dict(CFG["control"], look_around=look_around), robot=CFG["robot"], max_steps=150, batch=1, relu_logits=True)
     (res,) = closed_loop.run(tasks, env, closed_loop.oracle_perception(B), names, cfg)
     assert res["success"] and res["collisions"] == 0
     assert [e for _, e in res["legs"][0]["events"]][:2] == ["start region C: plan C-R2A", "RR21: turn left"]
