@@ -79,6 +79,10 @@ def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
     res = closed_loop.run(tasks, env, closed_loop.oracle_perception(b), names, loop)
     assert [r["goals"][-1][-1] for r in res[:2]] == ["A", "B"]
     assert all(r["success"] and r["collisions"] == 0 for r in res), [r["legs"][-1] for r in res if not r["success"]]
+    # every ground-truth localisation is right (one per goal: relocalise is on); a wrong name is counted wrong
+    assert [buildings.localisations(b, r) for r in res] == [(len(r["goals"]),) * 2 for r in res]
+    wrong = dict(res[0], legs=[dict(res[0]["legs"][0], events=[(0, "start region R1A: plan R1A")])])
+    assert buildings.localisations(b, wrong) == (0, 1)  # the Table 4 start stands in a corridor segment
 
 
 def test_bad_layouts_are_refused():

@@ -24,7 +24,7 @@ import time
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_text
 from rsmp_jax.nav import building as bld
-from rsmp_jax.nav import closed_loop, collect, efficientnet, experiment, reports
+from rsmp_jax.nav import closed_loop, collect, efficientnet, experiment, regions, reports
 from rsmp_jax.nav.reports import HEADS
 from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks, walkable
 
@@ -108,37 +108,74 @@ def _strip(results):
     return [{k: v for k, v in r.items() if k != "trajectory"} for r in results]
 
 
+def localisations(b: bld.Building, result: dict) -> tuple:
+    """(right, made): the run's localisation decisions ("start region X" events) and how many named
+    the region the robot truly stood in at that step (event steps count from each goal's start)."""
+    right = made = offset = 0
+    for leg in result["legs"]:
+        for t, text in leg["events"]:
+            if text.startswith("start region "):
+                k = int(regions.semantic_region(b, result["trajectory"][offset + t][None, :2])[0])
+                right += k >= 0 and text.split()[2].rstrip(":") == regions.prm_names(b)[k]
+                made += 1
+        offset += leg["steps"]
+    return right, made
+
+
 def _choose(rows) -> int:
-    """Index of the best candidate: most successes, then fewest collisions, then the first."""
-    keys = [(-sum(r["success"] for r in res), sum(r["collisions"] for r in res), i) for i, (_, res) in enumerate(rows)]
-    return min(keys)[2]
+    """Index of the best candidate: most successes, then most right localisations, then fewest
+    collisions, then the first listed."""
+    keys = [(-sum(r["success"] for r in c["runs"]), -c["localised"][0], sum(r["collisions"] for r in c["runs"]), i)
+            for i, c in enumerate(rows)]
+    return min(keys)[3]
 
 
-def validate_building(cfg: dict, work: str, out: str, params) -> dict:
-    """Building 0: collect, train, every control candidate on the validation seed -> out/validation.json."""
+def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
+    """Building 0: collect, train, every control candidate on the validation seed -> out/validation.json.
+    Each candidate's runs are kept in work/b0/candidate-<digest>.json; `candidates` (indices into
+    buildings.control; default all) are the ones this call drives, so several processes can share
+    the candidates. Returns None (and writes nothing) while a candidate has no runs yet."""
     bcfg = nav_config(cfg, building_config(cfg, 0))
     wk = os.path.join(work, "b0")
     times = prepare(bcfg, wk, params)
-    t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"])
-    rows = []
-    for over in cfg["buildings"]["control"]:
-        rows.append((over, drive(bcfg, wk, params, t4 + f10, over, desc=f"validation building, control {over}")))
+    seed = cfg["validation"]["seed"]
+    t4, f10 = building_tasks(bcfg, seed)
+    b = bld.make_building(bcfg["building"])
+    heads_digest = json.load(open(os.path.join(wk, "stages.json")))["train"]
+    rows, pending = [], []
+    for i, over in enumerate(cfg["buildings"]["control"]):
+        path = os.path.join(wk, f"candidate-{_digest(over, bcfg['control'], bcfg['buildings'], seed, heads_digest)}.json")
+        if not os.path.isfile(path) and (candidates is None or i in candidates):
+            res = drive(bcfg, wk, params, t4 + f10, over, desc=f"validation building, control {over}")
+            loc = [sum(v) for v in zip(*(localisations(b, r) for r in res))]
+            write_text(path, json.dumps({"control": over, "localised": loc, "runs": _strip(res)}, default=float))
+        if os.path.isfile(path):
+            rows.append(json.load(open(path)))
+        else:
+            pending.append(i)
+    if pending:
+        print(f"validation building: candidates {pending} have no runs yet (drive them with --candidates)")
+        return None
     best = _choose(rows)
-    result = {"chosen": rows[best][0], "seed": cfg["validation"]["seed"], "times_s": times,
-              "candidates": [{"control": over, "table4": reports.summary(res[:len(t4)]), "figure10": reports.summary(res[len(t4):]),
-                              "runs": _strip(res)} for over, res in rows]}
+    result = {"chosen": rows[best]["control"], "seed": seed, "times_s": times,
+              "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), figure10=reports.summary(c["runs"][len(t4):]))
+                             for c in rows]}
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
              f"Building 0 ({cfg['buildings']['shapes'][0]}), seed {cfg['validation']['seed']} (the test buildings use "
              f"runs.seed {cfg['runs']['seed']}): Table 4 ({len(t4)} episodes) and Figure 10 ({len(f10)}) per candidate.", "",
-             "| control override | Table 4 success | Figure 10 success | collisions (all runs) |", "|---|---|---|---|"]
+             "Chosen: most successes, then most right localisations (a start region the PRM vote named that the robot "
+             "truly stood in), then fewest collisions, then the first listed.", "",
+             "| control override | Table 4 success | Figure 10 success | right localisations | collisions (all runs) |",
+             "|---|---|---|---|---|"]
     for c in result["candidates"]:
         coll = sum(r["collisions"] for r in c["runs"])
         lines.append(f"| {c['control'] or 'defaults'} | {c['table4']['success']}/{c['table4']['episodes']} | "
-                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {coll} |")
-    lines += ["", f"Chosen: {result['chosen'] or 'defaults'}.", "", "## Failures", "",
-              reports.failures([r for _, res in rows for r in res]) or "none"]
+                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {c['localised'][0]}/{c['localised'][1]} | {coll} |")
+    lines += ["", f"Chosen: {result['chosen'] or 'defaults'}.", "", "## Failures", ""]
+    for c in result["candidates"]:
+        lines += [f"{c['control'] or 'defaults'}:", "", reports.failures(c["runs"]) or "none", ""]
     write_text(os.path.join(out, "validation.md"), "\n".join(lines) + "\n")
     return result
 
@@ -212,9 +249,10 @@ def summary_table(cfg: dict, out: str) -> str:
     return text
 
 
-def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False) -> str:
+def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False, candidates=None) -> str:
     """Buildings `only` (default all: 0 = validation, then the test buildings), then the summary
-    table. prepare_only: just collect and train in them (no closed loop; needs no validation result)."""
+    table. prepare_only: just collect and train in them (no closed loop; needs no validation result).
+    candidates: the validation building's control candidates this call drives (validate_building)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     ks = range(cfg["buildings"]["test"] + 1) if only is None else only
     for k in ks:
@@ -223,7 +261,7 @@ def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bo
         if prepare_only:
             prepare(nav_config(cfg, building_config(cfg, k)), os.path.join(work, f"b{k}"), params)
         elif k == 0:
-            validate_building(cfg, work, out, params)
+            validate_building(cfg, work, out, params, candidates)
         else:
             test_building(cfg, k, work, out, params)
     return summary_table(cfg, out)

@@ -56,7 +56,8 @@ def _run(args) -> int:
             print(f"-> {args.work}/heads.npz, {args.work}/heads_eval.npz ({time.time() - t0:.0f} s)")
         elif stage == "buildings":
             only = [int(k) for k in args.only.split(",")] if args.only else None
-            buildings.run(cfg, args.work, args.out, params, only, prepare_only=args.prepare_only)
+            cands = [int(k) for k in args.candidates.split(",")] if args.candidates else None
+            buildings.run(cfg, args.work, args.out, params, only, prepare_only=args.prepare_only, candidates=cands)
             print(f"buildings: -> {args.out}/buildings.md ({time.time() - t0:.0f} s)")
         elif stage == "collect":
             counts = experiment.collect(cfg, args.work, params)
@@ -95,6 +96,8 @@ def register(subparsers) -> None:
     parser.add_argument("--heads-only", action="store_true", help="validate: only the head settings (no closed-loop runs)")
     parser.add_argument("--only", default=None, help="buildings: comma-separated building indices (0 = validation; default all)")
     parser.add_argument("--prepare-only", action="store_true", help="buildings: only collect and train (no closed loop)")
+    parser.add_argument("--candidates", default=None,
+                        help="buildings: the validation building's control candidates (indices) this process drives; default all")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")
