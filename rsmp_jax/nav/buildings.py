@@ -142,20 +142,18 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     t4, f10 = building_tasks(bcfg, seed)
     b = bld.make_building(bcfg["building"])
     heads_digest = json.load(open(os.path.join(wk, "stages.json")))["train"]
-    rows, pending = [], []
-    for i, over in enumerate(cfg["buildings"]["control"]):
-        path = os.path.join(wk, f"candidate-{_digest(over, bcfg['control'], bcfg['buildings'], seed, heads_digest)}.json")
+    cands = cfg["buildings"]["control"]
+    paths = [os.path.join(wk, f"candidate-{_digest(over, bcfg['control'], bcfg['buildings'], seed, heads_digest)}.json") for over in cands]
+    for i, (over, path) in enumerate(zip(cands, paths)):
         if not os.path.isfile(path) and (candidates is None or i in candidates):
             res = drive(bcfg, wk, params, t4 + f10, over, desc=f"validation building, control {over}")
             loc = [sum(v) for v in zip(*(localisations(b, r) for r in res))]
             write_text(path, json.dumps({"control": over, "localised": loc, "runs": _strip(res)}, default=float))
-        if os.path.isfile(path):
-            rows.append(json.load(open(path)))
-        else:
-            pending.append(i)
+    pending = [i for i, path in enumerate(paths) if not os.path.isfile(path)]
     if pending:
         print(f"validation building: candidates {pending} have no runs yet (drive them with --candidates)")
         return None
+    rows = [json.load(open(path)) for path in paths]
     best = _choose(rows)
     result = {"chosen": rows[best]["control"], "seed": seed, "times_s": times,
               "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), figure10=reports.summary(c["runs"][len(t4):]))
