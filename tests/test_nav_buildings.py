@@ -101,9 +101,13 @@ def test_buildings_driver_on_the_smoke_config(tmp_path):
     work, out = str(tmp_path / "work"), str(tmp_path / "out")
     with pytest.raises(UserError, match="no validation result"):
         buildings.run(CFG, work, out, params, only=[1])
+    # the validation candidates shared between calls (processes): nothing is chosen while one has no runs
+    buildings.run(CFG, work, out, params, only=[0], candidates=[0])
+    assert not os.path.exists(os.path.join(out, "validation.json"))
     text = buildings.run(CFG, work, out, params)
     val = json.load(open(os.path.join(out, "validation.json")))
     assert val["chosen"] in CFG["buildings"]["control"] and len(val["candidates"]) == len(CFG["buildings"]["control"])
+    assert all(0 <= c["localised"][0] <= c["localised"][1] for c in val["candidates"])
     row = json.load(open(os.path.join(out, "b1.json")))
     n = 9 * CFG["buildings"]["table4_seeds"] + CFG["buildings"]["figure10_seeds"]
     assert row["all"]["episodes"] == n == len(row["runs"]) and row["control"] == val["chosen"]
