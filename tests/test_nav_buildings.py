@@ -79,6 +79,10 @@ def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
     res = closed_loop.run(tasks, env, closed_loop.oracle_perception(b), names, loop)
     assert [r["goals"][-1][-1] for r in res[:2]] == ["A", "B"]
     assert all(r["success"] and r["collisions"] == 0 for r in res), [r["legs"][-1] for r in res if not r["success"]]
+    # every ground-truth localisation is right (one per goal: relocalise is on); a wrong name is counted wrong
+    assert [buildings.localisations(b, r) for r in res] == [(len(r["goals"]),) * 2 for r in res]
+    wrong = dict(res[0], legs=[dict(res[0]["legs"][0], events=[(0, "start region R1A: plan R1A")])])
+    assert buildings.localisations(b, wrong) == (0, 1)  # the Table 4 start stands in a corridor segment
 
 
 def test_bad_layouts_are_refused():
@@ -97,9 +101,13 @@ def test_buildings_driver_on_the_smoke_config(tmp_path):
     work, out = str(tmp_path / "work"), str(tmp_path / "out")
     with pytest.raises(UserError, match="no validation result"):
         buildings.run(CFG, work, out, params, only=[1])
+    # the validation candidates shared between calls (processes): nothing is chosen while one has no runs
+    buildings.run(CFG, work, out, params, only=[0], candidates=[0])
+    assert not os.path.exists(os.path.join(out, "validation.json"))
     text = buildings.run(CFG, work, out, params)
     val = json.load(open(os.path.join(out, "validation.json")))
     assert val["chosen"] in CFG["buildings"]["control"] and len(val["candidates"]) == len(CFG["buildings"]["control"])
+    assert all(0 <= c["localised"][0] <= c["localised"][1] for c in val["candidates"])
     row = json.load(open(os.path.join(out, "b1.json")))
     n = 9 * CFG["buildings"]["table4_seeds"] + CFG["buildings"]["figure10_seeds"]
     assert row["all"]["episodes"] == n == len(row["runs"]) and row["control"] == val["chosen"]

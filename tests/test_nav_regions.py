@@ -136,6 +136,31 @@ def test_each_table_2_strategy_moves_the_robot_the_right_way(state):
         assert abs(phi1) < 1e-9
 
 
+def test_look_around_localises_on_the_sum_over_one_full_turn():
+    """With `look_around` the robot turns once round in place (the commands' yaw sums to 2 pi) and
+    takes the region with the largest summed PRM probability; standing still, the first frames'
+    majority names another region when the PRM is wrong looking one way."""
+    names = {"prm": ["A", "B", "C"], "rrm": ["none"], "srm": list(SRM_NAMES)}
+    cfg = dict(CFG["control"], dt=CFG["robot"]["dt"], localise=3)
+    plan_fn = lambda start, goal: topology.Plan((start,), ())
+
+    def localise(look):
+        state, yaw, frames = controller.init("C"), 0.0, 0
+        while state.mode == "localise":
+            facing_b = abs(np.angle(np.exp(1j * yaw))) < 0.5           # wrong (B, confidently) facing its start way
+            prm = np.array([0.0, 0.9, 0.1]) if facing_b else np.array([0.6, 0.0, 0.4])
+            probs = {"prm": prm, "rrm": np.ones(1), "srm": np.eye(9)[SRM_NAMES.index("PCOC")]}
+            state, command = controller.step(state, probs, names, plan_fn, dict(cfg, look_around=look))
+            assert command[0] == command[1] == 0.0
+            yaw += command[2] * cfg["dt"]
+            frames += 1
+        return state.plan.regions[0], yaw, frames
+
+    assert localise(False) == ("B", 0.0, 3)
+    start, yaw, frames = localise(True)
+    assert start == "A" and yaw == pytest.approx(2 * np.pi) and frames == int(np.ceil(2 * np.pi / (cfg["turn_rate"] * cfg["dt"]))) + 1
+
+
 def test_robot_is_blocked_by_walls_and_counts_the_collision():
     s = robot.init((5.0, YC + 0.7, np.pi / 2))  # 0.3 m from the north wall, facing it
     quiet = dict(CFG["robot"], noise_scale=0.0, noise_yaw=0.0)
@@ -144,14 +169,15 @@ def test_robot_is_blocked_by_walls_and_counts_the_collision():
     assert s.collisions >= 3 and s.pose[1] < YC + 1.0 - CFG["robot"]["radius"] + 1e-6
 
 
-def test_short_closed_loop_run_reaches_its_goal():
+@pytest.mark.parametrize("look_around", [False, True])
+def test_short_closed_loop_run_reaches_its_goal(look_around):
     """Corridor -> Room 2 with the ground-truth perception (the controller only ever sees the
-    three label vectors) and 10% actuation noise."""
+    three label vectors) and 10% actuation noise, localising standing still or on a full turn."""
     r2 = B.room(2)
     tasks = [closed_loop.Task("near", (r2.door_x - 1.6, YC - 0.3, 0.15), ("R2A",), 3)]
     names = {"prm": list(prm_names(B)), "rrm": list(rrm_names(B)), "srm": list(SRM_NAMES)}
     env = {"building": B, "world": WORLD}
-    cfg = dict(control=CFG["control"], robot=CFG["robot"], max_steps=120, batch=1, relu_logits=True)
+    cfg = dict(control=dict(CFG["control"], look_around=look_around), robot=CFG["robot"], max_steps=150, batch=1, relu_logits=True)
     (res,) = closed_loop.run(tasks, env, closed_loop.oracle_perception(B), names, cfg)
     assert res["success"] and res["collisions"] == 0
     assert [e for _, e in res["legs"][0]["events"]][:2] == ["start region C: plan C-R2A", "RR21: turn left"]
