@@ -4,7 +4,8 @@
 
 One jitted train step (rsmp_jax.train.step, Adam, batch 8, 64 x 64 x 27 random partial maps) per
 model, compiled first, then timed over `--steps` steps, variants interleaved step by step so that
-a shared machine slows them alike; M0 also at batch 32 (a column, not a target). Host syncs: the
+a shared machine slows them alike, each step's wall and CPU time (this process's, all threads:
+the loaded machine inflates it far less) recorded; M0 also at batch 32 (a column, not a target). Host syncs: the
 same M0 step run `--steps` times with its metrics fetched after every step (the old loop) and
 once at the end (rsmp_jax.train.loop now), alternately. Inference: M5's jitted forward pass
 (train=False), one 64 x 64 map (batch 1, warm) and batch 32. Targets (issue 12, on this 2-core
@@ -53,7 +54,7 @@ def train_runs(widths) -> dict:
             model = build_model({"name": name, "width": width})
             opt = adam(2e-4)
             run = {"step": make_train_step(model, opt), "batch": jax.device_put(random_batch(0, batch_size)),
-                   "state": init_train_state(model, opt, jax.random.PRNGKey(0), SHAPE), "times": []}
+                   "state": init_train_state(model, opt, jax.random.PRNGKey(0), SHAPE), "times": [], "cpu": []}
             start = time.perf_counter()
             run["state"], metrics = run["step"](run["state"], run["batch"])
             jax.block_until_ready(metrics)
@@ -111,10 +112,11 @@ def main() -> None:
     runs = train_runs(args.widths)
     for _ in range(args.steps):  # interleaved: every variant sees the same machine load
         for run in runs.values():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             run["state"], metrics = run["step"](run["state"], run["batch"])
             jax.block_until_ready(metrics)
             run["times"].append(time.perf_counter() - start)
+            run["cpu"].append(time.process_time() - start_cpu)
     sync = {width: sync_runs(runs[("m0", width, BATCH)], args.steps) for width in args.widths}
     infer = inference(args.widths, args.steps)
 
@@ -124,9 +126,12 @@ def main() -> None:
              f"{load_start:.1f} at the start and {os.getloadavg()[0]:.1f} at the end (a shared machine: the ratios, "
              f"measured side by side, are the figures to read); jax {jax.__version__} on "
              f"{jax.devices()[0].platform}; maps {SHAPE[0]}x{SHAPE[1]}x{SHAPE[2]}, one jitted train step incl. Adam, "
-             f"float32; median of {args.steps} interleaved steps.", "",
-             "| model | width | batch | params | compile s | step s (median) | maps/s | time per map / M0 batch 8 | target |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"float32; median of {args.steps} interleaved steps. CPU s: this process's CPU time per step (all its "
+             "threads), which the other work on a shared machine inflates far less than the wall time: on a loaded "
+             "machine compare those.", "",
+             "| model | width | batch | params | compile s | step s (median) | CPU s per step (median) | maps/s | "
+             "time per map / M0 batch 8 | target |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     targets = {("m0", 1.0): (16.8, 25.0), ("m0", 0.25): (120.0,), ("m5", 0.25): (90.0,)}
     for (name, width, batch_size), run in runs.items():
         per_step, maps_s = median[(name, width, batch_size)], batch_size / median[(name, width, batch_size)]
@@ -136,7 +141,8 @@ def main() -> None:
         if name == "m5":
             wanted.append(f"M5/M0 {verdict(ratio, 1.3, at_most=True)}")
         lines.append(f"| {name} | {width} | {batch_size} | {params / 1e6:.2f} M | {run['compile_s']:.1f} | "
-                     f"{per_step:.3f} | {maps_s:.1f} | {ratio:.2f}x | {'; '.join(wanted) or '-'} |")
+                     f"{per_step:.3f} | {np.median(run['cpu']):.3f} | {maps_s:.1f} | {ratio:.2f}x | "
+                     f"{'; '.join(wanted) or '-'} |")
     lines += ["", "Host syncs (M0, batch 8): seconds per step, metrics fetched after every step (the old loop) "
               f"against once per {args.steps} steps (the loop now), alternately, median of 3 rounds.", "",
               "| width | every step s | once per window s | gain |", "|---|---|---|---|"]
