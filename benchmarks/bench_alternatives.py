@@ -20,6 +20,8 @@ the reference's largest value).
 - conv of a concatenation ("full": 32 upsampled + 16 full-resolution channels; "up0": 64 + 16 at
   32 x 32) against the sum of two convolutions with the kernel's two slices (no concatenation),
   forward + backward.
+- the pixel cross-entropy (8 x 64 x 64 x 27 logits), value and gradient: today's logsumexp minus
+  the label's logit, against log_softmax then take_along_axis (what it was).
 - step (slow: four compilations of the whole step; not run unless asked): the M0 train step at width 0.25 compiled with
   XLA:CPU's YNNPACK fusion types as today (the default), only dots and convolutions, those plus
   element-wise, and none.
@@ -37,6 +39,7 @@ import numpy as np
 
 from rsmp_jax.files import write_text
 from rsmp_jax.models import build_model
+from rsmp_jax.models.losses import pixel_cross_entropy
 from rsmp_jax.train.optim import adam
 from rsmp_jax.train.step import init_train_state, make_train_step
 
@@ -117,6 +120,11 @@ def sum_of_convs(a, b, w):
     return conv(jax.nn.relu(a), w[:, :, :a.shape[-1]]) + conv(jax.nn.relu(b), w[:, :, a.shape[-1]:])
 
 
+def cross_entropy_log_softmax(logits, labels):
+    """pixel_cross_entropy as it was: the log-probabilities formed, then the label's taken."""
+    return -jnp.mean(jnp.take_along_axis(jax.nn.log_softmax(logits, -1), labels[..., None], -1))
+
+
 def cpu_times(fns: dict, args, repeats: int) -> dict:
     """name -> (median CPU s, median wall s), calls interleaved."""
     for fn in fns.values():
@@ -179,6 +187,11 @@ def op_rows(repeats: int) -> list[str]:
         rows += table(f"{name} conv of concat, fwd + bwd", {"concatenate, one conv (today)": forward_backward(conv_of_concat),
                                                              "sum of two convs": forward_backward(sum_of_convs)},
                       (a, b, w, g), repeats)
+    logits, labels = normal((BATCH, 64, 64, 27), 3.0), jax.random.randint(next(keys), (BATCH, 64, 64), 0, 27)
+    rows += table("cross-entropy, value and gradient", {
+        "logsumexp - logits[label] (today)": jax.jit(jax.value_and_grad(pixel_cross_entropy)),
+        "log_softmax, then take_along_axis (before)": jax.jit(jax.value_and_grad(cross_entropy_log_softmax))},
+        (logits, labels), repeats)
     return rows
 
 

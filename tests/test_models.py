@@ -10,6 +10,7 @@ from rsmp_jax.graph.dense import relation_bce_dense
 from rsmp_jax.classes import VOID
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
+from rsmp_jax.models.losses import pixel_cross_entropy
 from rsmp_jax.models.sscnav import (DOWN, UP, conv_transpose2d, ignore_label_cross_entropy, pointwise,
                                    sscnav_network)
 from rsmp_jax.nn.layers import conv2d
@@ -97,6 +98,23 @@ def test_no_prediction_is_the_input_argmax_and_its_cross_entropy():
     p = np.take_along_axis(batch["map"], batch["labels"][..., None], -1)
     np.testing.assert_allclose(loss, -np.mean(np.log(np.maximum(p, 1e-6))), rtol=1e-5)
     assert float(metrics["ce"]) == float(loss)
+
+
+@pytest.mark.parametrize("scale", [3.0, 1e3])
+def test_pixel_cross_entropy_equals_log_softmax_reference_with_gradient(scale):
+    """logsumexp minus the label's logit (the fast path) against the float64 -log softmax[label] and
+    its gradient (softmax - one-hot) / cells; at logits of 1e3 too (no overflow)."""
+    rng = np.random.default_rng(3)
+    logits = (rng.normal(size=(B, 4, 4, C)) * scale).astype(np.float32)
+    labels = rng.integers(0, C, (B, 4, 4)).astype(np.int32)
+    z = logits.astype(np.float64)
+    log_probs = z - z.max(-1, keepdims=True)
+    log_probs -= np.log(np.exp(log_probs).sum(-1, keepdims=True))
+    want = -np.take_along_axis(log_probs, labels[..., None], -1).mean()
+    want_grad = (np.exp(log_probs) - np.eye(C)[labels]) / labels.size
+    value, grad = jax.value_and_grad(pixel_cross_entropy)(jnp.asarray(logits), jnp.asarray(labels))
+    np.testing.assert_allclose(value, want, rtol=1e-5)
+    np.testing.assert_allclose(grad, want_grad, atol=1e-6)
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,9 @@
 """Losses of the map predictors.
 
 - pixel_cross_entropy(logits (B,H,W,C), labels (B,H,W) int) -> mean over all cells of
-  -log softmax(logits)[label]  (L_M of Eq. 5).
+  -log softmax(logits)[label]  (L_M of Eq. 5), computed as logsumexp(logits) - logits[label]: the
+  (B,H,W,C) log-probabilities are never formed: 1.41x faster value and gradient than
+  take_along_axis of log_softmax at 8x64x64x27 (one thread, benchmarks/bench_alternatives.py).
 - relationship_enhanced(ce, relation_bce, lam) = lam * ce + (1 - lam) * relation_bce  (Eq. 5).
 """
 
@@ -10,8 +12,9 @@ import jax.numpy as jnp
 
 
 def pixel_cross_entropy(logits, labels):
-    log_probs = jax.nn.log_softmax(logits.astype(jnp.float32), -1)
-    return -jnp.mean(jnp.take_along_axis(log_probs, labels[..., None].astype(jnp.int32), -1))
+    logits = logits.astype(jnp.float32)
+    picked = jnp.take_along_axis(logits, labels[..., None].astype(jnp.int32), -1)[..., 0]
+    return jnp.mean(jax.nn.logsumexp(logits, -1) - picked)
 
 
 def relationship_enhanced(ce, relation_bce, lam: float):
