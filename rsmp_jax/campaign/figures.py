@@ -1,7 +1,7 @@
 """The paper's qualitative figures from trained runs: methods side by side (Fig. 8) and one
 episode step by step (Fig. 9).
 
-    comparison_figure(runs_root, protocol, out)   # input | SSCNav | L2M | ours | truth, on test houses
+    comparison_figure(runs_root, protocol, out)   # input | SSCNav (two inits) | L2M | ours | truth, on test houses
     episode_figure(runs_root, protocol, out)      # one test episode's samples, step by step, M5
 
 Runs are `runs_root/<protocol>-<variant>-s<seed>` as `rsmp ablation` names them (checkpoints
@@ -20,7 +20,7 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import save_panels
 from rsmp_jax.eval.predict import load_predictor, normalised
 
-METHODS = (("SSCNav", "sscnav"), ("L2M", "m0"), ("Ours (M5)", "m5"))
+METHODS = (("SSCNav", "sscnav"), ("SSCNav, zero-init", "sscnav_zero_init"), ("L2M", "m0"), ("Ours (M5)", "m5"))
 SPLIT = "test"
 
 

@@ -17,7 +17,7 @@ from rsmp_jax.files import save_figure
 
 UNOBSERVED = np.array([0, 0, 0], np.uint8)  # no class is black
 # the qualitative figures of `rsmp figures` (rsmp_jax.campaign.figures), which the tables link: (file, caption)
-PANELS = (("figure8-comparison.png", "Fig. 8: input, SSCNav, L2M, ours (M5) and the truth on test houses"),
+PANELS = (("figure8-comparison.png", "Fig. 8: input, SSCNav (as released; zero-init), L2M, ours (M5) and the truth on test houses"),
           ("figure9-episode.png", "Fig. 9: one test episode predicted step by step by M5"))
 SMOOTHING = 9  # training curves: moving mean over this many log records
 
