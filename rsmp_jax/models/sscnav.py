@@ -64,7 +64,7 @@ UP = ((12, 512, 3, 1, 1, 0, 1), (24, 256, 3, 1, 1, 0, 1), (16, 128, 3, 1, 1, 0, 
 TOP = (3, 2, 1, 1)                        # kernel, stride, padding, output padding
 DOWNSAMPLING = 8
 LEAKY_SLOPE = 0.01
-RESIDUAL_BN_INITS = ("one", "zero")     # the starting scale of each block's last batch norm
+RESIDUAL_BN_INITS = {"one": 1.0, "zero": 0.0}  # residual_bn_init -> each block's last BN starting scale
 
 
 def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int = 0, output_padding: int = 0) -> Layer:
@@ -214,7 +214,7 @@ def ignore_label_cross_entropy(logits, labels, ignore: int):
 
 def build(config: dict, *, ignore_label: int) -> Model:
     name, classes = config["name"], config["num_classes"]
-    stages = sscnav_network(classes, config["width"], {"one": 1.0, "zero": 0.0}[config["residual_bn_init"]])
+    stages = sscnav_network(classes, config["width"], RESIDUAL_BN_INITS[config["residual_bn_init"]])
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)

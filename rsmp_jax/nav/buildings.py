@@ -69,7 +69,7 @@ def prepare(bcfg: dict, work: str, params) -> dict:
     """Collect and train in work (skipped when work/stages.json says they were done with these
     settings). Returns {"collect": s, "train": s} seconds (0 when cached)."""
     path = os.path.join(work, "stages.json")
-    done = json.load(open(path)) if os.path.isfile(path) else {}
+    done = _read_json(path) if os.path.isfile(path) else {}
     sizes = {k: v for k, v in bcfg["collect"].items() if k in COLLECTION_KEYS}
     want_c = _digest(bcfg["building"], sizes, bcfg["camera"], bcfg["features"], bcfg["jitter"], bcfg["seed"])
     want_t = _digest(want_c, bcfg["heads"], bcfg["split"])
@@ -104,6 +104,11 @@ def drive(bcfg: dict, work: str, params, tasks: list, control: dict, oracle: boo
     return closed_loop.run(tasks, env, perceive, meta["names"], loop_cfg, desc=desc)
 
 
+def _read_json(path):
+    with open(path) as f:
+        return json.load(f)
+
+
 def _strip(results):
     return [{k: v for k, v in r.items() if k != "trajectory"} for r in results]
 
@@ -112,11 +117,12 @@ def localisations(b: bld.Building, result: dict) -> tuple:
     """(right, made): the run's localisation decisions ("start region X" events) and how many named
     the region the robot truly stood in at that step (event steps count from each goal's start)."""
     right = made = offset = 0
+    names = regions.prm_names(b)
     for leg in result["legs"]:
         for t, text in leg["events"]:
             if text.startswith("start region "):
                 k = int(regions.semantic_region(b, result["trajectory"][offset + t][None, :2])[0])
-                right += k >= 0 and text.split()[2].rstrip(":") == regions.prm_names(b)[k]
+                right += k >= 0 and text.split()[2].rstrip(":") == names[k]
                 made += 1
         offset += leg["steps"]
     return right, made
@@ -141,7 +147,7 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     seed = cfg["validation"]["seed"]
     t4, f10 = building_tasks(bcfg, seed)
     b = bld.make_building(bcfg["building"])
-    heads_digest = json.load(open(os.path.join(wk, "stages.json")))["train"]
+    heads_digest = _read_json(os.path.join(wk, "stages.json"))["train"]
     cands = cfg["buildings"]["control"]
     paths = [os.path.join(wk, f"candidate-{_digest(over, bcfg['control'], bcfg['buildings'], seed, heads_digest)}.json") for over in cands]
     for i, (over, path) in enumerate(zip(cands, paths)):
@@ -153,7 +159,7 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     if pending:
         print(f"validation building: candidates {pending} have no runs yet (drive them with --candidates)")
         return None
-    rows = [json.load(open(path)) for path in paths]
+    rows = [_read_json(path) for path in paths]
     best = _choose(rows)
     result = {"chosen": rows[best]["control"], "seed": seed, "times_s": times,
               "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), figure10=reports.summary(c["runs"][len(t4):]))
@@ -183,7 +189,7 @@ def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
     path = os.path.join(out, "validation.json")
     if not os.path.isfile(path):
         raise UserError(f"{path}: no validation result; run building 0 (the validation building) first")
-    chosen = json.load(open(path))["chosen"]
+    chosen = _read_json(path)["chosen"]
     bcfg = nav_config(cfg, building_config(cfg, k))
     wk = os.path.join(work, f"b{k}")
     times = prepare(bcfg, wk, params)
@@ -214,9 +220,9 @@ def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
 def summary_table(cfg: dict, out: str) -> str:
     """out/buildings.md (and .json) from the finished out/b<k>.json files; returns the text."""
     spec = cfg["buildings"]
-    rows = [json.load(open(os.path.join(out, f"b{k}.json"))) for k in range(1, spec["test"] + 1)
+    rows = [_read_json(os.path.join(out, f"b{k}.json")) for k in range(1, spec["test"] + 1)
             if os.path.isfile(os.path.join(out, f"b{k}.json"))]
-    val = json.load(open(os.path.join(out, "validation.json"))) if os.path.isfile(os.path.join(out, "validation.json")) else {}
+    val = _read_json(os.path.join(out, "validation.json")) if os.path.isfile(os.path.join(out, "validation.json")) else {}
     lines = [f"# Many buildings (config `{cfg['name']}`): collect -> train -> run in each", "",
              f"{len(rows)} of {spec['test']} test buildings finished. Controller settings chosen on validation building 0: "
              f"{val.get('chosen', 'not run') or 'defaults'} (`validation.md`). Target: 95 % success over all Table 4 and "
