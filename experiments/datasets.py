@@ -29,6 +29,10 @@ PROTOCOLS = {
     # maps from 100 houses. Building it: about half an hour with 2 workers on 2 cores.
     "cpu": {"maps": {"train": 4800, "val": 720, "test": 1200}, "episodes_per_scene": 3, "sampling": "last",
             "last_steps": 4},
+    # The cpu protocol with six times the training houses (2,400 train houses, 28,800 maps); val and
+    # test are cpu's own (the same episode plan), so val figures compare directly (issue 11's budget).
+    "cpu_houses": {"maps": {"train": 28800, "val": 720, "test": 1200}, "episodes_per_scene": 3, "sampling": "last",
+                   "last_steps": 4},
     "smoke": {"maps": {"train": 24, "val": 8, "test": 8}, "sim": {"steps": 4}, "episodes_per_scene": 2,
               "episodes_per_shard": 2},
 }

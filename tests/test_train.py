@@ -203,6 +203,11 @@ def test_config_files_load_as_plain_data():
     assert json.loads(json.dumps(config)) == config
     paper = load_config("experiments/paper.py:m0")["train"]
     assert (paper["learning_rate"], paper["batch_size"], paper["epochs"]) == (2e-4, 8, 50)
+    budget = load_config("experiments/cpu_budget.py:m5-e1-d0.7-l1e-3-w0.5-pcpu_houses")
+    assert (budget["model"]["width"], budget["data"]["root"], budget["data"]["eval_split"]) == (0.5, "data/maps/cpu_houses", "val")
+    assert (budget["train"]["epochs"], budget["train"]["lr_decay_per_epoch"], budget["train"]["learning_rate"]) == (1, 0.7, 1e-3)
+    with pytest.raises(UserError, match="VARIANT-eEPOCHS"):
+        load_config("experiments/cpu_budget.py:m0-e6-x2")
     with pytest.raises(UserError, match="unknown variant 'm9'"):
         load_config("experiments/cpu.py:m9")
     with pytest.raises(UserError, match="no such config file"):
