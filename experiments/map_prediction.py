@@ -14,6 +14,7 @@ Protocols:
          pooling, for the variants with SeGRM; docs/models.md says why and what it costs).
 - cpu:   the ablation on a 2-core CPU, run in parts: the "cpu" dataset of experiments/datasets.py
          (400 / 60 / 100 houses), channel widths x 0.25, 6 epochs (3,600 steps), lr 2e-3.
+- cpu_wide: the cpu protocol at widths x 0.5 (the width at which M0 clears 1.4x No Prediction on val).
 - smoke: seconds, for tests and for trying the commands.
 - demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
@@ -35,6 +36,12 @@ PROTOCOLS = {
     # rate stays constant.
     "cpu": {"width": 0.25, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
             "checkpoint_every": 100, "log_every": 10},
+    # The cpu protocol at channel width 0.5 (issue 11's 1.4x target): on val, m0 after 6 epochs
+    # 21.70 / 8.91 mIoU all / unobserved (1.51x No Prediction's 14.37) against 19.80 / 7.83 at width
+    # 0.25 (record cpu_budget-m0-e6-w0.5); neither more epochs (10: 20.03) nor six times the houses
+    # (cpu_budget-m0-e1-pcpu_houses: 19.69) got width 0.25 to 1.4x. About 3x a cpu run's cost.
+    "cpu_wide": {"width": 0.5, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
+                 "checkpoint_every": 100, "log_every": 10},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},
     # `make demo`: the smoke dataset (built in data/demo/maps), trained long enough (240 steps, ~2 minutes) to learn something.

@@ -11,7 +11,7 @@ from rsmp_jax.classes import DOOR, FREE_SPACE, STRUCTURE, VOID
 from rsmp_jax.eval.metrics import (calibration_bins, confusion_matrix, expected_calibration_error,
                                    objects_through_walls, scores)
 from rsmp_jax.eval.report import per_class_table
-from rsmp_jax.eval.tables import write_tables
+from rsmp_jax.eval.tables import results_dir, write_tables
 from test_train import make_split
 
 
@@ -126,6 +126,8 @@ def test_tables_come_from_run_directories(tmp_path):
     fake_run(runs, "cpu-m0-again", "cpu", "m0", 0.2)
     with pytest.raises(UserError, match="two runs of cpu.py:m0"):
         write_tables(tables, runs, "cpu", tmp_path / "out")
+    # the cpu protocol's tables are the main results; another protocol's never overwrite them
+    assert (results_dir("cpu"), results_dir("cpu_wide")) == ("experiments/results", "experiments/results/cpu_wide")
 
 
 def test_tables_average_seeds_and_judge_the_orderings(tmp_path):

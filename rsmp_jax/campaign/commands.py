@@ -2,19 +2,22 @@
 and rsmp_jax.eval.tables."""
 
 
+OUT_HELP = "where the tables and figures go (default: experiments/results for cpu, experiments/results/PROTOCOL else)"
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("tables", help="write the paper's Tables 1-3 from run directories")
     p.add_argument("--runs", default="experiments/results/runs", help="folder of run directories or their records")
     p.add_argument("--protocol", default="cpu")
     p.add_argument("--tables", default="experiments/map_prediction.py", help="file defining TABLES")
-    p.add_argument("--out", default="experiments/results")
+    p.add_argument("--out", help=OUT_HELP)
     p.set_defaults(run=run_tables)
 
     p = subparsers.add_parser("ablation", help="train and evaluate every variant of the tables, then write them")
     p.add_argument("--protocol", default="cpu")
     p.add_argument("--runs", default="runs")
     p.add_argument("--experiments", default="experiments", help="folder with map_prediction.py and PROTOCOL.py")
-    p.add_argument("--out", default="experiments/results")
+    p.add_argument("--out", help=OUT_HELP)
     p.add_argument("--records", default="experiments/results/runs",
                    help="where each finished run's record (config, log, metrics) is copied; the tables read it")
     p.add_argument("--seeds", default="0", help="comma-separated train seeds, e.g. 0,1,2")
@@ -27,28 +30,30 @@ def register(subparsers) -> None:
     p.add_argument("--protocol", default="cpu")
     p.add_argument("--runs", default="runs", help="folder of the run directories (with checkpoints)")
     p.add_argument("--seed", type=int, default=0, help="which seed's runs to show")
-    p.add_argument("--out", default="experiments/results")
+    p.add_argument("--out", help=OUT_HELP)
     p.set_defaults(run=run_figures)
 
 
 def run_tables(args) -> None:
     from rsmp_jax.configs import load_attribute
-    from rsmp_jax.eval.tables import write_tables
+    from rsmp_jax.eval.tables import results_dir, write_tables
 
-    for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, args.out):
+    out = args.out or results_dir(args.protocol)
+    for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, out):
         print(f"wrote {path}")
 
 
 def run_ablation(args) -> None:
     from rsmp_jax.campaign.ablation import run_ablation as run
     from rsmp_jax.errors import UserError
+    from rsmp_jax.eval.tables import results_dir
 
     try:
         seeds = tuple(int(s) for s in args.seeds.split(",") if s.strip())
     except ValueError:
         raise UserError(f"--seeds: expected comma-separated integers, got {args.seeds!r}") from None
     variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
-    for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=args.out, records=args.records,
+    for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=args.out or results_dir(args.protocol), records=args.records,
                     seeds=seeds, variants=variants, progress=not args.no_progress):
         print(f"wrote {path}")
 
@@ -58,8 +63,9 @@ def run_figures(args) -> None:
 
     from rsmp_jax.campaign.figures import comparison_figure, episode_figure
     from rsmp_jax.eval.figures import PANELS
+    from rsmp_jax.eval.tables import results_dir
 
-    out = Path(args.out)
+    out = Path(args.out or results_dir(args.protocol))
     (figure8, _), (figure9, _) = PANELS
     for path in (comparison_figure(args.runs, args.protocol, out / figure8, seed=args.seed),
                  episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)):

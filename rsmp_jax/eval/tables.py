@@ -173,6 +173,12 @@ def table_figures(name: str, table: dict, runs: dict, protocol: str, out_dir: Pa
     return figures
 
 
+def results_dir(protocol: str) -> str:
+    """Where a protocol's tables and figures go by default: the cpu protocol's are the project's main
+    results (experiments/results), every other protocol's sit in a folder of their own below it."""
+    return "experiments/results" if protocol == "cpu" else f"experiments/results/{protocol}"
+
+
 def write_tables(tables: dict, runs_root, protocol: str, out_dir) -> list:
     """Write each table's Markdown and figures -> their paths (Figs. 8-9 are only linked, not written)."""
     out_dir = Path(out_dir)
