@@ -85,6 +85,17 @@ def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
     assert buildings.localisations(b, wrong) == (0, 1)  # the Table 4 start stands in a corridor segment
 
 
+def test_validation_tasks_start_on_each_extra_rooms_segment(generated):
+    shape, b, _ = generated
+    cfg = dict(CFG, buildings=dict(CFG["buildings"], validation_rooms=[1, 2]))
+    tasks = buildings.validation_tasks(b, cfg, 50)
+    assert len(tasks) == 2 * 9 * cfg["buildings"]["table4_seeds"] and tasks[0].name == "R1 PLOR" and tasks[9].name == "R2 PLOR"
+    names = regions.prm_names(b)
+    for room, chunk in ((b.room(1), tasks[:9]), (b.room(2), tasks[9:])):
+        assert {t.goals for t in chunk} == {(room.aisle_a.name,), (room.aisle_b.name,)}
+        assert {names[regions.semantic_region(b, np.array(t.start[:2]))] for t in chunk} == {b.corridors[room.host].lane.name}
+
+
 def test_bad_layouts_are_refused():
     cfg = bld.generate(CFG["building"], 11, "T")
     clash = dict(cfg, rooms=cfg["rooms"] + [dict(cfg["rooms"][0])])

@@ -161,6 +161,37 @@ def test_look_around_localises_on_the_sum_over_one_full_turn():
     assert start == "A" and yaw == pytest.approx(2 * np.pi) and frames == int(np.ceil(2 * np.pi / (cfg["turn_rate"] * cfg["dt"]))) + 1
 
 
+def test_a_turn_starts_on_confirm_frames_of_an_expected_rotation_region():
+    """The 3RM detection (controller.rotation_seen): its top class, or with rrm_expected the most
+    probable expected region, at least rrm_min_prob; `confirm` such frames in a row start the turn."""
+    names = {"prm": ["C", "R1A"], "rrm": ["RR11", "RR12", "RR21", "none"], "srm": list(SRM_NAMES)}
+    expect = {"RR11": 1, "RR12": -1}
+    cfg = dict(CFG["control"], dt=CFG["robot"]["dt"], rrm_min_prob=0.3, rrm_expected=False, confirm=2)
+    split = np.array([0.32, 0.0, 0.36, 0.32])      # an unexpected region on top, an expected one >= 0.3
+    assert controller.rotation_seen(split, names["rrm"], expect, cfg) == "RR21"
+    assert controller.rotation_seen(split, names["rrm"], expect, dict(cfg, rrm_expected=True)) == "RR11"
+    weak = np.array([0.25, 0.1, 0.35, 0.3])
+    assert controller.rotation_seen(weak, names["rrm"], expect, dict(cfg, rrm_expected=True)) == "none"
+    assert controller.rotation_seen(np.array([0.0, 0.29, 0.0, 0.71]), names["rrm"], expect, cfg) == "none"
+    plan = topology.Plan(("C", "R1A"), (topology.Leg("C", expect), topology.Leg("R1A", {})))
+
+    def frames_to_turn(sequence, **over):
+        state = controller.ControllerState("R1A", plan=plan, mode="follow")
+        for t, p in enumerate(sequence):
+            probs = {"prm": np.array([1.0, 0.0]), "rrm": np.asarray(p), "srm": np.eye(9)[SRM_NAMES.index("PCOC")]}
+            state, _ = controller.step(state, probs, names, None, dict(cfg, **over), t)
+            if state.mode == "turn":
+                return t + 1, state.turn_left
+        return None
+
+    door = [0.0, 0.45, 0.2, 0.35]                                                 # RR12 on top, below 0.5
+    assert frames_to_turn([door, door]) == (2, -np.pi / 2)                       # RR12: turn right
+    assert frames_to_turn([door, [0, 0, 0, 1.0], door]) is None                   # not two in a row
+    assert frames_to_turn([door, [0, 0, 0, 1.0], door], confirm=1) == (1, -np.pi / 2)
+    assert frames_to_turn([door, door], rrm_min_prob=0.5) is None
+    assert frames_to_turn([split, split]) is None and frames_to_turn([split, split], rrm_expected=True) == (2, np.pi / 2)
+
+
 def test_robot_is_blocked_by_walls_and_counts_the_collision():
     s = robot.init((5.0, YC + 0.7, np.pi / 2))  # 0.3 m from the north wall, facing it
     quiet = dict(CFG["robot"], noise_scale=0.0, noise_yaw=0.0)

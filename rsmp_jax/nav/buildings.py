@@ -20,6 +20,7 @@ import hashlib
 import json
 import os
 import time
+from dataclasses import replace
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_text
@@ -96,6 +97,14 @@ def building_tasks(bcfg: dict, seed: int) -> tuple:
     return t4, f10
 
 
+def validation_tasks(b: bld.Building, bcfg: dict, seed: int) -> list:
+    """The validation building's extra Table 4 starts: towards each room of buildings.validation_rooms
+    (goals alternating between its aisles), named "R<room> <state>"."""
+    spec = bcfg["buildings"]
+    return [replace(t, name=f"R{room} {t.name}") for room in spec["validation_rooms"]
+            for t in table4_tasks(b, bcfg, spec["table4_seeds"], room=room, seed=seed, aisles=("A", "B"))]
+
+
 def drive(bcfg: dict, work: str, params, tasks: list, control: dict, oracle: bool = False, desc: str = None) -> list:
     models, meta, loop_cfg = experiment.loop_setup(bcfg, work, params)
     loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
@@ -147,12 +156,14 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     seed = cfg["validation"]["seed"]
     t4, f10 = building_tasks(bcfg, seed)
     b = bld.make_building(bcfg["building"])
+    more = validation_tasks(b, bcfg, seed)
     heads_digest = _read_json(os.path.join(wk, "stages.json"))["train"]
-    cands = cfg["buildings"]["control"]
+    spec = cfg["buildings"]
+    cands = spec["control"]
     paths = [os.path.join(wk, f"candidate-{_digest(over, bcfg['control'], bcfg['buildings'], seed, heads_digest)}.json") for over in cands]
     for i, (over, path) in enumerate(zip(cands, paths)):
         if not os.path.isfile(path) and (candidates is None or i in candidates):
-            res = drive(bcfg, wk, params, t4 + f10, over, desc=f"validation building, control {over}")
+            res = drive(bcfg, wk, params, t4 + more + f10, over, desc=f"validation building, control {over}")
             loc = [sum(v) for v in zip(*(localisations(b, r) for r in res))]
             write_text(path, json.dumps({"control": over, "localised": loc, "runs": _strip(res)}, default=float))
     pending = [i for i, path in enumerate(paths) if not os.path.isfile(path)]
@@ -161,21 +172,25 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
         return None
     rows = [_read_json(path) for path in paths]
     best = _choose(rows)
+    n4 = len(t4) + len(more)
     result = {"chosen": rows[best]["control"], "seed": seed, "times_s": times,
-              "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), figure10=reports.summary(c["runs"][len(t4):]))
-                             for c in rows]}
+              "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), table4_more=reports.summary(c["runs"][len(t4):n4]),
+                                  figure10=reports.summary(c["runs"][n4:])) for c in rows]}
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
              f"Building 0 ({cfg['buildings']['shapes'][0]}), seed {cfg['validation']['seed']} (the test buildings use "
-             f"runs.seed {cfg['runs']['seed']}): Table 4 ({len(t4)} episodes) and Figure 10 ({len(f10)}) per candidate.", "",
+             f"runs.seed {cfg['runs']['seed']}): Table 4 towards Room {bcfg['runs']['table4_room']} ({len(t4)} episodes), "
+             f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 ({len(f10)}) per candidate.", "",
              "Chosen: most successes, then most right localisations (a start region the PRM vote named that the robot "
              "truly stood in), then fewest collisions, then the first listed.", "",
-             "| control override | Table 4 success | Figure 10 success | right localisations | collisions (all runs) |",
-             "|---|---|---|---|---|"]
+             f"| control override | Table 4 success | Table 4, Rooms {spec['validation_rooms']} | Figure 10 success | "
+             "right localisations | collisions (all runs) |",
+             "|---|---|---|---|---|---|"]
     for c in result["candidates"]:
         coll = sum(r["collisions"] for r in c["runs"])
         lines.append(f"| {c['control'] or 'defaults'} | {c['table4']['success']}/{c['table4']['episodes']} | "
+                     f"{c['table4_more']['success']}/{c['table4_more']['episodes']} | "
                      f"{c['figure10']['success']}/{c['figure10']['episodes']} | {c['localised'][0]}/{c['localised'][1]} | {coll} |")
     lines += ["", f"Chosen: {result['chosen'] or 'defaults'}.", "", "## Failures", ""]
     for c in result["candidates"]:

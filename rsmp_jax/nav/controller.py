@@ -12,8 +12,10 @@ Modes: "localise" (the start region, unless the state knows it: `init(..., start
 follows: with `look_around` off, the PRM's majority over the first `localise` frames, standing
 still; with it on, the robot turns once round in place and the region with the largest sum of PRM
 probabilities over the turn's frames wins, the paper's PRM views being full circles too), "follow" (Table 2 on the SRM state; the
-3RM must name an expected region of the current leg `confirm` frames in a row to start a turn),
-"turn" (the 3RM's top class counts only with probability >= `rrm_min_prob`; rotate in place by pi/2 in the commanded direction, open loop), "arrive" (the PRM has
+3RM must name an expected region of the current leg `confirm` frames in a row to start a turn: its
+top class, or with `rrm_expected` the most probable of the leg's expected regions, counts only with
+probability >= `rrm_min_prob`), "turn" (rotate in place by pi/2 in the commanded direction, open
+loop), "arrive" (the PRM has
 named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_steps` more steps),
 "done". `strategy(state_name, cfg)` is Table 2 alone.
 """
@@ -24,6 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.nav.regions import NONE
 
 STRATEGIES = {  # Table 2: pose state -> (turn, lateral move); turn +1 = left, lateral +1 = to the left
     "PLOR": (+1, -1),  # turn left and move to centre from left
@@ -71,6 +74,15 @@ def init(goal: str, turn_first: float = 0.0, start: str = "") -> ControllerState
     return ControllerState(goal, start=start, mode="turn" if turn_first else "localise", turn_left=float(turn_first))
 
 
+def rotation_seen(p: np.ndarray, names, expect, cfg: dict) -> str:
+    """The 3RM's detection on a leg that expects the rotation regions `expect`: its top class (or,
+    with cfg["rrm_expected"], the most probable of `expect`) when that probability is at least
+    cfg["rrm_min_prob"], else "none"."""
+    names = list(names)
+    k = max((names.index(n) for n in expect), key=lambda i: p[i]) if cfg["rrm_expected"] else int(np.argmax(p))
+    return names[k] if p[k] >= cfg["rrm_min_prob"] else NONE
+
+
 def _bump(streak, name):
     return (name, streak[1] + 1) if streak[0] == name else (name, 1)
 
@@ -79,8 +91,6 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
     """One decision. probs: {"prm", "rrm", "srm"} numpy probability vectors; names: their class
     names. Returns (new state, body command (3,))."""
     prm = names["prm"][int(np.argmax(probs["prm"]))]
-    k = int(np.argmax(probs["rrm"]))
-    rrm = names["rrm"][k] if probs["rrm"][k] >= cfg["rrm_min_prob"] else "none"
     srm = names["srm"][int(np.argmax(probs["srm"]))]
     zero = np.zeros(3)
     if state.mode == "localise":
@@ -116,6 +126,7 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
         return state, zero
     leg = state.plan.legs[state.leg]
     if leg.expect:  # look for the rotation region that ends this leg
+        rrm = rotation_seen(probs["rrm"], names["rrm"], leg.expect, cfg)
         streak = _bump(state.streak, rrm) if rrm in leg.expect else ("", 0)
         if streak[1] >= cfg["confirm"]:
             turn = leg.expect[rrm] * np.pi / 2
