@@ -126,6 +126,13 @@ def test_buildings_driver_on_the_smoke_config(tmp_path):
     assert row["collisions"] == sum(r["collisions"] for r in row["runs"])
     assert f"| {row['table4']['success']}/9 | {row['figure10']['success']}/1 | {row['all']['success']}/{n} |" in text
     assert os.path.getsize(os.path.join(out, "b1_trajectories.png")) > 0
+    # one task driven alone with each step's perception logged beside the truth
+    path = buildings.trace(CFG, 1, "PCOC", work, out, params)
+    lines = open(path).read().splitlines()
+    steps = [line for line in lines if line.startswith("| ") and line.split("|")[1].strip().isdigit()]
+    assert f"{len(steps)} steps" in lines[2] and steps[0].split("|")[5].strip() == "C"
+    with pytest.raises(UserError, match="no task 'nope'"):
+        buildings.trace(CFG, 1, "nope", work, out, params)
     # a second run finds the collection and heads cached
     assert buildings.prepare(buildings.nav_config(CFG, buildings.building_config(CFG, 1)), os.path.join(work, "b1"), params) == \
         {"collect": 0.0, "train": 0.0}

@@ -22,6 +22,8 @@ import os
 import time
 from dataclasses import replace
 
+import numpy as np
+
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_text
 from rsmp_jax.nav import building as bld
@@ -199,12 +201,17 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     return result
 
 
-def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
-    """Test building k >= 1 with the control chosen on the validation building -> out/b<k>.json, PNG."""
+def chosen_control(out: str) -> dict:
+    """The control override chosen on the validation building (out/validation.json)."""
     path = os.path.join(out, "validation.json")
     if not os.path.isfile(path):
         raise UserError(f"{path}: no validation result; run building 0 (the validation building) first")
-    chosen = _read_json(path)["chosen"]
+    return _read_json(path)["chosen"]
+
+
+def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
+    """Test building k >= 1 with the control chosen on the validation building -> out/b<k>.json, PNG."""
+    chosen = chosen_control(out)
     bcfg = nav_config(cfg, building_config(cfg, k))
     wk = os.path.join(work, f"b{k}")
     times = prepare(bcfg, wk, params)
@@ -230,6 +237,51 @@ def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
               "config": bcfg["building"], "runs": _strip(res)}
     write_text(os.path.join(out, f"b{k}.json"), json.dumps(result, indent=1, default=float))
     return result
+
+
+def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: dict = None) -> str:
+    """Building k's task named `task` (k = 0: the validation seed; else the test seed runs.seed; a
+    Table 4 start state, or the Figure 10 tour's name) driven alone with `control` (default: the
+    one chosen on the validation building, chosen_control(out)), every step's
+    perception logged next to the truth -> out/trace-b<k>-<task>.md; returns the path. Columns: the
+    pose, the true semantic and rotation region (regions.py), the PRM's top class, the 3RM's two
+    most probable classes and the SRM's top class, with their probabilities."""
+    bcfg = nav_config(cfg, building_config(cfg, k))
+    wk = os.path.join(work, f"b{k}")
+    t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"] if k == 0 else cfg["runs"]["seed"])
+    picked = [t for t in t4 + f10 if t.name == task]
+    if not picked:
+        raise UserError(f"nav trace: building {k} has no task {task!r} (tasks: {', '.join(t.name for t in t4 + f10)})")
+    control = chosen_control(out) if control is None else control
+    models, meta, loop_cfg = experiment.loop_setup(bcfg, wk, params)
+    loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
+    env = experiment.environment(bcfg["building"], bcfg)
+    b, names, rows = env["building"], meta["names"], []
+    perceive = closed_loop.image_perception(env["render"], models, loop_cfg)
+    prm_names, rrm_names = regions.prm_names(b), regions.rrm_names(b)
+
+    def logged(poses):
+        probs = perceive(poses)
+        pose, p = poses[0], {h: v[0] for h, v in probs.items()}
+        where = int(regions.semantic_region(b, pose[None, :2])[0])
+        r2 = np.argsort(p["rrm"])[::-1][:2]
+        rows.append(f"| {len(rows)} | {pose[0]:.2f} | {pose[1]:.2f} | {np.rad2deg(pose[2]):.0f} | "
+                    f"{prm_names[where] if where >= 0 else 'outside'} | {rrm_names[int(regions.rotation_region(b, pose[None])[0])]} | "
+                    + " | ".join(f"{names[h][int(i)]} {p[h][int(i)]:.2f}" for h, i in
+                                 (("prm", np.argmax(p["prm"])), ("rrm", r2[0]), ("rrm", r2[1]), ("srm", np.argmax(p["srm"])))) + " |")
+        return probs
+
+    (res,) = closed_loop.run(picked, env, logged, names, loop_cfg)
+    events = "; ".join(f"goal {leg['goal']}: " + ", ".join(f"t{t} {e}" for t, e in leg["events"]) for leg in res["legs"])
+    lines = [f"# Trace: building {k}, task {task}, control {control or 'defaults'} (config `{cfg['name']}`)", "",
+             f"Success: {res['success']}; {res['steps']} steps, {res['collisions']} blocked. Decisions (steps count from "
+             f"each goal's start): {events}.", "",
+             "| step | x | y | yaw deg | true region | true rotation region | PRM top | 3RM top | 3RM second | SRM top |",
+             "|---|---|---|---|---|---|---|---|---|---|"] + rows
+    path = os.path.join(out, f"trace-b{k}-{task.replace('>', '').replace('-', '')}.md")
+    os.makedirs(out, exist_ok=True)
+    write_text(path, "\n".join(lines) + "\n")
+    return path
 
 
 def summary_table(cfg: dict, out: str) -> str:

@@ -1,10 +1,11 @@
-"""`rsmp nav collect|train|validate|run|all|predict|topology`: visual semantic navigation (docs/navigation.md).
+"""`rsmp nav collect|train|validate|run|all|predict|topology|buildings|trace`: visual semantic navigation (docs/navigation.md).
 
     rsmp nav all --config experiments/nav.py:small --work data/nav/small --out experiments/results/nav
     rsmp nav train --images DIR --work W        # heads from a folder-per-class image set (DIR/<head>/<class>/*)
     rsmp nav predict IMG|DIR|REC.mcap --work W  # each head's top classes and probabilities
     rsmp nav topology --out FILE.json           # the config building's topology file, to edit for your building
     rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
+    rsmp nav trace --only 3 --task PLOL ...     # one task of building 3 driven alone, each step's perception logged
 
 collect renders the paper's three image collections and caches frozen EfficientNet-Lite0 features
 in --work; train fits the PRM / 3RM / SRM heads there; validate compares the config's candidate
@@ -59,6 +60,9 @@ def _run(args) -> int:
             cands = [int(k) for k in args.candidates.split(",")] if args.candidates else None
             buildings.run(cfg, args.work, args.out, params, only, prepare_only=args.prepare_only, candidates=cands)
             print(f"buildings: -> {args.out}/buildings.md ({time.time() - t0:.0f} s)")
+        elif stage == "trace":
+            control = cfg["buildings"]["control"][int(args.candidates)] if args.candidates else None
+            print(f"trace: -> {buildings.trace(cfg, int(args.only or 1), args.task, args.work, args.out, params, control)}")
         elif stage == "collect":
             counts = experiment.collect(cfg, args.work, params)
             print(f"collect: {counts} images -> {args.work} ({time.time() - t0:.0f} s)")
@@ -85,10 +89,11 @@ def _run(args) -> int:
 def register(subparsers) -> None:
     parser = subparsers.add_parser("nav", help="visual semantic navigation: collect, train, run",
                                    description=__doc__.splitlines()[0])
-    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all", "predict", "topology", "buildings"),
+    parser.add_argument("stage", choices=("collect", "train", "validate", "run", "all", "predict", "topology", "buildings", "trace"),
                         help="all = collect, train, run; validate compares settings on validation data and runs; "
                              "predict: the heads on INPUT; topology: write the building's topology file to --out; "
-                             "buildings: collect, train and run in each generated building (docs/navigation.md)")
+                             "buildings: collect, train and run in each generated building (docs/navigation.md); "
+                             "trace: one task of building --only driven alone, each step's perception beside the truth")
     parser.add_argument("input", nargs="?", help="predict: an image, a folder of images or an .mcap recording")
     parser.add_argument("--images", default=None, help="train: a folder-per-class image set DIR/<prm|rrm|srm>/<class>/*")
     parser.add_argument("--topology", default=None, help="a building/topology JSON file for the planner (docs/navigation.md)")
@@ -97,7 +102,9 @@ def register(subparsers) -> None:
     parser.add_argument("--only", default=None, help="buildings: comma-separated building indices (0 = validation; default all)")
     parser.add_argument("--prepare-only", action="store_true", help="buildings: only collect and train (no closed loop)")
     parser.add_argument("--candidates", default=None,
-                        help="buildings: the validation building's control candidates (indices) this process drives; default all")
+                        help="buildings: the validation building's control candidates (indices) this process drives; default all; "
+                             "trace: the one candidate to drive with (default: the validation choice)")
+    parser.add_argument("--task", default="PCOC", help="trace: a Table 4 start state or the Figure 10 tour's name (default %(default)s)")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")
