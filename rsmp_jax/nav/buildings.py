@@ -141,10 +141,11 @@ def localisations(b: bld.Building, result: dict) -> tuple:
 
 def _choose(rows) -> int:
     """Index of the best candidate: most successes, then most right localisations, then fewest
-    collisions, then the first listed."""
-    keys = [(-sum(r["success"] for r in c["runs"]), -c["localised"][0], sum(r["collisions"] for r in c["runs"]), i)
-            for i, c in enumerate(rows)]
-    return min(keys)[3]
+    collisions, then the shortest paths (mean path / shortest of its successful runs), then the
+    first listed."""
+    keys = [(-sum(r["success"] for r in c["runs"]), -c["localised"][0], sum(r["collisions"] for r in c["runs"]),
+             reports.summary(c["runs"])["path_ratio"], i) for i, c in enumerate(rows)]
+    return min(keys)[-1]
 
 
 def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
@@ -185,15 +186,17 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
              f"runs.seed {cfg['runs']['seed']}): Table 4 towards Room {bcfg['runs']['table4_room']} ({len(t4)} episodes), "
              f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 ({len(f10)}) per candidate.", "",
              "Chosen: most successes, then most right localisations (a start region the PRM vote named that the robot "
-             "truly stood in), then fewest collisions, then the first listed.", "",
+             "truly stood in), then fewest collisions, then the shortest paths (mean path / shortest over the successful "
+             "runs), then the first listed.", "",
              f"| control override | Table 4 success | Table 4, Rooms {spec['validation_rooms']} | Figure 10 success | "
-             "right localisations | collisions (all runs) |",
-             "|---|---|---|---|---|---|"]
+             "right localisations | collisions (all runs) | path / shortest |",
+             "|---|---|---|---|---|---|---|"]
     for c in result["candidates"]:
         coll = sum(r["collisions"] for r in c["runs"])
         lines.append(f"| {c['control'] or 'defaults'} | {c['table4']['success']}/{c['table4']['episodes']} | "
                      f"{c['table4_more']['success']}/{c['table4_more']['episodes']} | "
-                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {c['localised'][0]}/{c['localised'][1]} | {coll} |")
+                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {c['localised'][0]}/{c['localised'][1]} | {coll} | "
+                     f"{reports.summary(c['runs'])['path_ratio']:.3f} |")
     lines += ["", f"Chosen: {result['chosen'] or 'defaults'}.", "", "## Failures", ""]
     for c in result["candidates"]:
         lines += [f"{c['control'] or 'defaults'}:", "", reports.failures(c["runs"]) or "none", ""]
