@@ -6,6 +6,8 @@
     rsmp nav all --config experiments/nav.py:smoke     # seconds; what the tests run
     rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
                                                        # many generated buildings: collect -> train -> run in each
+    rsmp nav buildings --config experiments/nav.py:buildings_fresh --work data/nav/buildings --out experiments/results/nav/buildings_fresh
+                                                       # the same on fresh test seeds
 
 The paper's building (Figure 9): one corridor, four rooms, two aisles a room (room "x": metres along
 the corridor from its start; side +1: its left = north). Rooms 1..4 are laid
@@ -104,12 +106,19 @@ SIZES = {
                   epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }
 
+# `buildings_fresh`: `buildings` on fresh test seeds (runs.seed FRESH_SEED, never used before the third
+# many-building run's test): the third run's candidates were made after tracing the second run's test failures,
+# which used runs.seed 1215, so its seed-1215 test runs are not independent of them
+SIZES["buildings_fresh"] = SIZES["buildings"]
+FRESH_SEED = 1216
+
 
 def get_config(arg: str = "small") -> dict:
     if arg not in SIZES:
         raise KeyError(f"unknown nav config {arg!r}; known: {sorted(SIZES)}")
     return dict(
-        name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL, runs=RUNS, validation=VALIDATION, collect=SIZES[arg],
+        name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL,
+        runs=dict(RUNS, seed=FRESH_SEED) if arg == "buildings_fresh" else RUNS, validation=VALIDATION, collect=SIZES[arg],
         buildings=BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
