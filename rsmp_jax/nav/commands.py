@@ -99,7 +99,7 @@ def register(subparsers) -> None:
     parser.add_argument("--topology", default=None, help="a building/topology JSON file for the planner (docs/navigation.md)")
     parser.add_argument("--table3-only", action="store_true", help="run: Table 3 only (no closed-loop runs)")
     parser.add_argument("--heads-only", action="store_true", help="validate: only the head settings (no closed-loop runs)")
-    parser.add_argument("--only", default=None, help="buildings: comma-separated building indices (0 = validation; default all)")
+    parser.add_argument("--only", default=None, help="buildings: comma-separated building indices (0 = validation; default all); trace: one (default 1)")
     parser.add_argument("--prepare-only", action="store_true", help="buildings: only collect and train (no closed loop)")
     parser.add_argument("--candidates", default=None,
                         help="buildings: the validation building's control candidates (indices) this process drives; default all; "
