@@ -126,6 +126,10 @@ def test_buildings_driver_on_the_smoke_config(tmp_path):
     assert row["collisions"] == sum(r["collisions"] for r in row["runs"])
     assert f"| {row['table4']['success']}/9 | {row['figure10']['success']}/1 | {row['all']['success']}/{n} |" in text
     assert os.path.getsize(os.path.join(out, "b1_trajectories.png")) > 0
+    # rows driven with another control than the validation choice (a comparison) say so
+    other = CFG["buildings"]["control"][1 - CFG["buildings"]["control"].index(val["chosen"])]
+    json.dump(dict(row, control=other), open(os.path.join(out, "b1.json"), "w"))
+    assert f"Not the validation choice: rows driven with {json.dumps(other, sort_keys=True)}" in buildings.summary_table(CFG, out)
     # one task driven alone with each step's perception logged beside the truth
     path = buildings.trace(CFG, 1, "PCOC", work, out, params)
     lines = open(path).read().splitlines()

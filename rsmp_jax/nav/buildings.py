@@ -212,9 +212,10 @@ def chosen_control(out: str) -> dict:
     return _read_json(path)["chosen"]
 
 
-def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
-    """Test building k >= 1 with the control chosen on the validation building -> out/b<k>.json, PNG."""
-    chosen = chosen_control(out)
+def test_building(cfg: dict, k: int, work: str, out: str, params, control: dict = None) -> dict:
+    """Test building k >= 1 with the control chosen on the validation building (or `control`, for a
+    comparison) -> out/b<k>.json, PNG."""
+    chosen = chosen_control(out) if control is None else control
     bcfg = nav_config(cfg, building_config(cfg, k))
     wk = os.path.join(work, f"b{k}")
     times = prepare(bcfg, wk, params)
@@ -297,7 +298,11 @@ def summary_table(cfg: dict, out: str) -> str:
              f"{len(rows)} of {spec['test']} test buildings finished. Controller settings chosen on validation building 0: "
              f"{val.get('chosen', 'not run') or 'defaults'} (`validation.md`). Target: 95 % success over all Table 4 and "
              "Figure 10 runs of each test building. Success = every goal of the episode reached (the controller stops and "
-             "the robot stands in the goal region). Collisions: blocked robot steps, summed over the building's runs.", "",
+             "the robot stands in the goal region). Collisions: blocked robot steps, summed over the building's runs.", ""]
+    driven = sorted({json.dumps(r["control"], sort_keys=True) for r in rows} - {json.dumps(val.get("chosen"), sort_keys=True)})
+    if driven:
+        lines += [f"Not the validation choice: rows driven with {', '.join(driven)} (a comparison).", ""]
+    lines += [
              "| building | shape | rooms | images | Table 4 (A/B goals) | Figure 10 (tour) | all runs | success % | target met | "
              "collisions | path / shortest | oracle success | PRM / 3RM / SRM test accuracy % |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -323,10 +328,12 @@ def summary_table(cfg: dict, out: str) -> str:
     return text
 
 
-def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False, candidates=None) -> str:
+def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False, candidates=None,
+        control: dict = None) -> str:
     """Buildings `only` (default all: 0 = validation, then the test buildings), then the summary
     table. prepare_only: just collect and train in them (no closed loop; needs no validation result).
-    candidates: the validation building's control candidates this call drives (validate_building)."""
+    candidates: the validation building's control candidates this call drives (validate_building).
+    control: drive the test buildings with it instead of the validation choice (a comparison)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     ks = range(cfg["buildings"]["test"] + 1) if only is None else only
     for k in ks:
@@ -337,5 +344,5 @@ def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bo
         elif k == 0:
             validate_building(cfg, work, out, params, candidates)
         else:
-            test_building(cfg, k, work, out, params)
+            test_building(cfg, k, work, out, params, control)
     return summary_table(cfg, out)

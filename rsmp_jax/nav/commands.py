@@ -44,6 +44,7 @@ def _run(args) -> int:
         return 0
     params = efficientnet.load_params(cfg["weights"])
     stages = ("collect", "train", "run") if args.stage == "all" else (args.stage,)
+    control = None if args.control is None else cfg["buildings"]["control"][args.control]
     for stage in stages:
         t0 = time.time()
         if stage == "predict":
@@ -58,10 +59,9 @@ def _run(args) -> int:
         elif stage == "buildings":
             only = [int(k) for k in args.only.split(",")] if args.only else None
             cands = [int(k) for k in args.candidates.split(",")] if args.candidates else None
-            buildings.run(cfg, args.work, args.out, params, only, prepare_only=args.prepare_only, candidates=cands)
+            buildings.run(cfg, args.work, args.out, params, only, prepare_only=args.prepare_only, candidates=cands, control=control)
             print(f"buildings: -> {args.out}/buildings.md ({time.time() - t0:.0f} s)")
         elif stage == "trace":
-            control = cfg["buildings"]["control"][int(args.candidates)] if args.candidates else None
             print(f"trace: -> {buildings.trace(cfg, int(args.only or 1), args.task, args.work, args.out, params, control)}")
         elif stage == "collect":
             counts = experiment.collect(cfg, args.work, params)
@@ -102,8 +102,10 @@ def register(subparsers) -> None:
     parser.add_argument("--only", default=None, help="buildings: comma-separated building indices (0 = validation; default all); trace: one (default 1)")
     parser.add_argument("--prepare-only", action="store_true", help="buildings: only collect and train (no closed loop)")
     parser.add_argument("--candidates", default=None,
-                        help="buildings: the validation building's control candidates (indices) this process drives; default all; "
-                             "trace: the one candidate to drive with (default: the validation choice)")
+                        help="buildings: the validation building's control candidates (indices) this process drives; default all")
+    parser.add_argument("--control", type=int, default=None,
+                        help="buildings (test buildings) and trace: drive with candidate I of the config's buildings.control "
+                             "instead of the validation choice (a comparison)")
     parser.add_argument("--task", default="PCOC", help="trace: a Table 4 start state or the Figure 10 tour's name (default %(default)s)")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
