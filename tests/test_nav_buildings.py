@@ -85,6 +85,17 @@ def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
     assert buildings.localisations(b, wrong) == (0, 1)  # the Table 4 start stands in a corridor segment
 
 
+def test_validation_tasks_start_on_each_extra_rooms_segment(generated):
+    shape, b, _ = generated
+    cfg = dict(CFG, buildings=dict(CFG["buildings"], validation_rooms=[1, 2]))
+    tasks = buildings.validation_tasks(b, cfg, 50)
+    assert len(tasks) == 2 * 9 * cfg["buildings"]["table4_seeds"] and tasks[0].name == "R1 PLOR" and tasks[9].name == "R2 PLOR"
+    names = regions.prm_names(b)
+    for room, chunk in ((b.room(1), tasks[:9]), (b.room(2), tasks[9:])):
+        assert {t.goals for t in chunk} == {(room.aisle_a.name,), (room.aisle_b.name,)}
+        assert {names[regions.semantic_region(b, np.array(t.start[:2]))] for t in chunk} == {b.corridors[room.host].lane.name}
+
+
 def test_bad_layouts_are_refused():
     cfg = bld.generate(CFG["building"], 11, "T")
     clash = dict(cfg, rooms=cfg["rooms"] + [dict(cfg["rooms"][0])])
@@ -115,6 +126,17 @@ def test_buildings_driver_on_the_smoke_config(tmp_path):
     assert row["collisions"] == sum(r["collisions"] for r in row["runs"])
     assert f"| {row['table4']['success']}/9 | {row['figure10']['success']}/1 | {row['all']['success']}/{n} |" in text
     assert os.path.getsize(os.path.join(out, "b1_trajectories.png")) > 0
+    # rows driven with another control than the validation choice (a comparison) say so
+    other = CFG["buildings"]["control"][1 - CFG["buildings"]["control"].index(val["chosen"])]
+    json.dump(dict(row, control=other), open(os.path.join(out, "b1.json"), "w"))
+    assert f"Not the validation choice: rows driven with {json.dumps(other, sort_keys=True)}" in buildings.summary_table(CFG, out)
+    # one task driven alone with each step's perception logged beside the truth
+    path = buildings.trace(CFG, 1, "PCOC", work, out, params)
+    lines = open(path).read().splitlines()
+    steps = [line for line in lines if line.startswith("| ") and line.split("|")[1].strip().isdigit()]
+    assert f"{len(steps)} steps" in lines[2] and steps[0].split("|")[5].strip() == "C"
+    with pytest.raises(UserError, match="no task 'nope'"):
+        buildings.trace(CFG, 1, "nope", work, out, params)
     # a second run finds the collection and heads cached
     assert buildings.prepare(buildings.nav_config(CFG, buildings.building_config(CFG, 1)), os.path.join(work, "b1"), params) == \
         {"collect": 0.0, "train": 0.0}

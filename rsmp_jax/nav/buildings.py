@@ -20,6 +20,9 @@ import hashlib
 import json
 import os
 import time
+from dataclasses import replace
+
+import numpy as np
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_text
@@ -96,6 +99,14 @@ def building_tasks(bcfg: dict, seed: int) -> tuple:
     return t4, f10
 
 
+def validation_tasks(b: bld.Building, bcfg: dict, seed: int) -> list:
+    """The validation building's extra Table 4 starts: towards each room of buildings.validation_rooms
+    (goals alternating between its aisles), named "R<room> <state>"."""
+    spec = bcfg["buildings"]
+    return [replace(t, name=f"R{room} {t.name}") for room in spec["validation_rooms"]
+            for t in table4_tasks(b, bcfg, spec["table4_seeds"], room=room, seed=seed, aisles=("A", "B"))]
+
+
 def drive(bcfg: dict, work: str, params, tasks: list, control: dict, oracle: bool = False, desc: str = None) -> list:
     models, meta, loop_cfg = experiment.loop_setup(bcfg, work, params)
     loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
@@ -130,10 +141,11 @@ def localisations(b: bld.Building, result: dict) -> tuple:
 
 def _choose(rows) -> int:
     """Index of the best candidate: most successes, then most right localisations, then fewest
-    collisions, then the first listed."""
-    keys = [(-sum(r["success"] for r in c["runs"]), -c["localised"][0], sum(r["collisions"] for r in c["runs"]), i)
-            for i, c in enumerate(rows)]
-    return min(keys)[3]
+    collisions, then the shortest paths (mean path / shortest of its successful runs), then the
+    first listed."""
+    keys = [(-sum(r["success"] for r in c["runs"]), -c["localised"][0], sum(r["collisions"] for r in c["runs"]),
+             reports.summary(c["runs"])["path_ratio"], i) for i, c in enumerate(rows)]
+    return min(keys)[-1]
 
 
 def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
@@ -147,12 +159,14 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     seed = cfg["validation"]["seed"]
     t4, f10 = building_tasks(bcfg, seed)
     b = bld.make_building(bcfg["building"])
+    more = validation_tasks(b, bcfg, seed)
     heads_digest = _read_json(os.path.join(wk, "stages.json"))["train"]
-    cands = cfg["buildings"]["control"]
+    spec = cfg["buildings"]
+    cands = spec["control"]
     paths = [os.path.join(wk, f"candidate-{_digest(over, bcfg['control'], bcfg['buildings'], seed, heads_digest)}.json") for over in cands]
     for i, (over, path) in enumerate(zip(cands, paths)):
         if not os.path.isfile(path) and (candidates is None or i in candidates):
-            res = drive(bcfg, wk, params, t4 + f10, over, desc=f"validation building, control {over}")
+            res = drive(bcfg, wk, params, t4 + more + f10, over, desc=f"validation building, control {over}")
             loc = [sum(v) for v in zip(*(localisations(b, r) for r in res))]
             write_text(path, json.dumps({"control": over, "localised": loc, "runs": _strip(res)}, default=float))
     pending = [i for i, path in enumerate(paths) if not os.path.isfile(path)]
@@ -161,22 +175,28 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
         return None
     rows = [_read_json(path) for path in paths]
     best = _choose(rows)
+    n4 = len(t4) + len(more)
     result = {"chosen": rows[best]["control"], "seed": seed, "times_s": times,
-              "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), figure10=reports.summary(c["runs"][len(t4):]))
-                             for c in rows]}
+              "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), table4_more=reports.summary(c["runs"][len(t4):n4]),
+                                  figure10=reports.summary(c["runs"][n4:])) for c in rows]}
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
              f"Building 0 ({cfg['buildings']['shapes'][0]}), seed {cfg['validation']['seed']} (the test buildings use "
-             f"runs.seed {cfg['runs']['seed']}): Table 4 ({len(t4)} episodes) and Figure 10 ({len(f10)}) per candidate.", "",
+             f"runs.seed {cfg['runs']['seed']}): Table 4 towards Room {bcfg['runs']['table4_room']} ({len(t4)} episodes), "
+             f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 ({len(f10)}) per candidate.", "",
              "Chosen: most successes, then most right localisations (a start region the PRM vote named that the robot "
-             "truly stood in), then fewest collisions, then the first listed.", "",
-             "| control override | Table 4 success | Figure 10 success | right localisations | collisions (all runs) |",
-             "|---|---|---|---|---|"]
+             "truly stood in), then fewest collisions, then the shortest paths (mean path / shortest over the successful "
+             "runs), then the first listed.", "",
+             f"| control override | Table 4 success | Table 4, Rooms {spec['validation_rooms']} | Figure 10 success | "
+             "right localisations | collisions (all runs) | path / shortest |",
+             "|---|---|---|---|---|---|---|"]
     for c in result["candidates"]:
         coll = sum(r["collisions"] for r in c["runs"])
         lines.append(f"| {c['control'] or 'defaults'} | {c['table4']['success']}/{c['table4']['episodes']} | "
-                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {c['localised'][0]}/{c['localised'][1]} | {coll} |")
+                     f"{c['table4_more']['success']}/{c['table4_more']['episodes']} | "
+                     f"{c['figure10']['success']}/{c['figure10']['episodes']} | {c['localised'][0]}/{c['localised'][1]} | {coll} | "
+                     f"{reports.summary(c['runs'])['path_ratio']:.3f} |")
     lines += ["", f"Chosen: {result['chosen'] or 'defaults'}.", "", "## Failures", ""]
     for c in result["candidates"]:
         lines += [f"{c['control'] or 'defaults'}:", "", reports.failures(c["runs"]) or "none", ""]
@@ -184,12 +204,18 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     return result
 
 
-def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
-    """Test building k >= 1 with the control chosen on the validation building -> out/b<k>.json, PNG."""
+def chosen_control(out: str) -> dict:
+    """The control override chosen on the validation building (out/validation.json)."""
     path = os.path.join(out, "validation.json")
     if not os.path.isfile(path):
         raise UserError(f"{path}: no validation result; run building 0 (the validation building) first")
-    chosen = _read_json(path)["chosen"]
+    return _read_json(path)["chosen"]
+
+
+def test_building(cfg: dict, k: int, work: str, out: str, params, control: dict = None) -> dict:
+    """Test building k >= 1 with the control chosen on the validation building (or `control`, for a
+    comparison) -> out/b<k>.json, PNG."""
+    chosen = chosen_control(out) if control is None else control
     bcfg = nav_config(cfg, building_config(cfg, k))
     wk = os.path.join(work, f"b{k}")
     times = prepare(bcfg, wk, params)
@@ -217,6 +243,51 @@ def test_building(cfg: dict, k: int, work: str, out: str, params) -> dict:
     return result
 
 
+def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: dict = None) -> str:
+    """Building k's task named `task` (k = 0: the validation seed; else the test seed runs.seed; a
+    Table 4 start state, or the Figure 10 tour's name) driven alone with `control` (default: the
+    one chosen on the validation building, chosen_control(out)), every step's
+    perception logged next to the truth -> out/trace-b<k>-<task>.md; returns the path. Columns: the
+    pose, the true semantic and rotation region (regions.py), the PRM's top class, the 3RM's two
+    most probable classes and the SRM's top class, with their probabilities."""
+    bcfg = nav_config(cfg, building_config(cfg, k))
+    wk = os.path.join(work, f"b{k}")
+    t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"] if k == 0 else cfg["runs"]["seed"])
+    picked = [t for t in t4 + f10 if t.name == task]
+    if not picked:
+        raise UserError(f"nav trace: building {k} has no task {task!r} (tasks: {', '.join(t.name for t in t4 + f10)})")
+    control = chosen_control(out) if control is None else control
+    models, meta, loop_cfg = experiment.loop_setup(bcfg, wk, params)
+    loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
+    env = experiment.environment(bcfg["building"], bcfg)
+    b, names, rows = env["building"], meta["names"], []
+    perceive = closed_loop.image_perception(env["render"], models, loop_cfg)
+    prm_names, rrm_names = regions.prm_names(b), regions.rrm_names(b)
+
+    def logged(poses):
+        probs = perceive(poses)
+        pose, p = poses[0], {h: v[0] for h, v in probs.items()}
+        where = int(regions.semantic_region(b, pose[None, :2])[0])
+        r2 = np.argsort(p["rrm"])[::-1][:2]
+        rows.append(f"| {len(rows)} | {pose[0]:.2f} | {pose[1]:.2f} | {np.rad2deg(pose[2]):.0f} | "
+                    f"{prm_names[where] if where >= 0 else 'outside'} | {rrm_names[int(regions.rotation_region(b, pose[None])[0])]} | "
+                    + " | ".join(f"{names[h][int(i)]} {p[h][int(i)]:.2f}" for h, i in
+                                 (("prm", np.argmax(p["prm"])), ("rrm", r2[0]), ("rrm", r2[1]), ("srm", np.argmax(p["srm"])))) + " |")
+        return probs
+
+    (res,) = closed_loop.run(picked, env, logged, names, loop_cfg)
+    events = "; ".join(f"goal {leg['goal']}: " + ", ".join(f"t{t} {e}" for t, e in leg["events"]) for leg in res["legs"])
+    lines = [f"# Trace: building {k}, task {task}, control {control or 'defaults'} (config `{cfg['name']}`)", "",
+             f"Success: {res['success']}; {res['steps']} steps, {res['collisions']} blocked. Decisions (steps count from "
+             f"each goal's start): {events}.", "",
+             "| step | x | y | yaw deg | true region | true rotation region | PRM top | 3RM top | 3RM second | SRM top |",
+             "|---|---|---|---|---|---|---|---|---|---|"] + rows
+    path = os.path.join(out, f"trace-b{k}-{task.replace('>', '').replace('-', '')}.md")
+    os.makedirs(out, exist_ok=True)
+    write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
 def summary_table(cfg: dict, out: str) -> str:
     """out/buildings.md (and .json) from the finished out/b<k>.json files; returns the text."""
     spec = cfg["buildings"]
@@ -227,7 +298,11 @@ def summary_table(cfg: dict, out: str) -> str:
              f"{len(rows)} of {spec['test']} test buildings finished. Controller settings chosen on validation building 0: "
              f"{val.get('chosen', 'not run') or 'defaults'} (`validation.md`). Target: 95 % success over all Table 4 and "
              "Figure 10 runs of each test building. Success = every goal of the episode reached (the controller stops and "
-             "the robot stands in the goal region). Collisions: blocked robot steps, summed over the building's runs.", "",
+             "the robot stands in the goal region). Collisions: blocked robot steps, summed over the building's runs.", ""]
+    driven = sorted({json.dumps(r["control"], sort_keys=True) for r in rows} - {json.dumps(val.get("chosen"), sort_keys=True)})
+    if driven:
+        lines += [f"Not the validation choice: rows driven with {', '.join(driven)} (a comparison).", ""]
+    lines += [
              "| building | shape | rooms | images | Table 4 (A/B goals) | Figure 10 (tour) | all runs | success % | target met | "
              "collisions | path / shortest | oracle success | PRM / 3RM / SRM test accuracy % |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -253,10 +328,12 @@ def summary_table(cfg: dict, out: str) -> str:
     return text
 
 
-def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False, candidates=None) -> str:
+def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bool = False, candidates=None,
+        control: dict = None) -> str:
     """Buildings `only` (default all: 0 = validation, then the test buildings), then the summary
     table. prepare_only: just collect and train in them (no closed loop; needs no validation result).
-    candidates: the validation building's control candidates this call drives (validate_building)."""
+    candidates: the validation building's control candidates this call drives (validate_building).
+    control: drive the test buildings with it instead of the validation choice (a comparison)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     ks = range(cfg["buildings"]["test"] + 1) if only is None else only
     for k in ks:
@@ -267,5 +344,5 @@ def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bo
         elif k == 0:
             validate_building(cfg, work, out, params, candidates)
         else:
-            test_building(cfg, k, work, out, params)
+            test_building(cfg, k, work, out, params, control)
     return summary_table(cfg, out)
