@@ -4,16 +4,13 @@
     .venv/bin/python benchmarks/bench_graph.py --pooling [--out experiments/results/bench/graph-pooling.md]
 
 B = 8 maps, D = 64 channels, C = 27 classes, h = w = size (N = size^2 nodes). For every op and
-path: wall time and the process's CPU time (after compilation; each the best of 3 after a warm-up, one
-run at 128 x 128; on a machine shared with other work the CPU time is the steadier figure, since
-being descheduled costs wall time but no CPU time), XLA's memory estimate of the compiled
+path: wall time (after compilation; best of 3 after a warm-up, one run at 128 x 128), XLA's memory estimate of the compiled
 program (arguments + outputs + temporaries, from `memory_analysis`), its FLOP count and the
 achieved fraction of a ~135 GFLOP/s float32 matmul peak (MATMUL_PEAK_GFLOPS, this 2-core CPU).
 XLA's cost_analysis counts a loop body once, so blocked (scanned) paths are credited with the
 FLOPs of the dense formula for the same op, the same matrix products they perform block by block.
 A dense formula is skipped (not run, not compiled for memory) where its N x N matrices would not
-fit DENSE_LIMIT_BYTES. "fwd+bwd" rows take the gradient with respect to a_obj and v (for
-spatial_propagate, linear in v: with respect to v, for an output cotangent drawn once).
+fit DENSE_LIMIT_BYTES. "fwd+bwd" rows take the gradient with respect to a_obj and v.
 
 --pooling measures the pooling modes of M_p instead (rsmp_jax.graph.pooling.MODES): M_p pooled by
 each mode from one 64 x 64 partial map (60 % of the cells observed, the rest uniform) to each
@@ -56,21 +53,14 @@ def make_inputs(size, seed=0):
     hard = np.eye(C)[labels] * (rng.uniform(size=(B, size, size, 1)) < 0.6)
     a_obj = rng.normal(size=(B, C, C))
     v = rng.normal(size=(B, size, size, D))
-    g = rng.normal(size=(B, size, size, D))
     f = lambda a: jnp.asarray(a, jnp.float32)
-    return {"soft": f(soft), "hard": f(hard), "a_obj": f(a_obj), "v": f(v), "g": f(g),
+    return {"soft": f(soft), "hard": f(hard), "a_obj": f(a_obj), "v": f(v),
             "labels": jnp.asarray(labels, jnp.int32)}
 
 
 def sum_grad(fn):
     """fn(m, a, v_or_labels) -> gradient of sum(fn) w.r.t. a (and v where it is an array of floats)."""
     return jax.grad(lambda m, a, x: jnp.sum(fn(m, a, x)), argnums=(1, 2))
-
-
-def linear_grad(fn):
-    """(v, g) -> (sum(g * fn(v)), its gradient with respect to v): forward and backward of a linear
-    op whose output cotangent g is an argument (a constant one would let XLA fold the backward)."""
-    return lambda v, g: jax.value_and_grad(lambda x: jnp.sum(g * fn(x)))(v)
 
 
 def dot_product(m, a, v):
@@ -89,10 +79,6 @@ def cases(x):
         ("spatial_propagate", "separable", lambda v: sp(v), (v,), False),
         ("spatial_propagate", "dense", lambda v: spatial_propagate_dense(v), (v,), False),
         ("spatial_propagate", PRECOMPUTED, kernel_matmul, (precomputed_kernel(v.shape[1]), v), False),
-        ("spatial_propagate fwd+bwd", "separable", linear_grad(sp), (v, x["g"]), False),
-        ("spatial_propagate fwd+bwd", "dense", linear_grad(spatial_propagate_dense), (v, x["g"]), False),
-        ("spatial_propagate fwd+bwd", PRECOMPUTED, lambda k, v, g: linear_grad(lambda v: kernel_matmul(k, v))(v, g),
-         (precomputed_kernel(v.shape[1]), v, x["g"]), False),
         ("semantic_propagate (soft M_p)", f"blocked {BLOCK}", lambda m, a, v: se(m, a, v, block=BLOCK), (soft, a, v), True),
         ("semantic_propagate (soft M_p)", "dot_product_attention", dot_product, (soft, a, v), False),
         ("semantic_propagate (soft M_p)", "dense", semantic_propagate_dense, (soft, a, v), False),
@@ -131,14 +117,13 @@ def measure(fn, args, repeats):
     mem = compiled.memory_analysis()
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-    best = best_cpu = float("inf")
+    best = float("inf")
     for _ in range(repeats + 1 if repeats > 1 else 1):  # several: the first call only warms up
-        start, start_cpu = time.perf_counter(), time.process_time()
+        start = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         best = min(best, time.perf_counter() - start)
-        best_cpu = min(best_cpu, time.process_time() - start_cpu)
     peak = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes
-    return best, best_cpu, peak, float(cost.get("flops", 0.0))
+    return best, peak, float(cost.get("flops", 0.0))
 
 
 def dense_flops(fn, args):
@@ -167,47 +152,33 @@ def run(sizes, ops=None):
                     bar.update()
                     continue
                 repeats = 3 if size <= 64 else 1
-                seconds, cpu_seconds, peak, flops = measure(fn, args, repeats)
+                seconds, peak, flops = measure(fn, args, repeats)
                 if loop:  # scanned: credit the dense formula's FLOPs
                     flops = dense_flops(*dense_of[op])
-                row.update(ms=1e3 * seconds, cpu_ms=1e3 * cpu_seconds, peak_mb=peak / 2 ** 20, gflop=flops / 1e9,
+                row.update(ms=1e3 * seconds, peak_mb=peak / 2 ** 20, gflop=flops / 1e9,
                            peak_frac=flops / seconds / 1e9 / MATMUL_PEAK_GFLOPS)
                 if path in ("dense", PRECOMPUTED):
-                    dense_time[op, path] = seconds, cpu_seconds
+                    dense_time[op, path] = seconds
                 rows.append(row)
                 bar.update()
             for row in rows:
                 for path, key in (("dense", "speedup"), (PRECOMPUTED, "vs_precomputed")):
                     if row["size"] == size and "ms" in row and (row["op"], path) in dense_time:
-                        wall, cpu = dense_time[row["op"], path]
-                        row[key] = wall / (row["ms"] / 1e3), cpu / (row["cpu_ms"] / 1e3)
+                        row[key] = dense_time[row["op"], path] / (row["ms"] / 1e3)
     return rows
 
 
 def format_table(rows):
-    lines = ["| map | op | path | time (ms) | CPU time (ms) | peak mem (MB) | GFLOP | % of 135 GFLOP/s "
-             "| x vs dense (time / CPU) | x vs precomputed dense (time / CPU) |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| map | op | path | time (ms) | peak mem (MB) | GFLOP | % of 135 GFLOP/s | x vs dense "
+             "| x vs precomputed dense |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if "ms" not in r:
-            lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['note']} | | | | | | |")
+            lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['note']} | | | | | |")
             continue
-        speed, pre = (f"{r[key][0]:.1f} / {r[key][1]:.1f}" if key in r else "-" for key in ("speedup", "vs_precomputed"))
-        lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['ms']:.2f} | {r['cpu_ms']:.2f} | "
-                     f"{r['peak_mb']:.1f} | {r['gflop']:.3f} | {100 * r['peak_frac']:.1f} | {speed} | {pre} |")
+        speed, pre = (f"{r[key]:.1f}" if key in r else "-" for key in ("speedup", "vs_precomputed"))
+        lines.append(f"| {r['size']}x{r['size']} | {r['op']} | {r['path']} | {r['ms']:.2f} | {r['peak_mb']:.1f} | "
+                     f"{r['gflop']:.3f} | {100 * r['peak_frac']:.1f} | {speed} | {pre} |")
     return "\n".join(lines)
-
-
-def spatial_verdict(rows, size=64, target=20.0):
-    """The issue-12 target line for spatial_propagate's forward at size x size, where it was measured."""
-    got = [r["vs_precomputed"] for r in rows if (r["size"], r["op"], r["path"]) == (size, "spatial_propagate", "separable")
-           and "vs_precomputed" in r]
-    if not got:
-        return ""
-    wall, cpu = got[0]
-    verdict = lambda x: "met" if x >= target else "missed"
-    return (f"\nspatial_propagate separable at {size}x{size}: {wall:.1f}x the precomputed dense kernel matmul in time "
-            f"({verdict(wall)}), {cpu:.1f}x in CPU time ({verdict(cpu)}); target >= {target:.0f}x.\n")
 
 
 def partial_map(size=64, seed=0):
@@ -240,7 +211,7 @@ def pooling_rows(sizes):
                         ("semantic_propagate fwd+bwd", sum_grad(lambda m, a, v: semantic_propagate(m, a, v, hard=hard)), (m, a, v)),
                         ("relation_bce fwd+bwd", jax.grad(lambda m, a, l: relation_bce(m, a, l, hard=hard), argnums=1), (m, a, lab))):
                     bar.set_postfix_str(f"{mode} {size}x{size} {op}")
-                    seconds, _, peak, _ = measure(fn, args, 3 if size <= 64 else 1)
+                    seconds, peak, _ = measure(fn, args, 3 if size <= 64 else 1)
                     rows.append({"mode": mode, "size": size, "op": op, "path": "-" if op == "pool_map" else path,
                                  "ms": 1e3 * seconds, "peak_mb": peak / 2 ** 20})
                     bar.update()
@@ -249,7 +220,7 @@ def pooling_rows(sizes):
             params, state = model.init(jax.random.key(0), (64, 64, C))
             batch = {"map": fine, "labels": labels, "observed": jnp.zeros(labels.shape, bool)}
             step = jax.value_and_grad(lambda p, s, b: model.loss(p, s, b, train=True), has_aux=True)
-            seconds, _, peak, _ = measure(step, (params, state, batch), 3)
+            seconds, peak, _ = measure(step, (params, state, batch), 3)
             rows.append({"mode": mode, "size": 64, "op": "M5 loss fwd+bwd (width 0.25)", "path": "as above",
                          "ms": 1e3 * seconds, "peak_mb": peak / 2 ** 20})
             bar.update()
@@ -284,8 +255,7 @@ def main(argv=None):
     if args.pooling:
         text = header + format_pooling_table(pooling_rows(args.sizes or [8, 32, 64])) + "\n"
     else:
-        rows = run(args.sizes or [32, 64, 128], args.ops)
-        text = header + format_table(rows) + "\n" + spatial_verdict(rows)
+        text = header + format_table(run(args.sizes or [32, 64, 128], args.ops)) + "\n"
     print(text)
     write_text(out, text)
 

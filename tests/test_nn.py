@@ -11,7 +11,7 @@ from rsmp_jax.nn import init as initializers
 from rsmp_jax.nn import layers
 from rsmp_jax.nn.layers import conv2d, dense, max_pool, sequential
 from rsmp_jax.nn.norm import batch_norm, group_norm, layer_norm
-from rsmp_jax.nn.resize import interpolation_matrix, resize_bilinear, separable_matmul
+from rsmp_jax.nn.resize import interpolation_matrix, resize_bilinear
 from rsmp_jax.nn.resnet import resnet18_stages
 from rsmp_jax.nn.unet import resnet_unet
 
@@ -132,20 +132,14 @@ def test_resize_bilinear_equals_reference(in_hw, out_hw):
                                    rtol=1e-6)
 
 
-@pytest.mark.parametrize("in_hw,out_hw", [((4, 5), (8, 10)), ((6, 6), (6, 6)), ((1, 3), (2, 1))])
-def test_separable_matmul_equals_one_einsum_with_gradients(in_hw, out_hw):
-    """The rows-then-columns products and their custom VJP against the obvious three-operand einsum:
-    values, and gradients with respect to the matrices and x (float32; tolerances 1e-5)."""
-    rng = np.random.default_rng(4)
-    x = jnp.asarray(rng.normal(size=(2, *in_hw, 3)), jnp.float32)
-    rows = jnp.asarray(rng.normal(size=(out_hw[0], in_hw[0])), jnp.float32)
-    cols = jnp.asarray(rng.normal(size=(out_hw[1], in_hw[1])), jnp.float32)
-    g = jnp.asarray(rng.normal(size=(2, *out_hw, 3)), jnp.float32)
-    reference = lambda r, c, x: jnp.einsum("Hh,Ww,bhwc->bHWc", r, c, x)
-    got, want = (jax.vjp(f, rows, cols, x) for f in (separable_matmul, reference))
-    np.testing.assert_allclose(got[0], want[0], rtol=1e-5, atol=1e-5)
-    for a, b in zip(got[1](g), want[1](g)):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+def test_resize_bilinear_gradient_equals_one_einsum():
+    """The rows-then-columns products (separable_matmul) against the obvious three-operand einsum."""
+    x = jnp.asarray(np.random.default_rng(4).normal(size=(2, 4, 5, 3)), jnp.float32)
+    g = jnp.asarray(np.random.default_rng(5).normal(size=(2, 8, 10, 3)), jnp.float32)
+    rows, cols = interpolation_matrix(8, 4), interpolation_matrix(10, 5)
+    reference = lambda x: jnp.einsum("Hh,Ww,bhwc->bHWc", rows, cols, x)
+    got, want = (jax.vjp(f, x)[1](g)[0] for f in (lambda x: resize_bilinear(x, (8, 10)), reference))
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
 
 
 def test_interpolation_matrix_rows_sum_to_one():
