@@ -107,10 +107,15 @@ def validation_tasks(b: bld.Building, bcfg: dict, seed: int) -> list:
             for t in table4_tasks(b, bcfg, spec["table4_seeds"], room=room, seed=seed, aisles=("A", "B"))]
 
 
-def drive(bcfg: dict, work: str, params, tasks: list, control: dict, oracle: bool = False, desc: str = None) -> list:
+def _loop(bcfg: dict, work: str, params, control: dict) -> tuple:
+    """(env, models, meta, loop_cfg) of a closed-loop drive in one building with a control override."""
     models, meta, loop_cfg = experiment.loop_setup(bcfg, work, params)
     loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
-    env = experiment.environment(bcfg["building"], bcfg)
+    return experiment.environment(bcfg["building"], bcfg), models, meta, loop_cfg
+
+
+def drive(bcfg: dict, work: str, params, tasks: list, control: dict, oracle: bool = False, desc: str = None) -> list:
+    env, models, meta, loop_cfg = _loop(bcfg, work, params, control)
     perceive = closed_loop.oracle_perception(env["building"]) if oracle else closed_loop.image_perception(env["render"], models, loop_cfg)
     return closed_loop.run(tasks, env, perceive, meta["names"], loop_cfg, desc=desc)
 
@@ -257,9 +262,7 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
     if not picked:
         raise UserError(f"nav trace: building {k} has no task {task!r} (tasks: {', '.join(t.name for t in t4 + f10)})")
     control = chosen_control(out) if control is None else control
-    models, meta, loop_cfg = experiment.loop_setup(bcfg, wk, params)
-    loop_cfg = dict(loop_cfg, control=dict(bcfg["control"], **control), max_steps=bcfg["buildings"]["max_steps"])
-    env = experiment.environment(bcfg["building"], bcfg)
+    env, models, meta, loop_cfg = _loop(bcfg, wk, params, control)
     b, names, rows = env["building"], meta["names"], []
     perceive = closed_loop.image_perception(env["render"], models, loop_cfg)
     prm_names, rrm_names = regions.prm_names(b), regions.rrm_names(b)

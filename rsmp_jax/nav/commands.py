@@ -44,7 +44,12 @@ def _run(args) -> int:
         return 0
     params = efficientnet.load_params(cfg["weights"])
     stages = ("collect", "train", "run") if args.stage == "all" else (args.stage,)
-    control = None if args.control is None else cfg["buildings"]["control"][args.control]
+    control = None
+    if args.control is not None:
+        candidates = cfg.get("buildings", {}).get("control", [])
+        if not 0 <= args.control < len(candidates):
+            raise UserError(f"--control {args.control}: the config has candidates 0..{len(candidates) - 1} (buildings.control)")
+        control = candidates[args.control]
     for stage in stages:
         t0 = time.time()
         if stage == "predict":
