@@ -22,9 +22,9 @@ the reference's largest value).
   forward + backward.
 - the pixel cross-entropy (8 x 64 x 64 x 27 logits), value and gradient: today's logsumexp minus
   the label's logit, against log_softmax then take_along_axis (what it was).
-- step (slow: four compilations of the whole step; not run unless asked): the M0 train step at width 0.25 compiled with
-  XLA:CPU's YNNPACK fusion types as today (the default), only dots and convolutions, those plus
-  element-wise, and none.
+- step (slow: six compilations of the whole step; not run unless asked): the M0 train step at width 0.25 compiled with
+  XLA:CPU's library fusion types as today (the default); YNNPACK with only dots and convolutions,
+  those plus element-wise, and none; XNNPACK convolutions, and XNNPACK dots + convolutions.
 """
 
 import argparse
@@ -47,11 +47,15 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bench_train import SHAPE, random_batch  # noqa: E402
 
 BATCH = 8
-YNN = "LIBRARY_FUSION_TYPE_"
-STEP_OPTIONS = {"default (today)": None,
-                "dots + convolutions": f"{YNN}INDIVIDUAL_DOT,{YNN}INDIVIDUAL_CONVOLUTION",
-                "dots + convolutions + element-wise": f"{YNN}INDIVIDUAL_DOT,{YNN}INDIVIDUAL_CONVOLUTION,{YNN}ELTWISE",
-                "none": ""}
+FUSION = "LIBRARY_FUSION_TYPE_"
+YNN_OPTION, XNN_OPTION = "xla_cpu_experimental_ynn_fusion_type", "xla_cpu_experimental_xnn_fusion_type"
+STEP_OPTIONS = {"default (today)": {},
+                "YNNPACK: dots + convolutions": {YNN_OPTION: f"{FUSION}INDIVIDUAL_DOT,{FUSION}INDIVIDUAL_CONVOLUTION"},
+                "YNNPACK: dots + convolutions + element-wise":
+                    {YNN_OPTION: f"{FUSION}INDIVIDUAL_DOT,{FUSION}INDIVIDUAL_CONVOLUTION,{FUSION}ELTWISE"},
+                "YNNPACK: none": {YNN_OPTION: ""},
+                "XNNPACK: convolutions": {XNN_OPTION: f"{FUSION}INDIVIDUAL_CONVOLUTION"},
+                "XNNPACK: dots + convolutions": {XNN_OPTION: f"{FUSION}INDIVIDUAL_DOT,{FUSION}INDIVIDUAL_CONVOLUTION"}}
 
 
 def conv(x, w, stride=1, pad=1):
@@ -199,11 +203,9 @@ def step_rows(repeats: int) -> list[str]:
     model, opt = build_model({"name": "m0", "width": 0.25}), adam(2e-4)
     batch = jax.device_put(random_batch(0))
     steps, states, metrics = {}, {}, {}
-    for name, fusions in STEP_OPTIONS.items():
+    for name, options in STEP_OPTIONS.items():
         state = init_train_state(model, opt, jax.random.PRNGKey(0), SHAPE)
-        lowered = make_train_step(model, opt).lower(state, batch)
-        steps[name] = lowered.compile() if fusions is None else lowered.compile(
-            {"xla_cpu_experimental_ynn_fusion_type": fusions})
+        steps[name] = make_train_step(model, opt).lower(state, batch).compile(options or None)
         states[name], metrics[name] = steps[name](state, batch)
     cpu = {name: [] for name in steps}
     for _ in range(repeats):
@@ -223,7 +225,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--parts", nargs="+", choices=("ops", "step"), default=["ops"],
-                        help="ops: the single-op rewrites; step: the whole step under XLA's YNNPACK fusion options")
+                        help="ops: the single-op rewrites; step: the whole step under XLA's YNNPACK / XNNPACK fusion options")
     parser.add_argument("--out", default="experiments/results/bench/alternatives.md")
     args = parser.parse_args()
     load_start = os.getloadavg()[0]
@@ -238,9 +240,9 @@ def main() -> None:
              *(["| op | variant | CPU ms | gain | wall ms | max rel. difference |", "|---|---|---:|---:|---:|---:|", *rows]
                if rows else [])]
     if step:
-        lines += ["", "Whole M0 train step, width 0.25, by XLA:CPU's YNNPACK fusion types "
-                  "(`xla_cpu_experimental_ynn_fusion_type`; relative difference of the first step's gradient norm).", "",
-                  "| YNNPACK fusions | CPU ms per step | gain | grad-norm difference |", "|---|---:|---:|---:|", *step]
+        lines += ["", "Whole M0 train step, width 0.25, by XLA:CPU's library fusion types "
+                  f"(`{YNN_OPTION}`, `{XNN_OPTION}`; relative difference of the first step's gradient norm).", "",
+                  "| library fusions | CPU ms per step | gain | grad-norm difference |", "|---|---:|---:|---:|", *step]
     text = "\n".join(lines) + "\n"
     print(text)
     write_text(args.out, text)
