@@ -2,7 +2,8 @@
 
 A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[variant] (which model).
 Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `m5_<pooling>`
-(M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet), `sscnav`,
+(M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet),
+`m5_released` (M5 with the released code's relationship-layer body, a row of Table 1), `sscnav`,
 `sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation)
 and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
@@ -69,6 +70,9 @@ VARIANTS = {
     "m5": {"name": "m5", "lambda": 0.3},
     **{f"m5_lambda{lam}": {"name": "m5", "lambda": lam} for lam in LAMBDAS if lam != 0.3},
     **{f"m5_{mode}": {"name": "m5", "lambda": 0.3, "pooling": mode} for mode in ("majority_uniform", "soft_max")},
+    # M5 with the relationship layers' body of the authors' released code (their AE module: 1x1
+    # conv-BN-ReLU before and after the modules; docs/models.md, differences row 4)
+    "m5_released": {"name": "m5", "lambda": 0.3, "body": "released"},
     # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
     "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
 }
@@ -106,11 +110,14 @@ TABLES = {
             ("M3", "m3", "+ SeGRM + sem. loss", (26.23, 0.4025, 34.66)),
             ("M4", "m4", "+ SeGRM, SpGRM sequential + sem. loss", (26.11, 0.4008, 34.52)),
             ("M5", "m5", "+ SeGRM, SpGRM parallel + sem. loss", (26.33, 0.4048, 35.21)),
+            # no paper figures: M5 as the released code builds its layers (the paper's text has X + Z_se + Z_sp)
+            ("M5, released body", "m5_released", "M5, each layer wrapped in the released code's 1x1 conv-BN-ReLU (AE)", None),
         ],
         # the paper's claims about Table 1, each judged by `rsmp tables` over seeds
         "orderings": [("M5 > M0 (RSMPNet beats its UNet)", [("m5", "m0")]),
                       ("parallel > sequential (M5 > M4)", [("m5", "m4")]),
-                      ("each module helps (M1, M2 > M0; M3 > M1)", [("m1", "m0"), ("m2", "m0"), ("m3", "m1")])],
+                      ("each module helps (M1, M2 > M0; M3 > M1)", [("m1", "m0"), ("m2", "m0"), ("m3", "m1")]),
+                      ("M5 with the released code's layer body > M0", [("m5_released", "m0")])],
     },
     "lambda": {
         "title": "Loss weight lambda_M on M5 (paper Table 2)",

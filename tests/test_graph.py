@@ -123,21 +123,41 @@ def test_pool_labels_majority():
     np.testing.assert_array_equal(pool_labels(labels, (2, 4), 4), labels)
 
 
+def dense_z_se(p, y, m):
+    b, h, w, d = y.shape
+    a_obj = p["w1"] @ y.reshape(b, h * w, d) @ p["w2"]
+    return jax.nn.relu(semantic_propagate_dense(m, a_obj, layer_norm_apply(p["ln"], y) @ p["theta"]))
+
+
+def dense_z_sp(p, y, temperature=1.0):
+    return jax.nn.relu(spatial_propagate_dense(layer_norm_apply(p["ln"], y) @ p["theta"], temperature))
+
+
 def dense_layer(params, x, m, aggregation, temperature=1.0):
     """The Relationship Reasoning Layer written out with the N x N formulas."""
-    b, h, w, d = x.shape
-
-    def z_se(p, y):
-        a_obj = p["w1"] @ y.reshape(b, h * w, d) @ p["w2"]
-        return jax.nn.relu(semantic_propagate_dense(m, a_obj, layer_norm_apply(p["ln"], y) @ p["theta"]))
-
-    def z_sp(p, y):
-        return jax.nn.relu(spatial_propagate_dense(layer_norm_apply(p["ln"], y) @ p["theta"], temperature))
-
     if aggregation == "parallel":
-        return x + z_se(params["semantic"], x) + z_sp(params["spatial"], x)
-    y = x + z_se(params["semantic"], x)
-    return y + z_sp(params["spatial"], y)
+        return x + dense_z_se(params["semantic"], x, m) + dense_z_sp(params["spatial"], x, temperature)
+    y = x + dense_z_se(params["semantic"], x, m)
+    return y + dense_z_sp(params["spatial"], y, temperature)
+
+
+def released_dense_layer(params, x, m, aggregation):
+    """The released code's AE.forward line by line (eval of its dropout: identity), N x N formulas,
+    1x1 convs as channel products, batch norm from the batch's own mean and biased variance."""
+
+    def conv_bn_relu(name, y):
+        y = np.einsum("bhwc,cd->bhwd", y, params[name]["w"][0, 0])
+        bn = params[f"{name}_bn"]
+        return np.maximum((y - y.mean((0, 1, 2))) / np.sqrt(y.var((0, 1, 2)) + 1e-5) * bn["scale"] + bn["bias"], 0)
+
+    t = conv_bn_relu("trans", np.asarray(x, np.float64))
+    if aggregation == "parallel":
+        se_y = dense_z_se(params["semantic"], t, m) + t
+        sp_y = dense_z_sp(params["spatial"], t) + t
+        y = se_y + sp_y
+    else:
+        y = dense_layer(params, t, m, aggregation)
+    return conv_bn_relu("back", np.asarray(y, np.float64) + t), t
 
 
 @pytest.mark.parametrize("aggregation,pooling", [("parallel", "majority"), ("sequential", "majority"),
@@ -158,6 +178,29 @@ def test_relationship_layer_equals_dense_formula(aggregation, pooling):
     np.testing.assert_allclose(y, dense_layer(params, x, m, aggregation), atol=1e-4)
     assert new_state == {} and aux["a_obj"].shape == (2, C, C)
     np.testing.assert_array_equal(aux["m"], m)
+
+
+@pytest.mark.parametrize("aggregation", ["parallel", "sequential"])
+def test_released_body_equals_the_authors_module(aggregation):
+    h, w = 4, 4
+    maps, _, x, _ = inputs(h, w, seed=7)
+    maps = maps["uniform"]
+    layer = relationship_layer(True, True, aggregation, "majority_uniform", body="released")
+    params, state = layer.init(jax.random.key(2), (h, w, D), maps.shape[1:])
+    rng = np.random.default_rng(3)  # batch-norm affine params away from (1, 0), so that they count
+    for name in ("trans_bn", "back_bn"):
+        params[name] = {"scale": jnp.asarray(rng.uniform(0.5, 1.5, D), jnp.float32),
+                        "bias": jnp.asarray(rng.normal(0, 0.3, D), jnp.float32)}
+    y, new_state, aux = jax.jit(lambda p, x, m: layer.apply(p, state, x, m, train=True))(params, x, maps)
+    want, t = released_dense_layer(params, x, pool_map(maps, (h, w), "majority_uniform"), aggregation)
+    np.testing.assert_allclose(y, want, atol=1e-4, rtol=1e-4)
+    assert set(params) == {"semantic", "spatial", "trans", "trans_bn", "back", "back_bn"}
+    assert params["trans"]["w"].shape == (1, 1, D, D) and set(new_state) == {"trans_bn", "back_bn"}
+    trans = np.einsum("bhwc,cd->bhwd", x, params["trans"]["w"][0, 0])
+    np.testing.assert_allclose(new_state["trans_bn"]["mean"], 0.1 * trans.mean((0, 1, 2)), atol=1e-5)
+    assert aux["a_obj"].shape == (2, C, C)
+    with pytest.raises(ValueError, match="body"):
+        relationship_layer(body="theirs")
 
 
 def test_relationship_layer_single_modules():

@@ -48,6 +48,8 @@ def test_registry_names_and_defaults():
     ({"name": "m0", "num_classes": True}, "num_classes=True"),
     ({"name": "m0", "residual_bn_init": "zero"}, "applies only to sscnav, not m0"),
     ({"name": "sscnav", "residual_bn_init": "half"}, "one of one, zero"),
+    ({"name": "m0", "body": "released"}, "applies only to m1, m2, m3, m4, m5, not m0"),
+    ({"name": "m5", "body": "theirs"}, "one of paper, released"),
 ])
 def test_bad_config_is_a_one_line_user_error(config, message):
     with pytest.raises(UserError, match=message) as err:
@@ -87,6 +89,20 @@ def test_every_variant_shapes(name):
     assert set(aux) == (set(blocks) if options.get("semantic") else set())
     assert set(metrics) == ({"ce", "loss", "relation_bce"} if options.get("semantic_loss") else {"ce", "loss"})
     assert ("lat0" in params.get("decoder", {})) == (VARIANTS[name].build is encoder_decoder.build)
+
+
+def test_released_body_adds_the_authors_two_pointwise_conv_bn_per_layer():
+    """The released code's AE adds, per relationship layer of D channels, two D x D 1x1 convs
+    without bias and two batch norms (2 D^2 + 4 D parameters) to what the paper's body has."""
+    def count(config):
+        params, state = jax.eval_shape(lambda k: build_model(config).init(k, (64, 64, C)), KEY)
+        return sum(int(np.prod(leaf.shape)) for leaf in jax.tree.leaves(params)), state
+
+    paper, _ = count({"name": "m5"})
+    released, state = count({"name": "m5", "body": "released"})
+    channels = (64, 64, 128, 256, 512, 512, 256, 256, 128, 64)  # layer0..layer4, up3..up0, full
+    assert paper == 19_680_807 and released - paper == sum(2 * d * d + 4 * d for d in channels) == 1_540_864
+    assert all(set(hook) == {"trans_bn", "back_bn"} for hook in state["hooks"].values())
 
 
 def test_no_prediction_is_the_input_argmax_and_its_cross_entropy():

@@ -11,10 +11,18 @@ normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
   params {"ln", "theta"}.
 - The layer: "parallel" (the paper's): X + Z_se(X) + Z_sp(X); "sequential" (Guan et al.'s):
   Y = X + Z_se(X), then Y + Z_sp(Y); with one module only, X + Z.
+- Its body (`body`): "paper" is the above on X itself (Eq. 1 and Fig. 2 (d) of the paper).
+  "released" is the RSMPNet authors' `AE` module (jws39/semantic-map-prediction,
+  models/networks/resnetUnet.py): T = ReLU(BN(conv1x1(X))) first, the modules on T, the
+  residual branches summed as theirs are ((Z_se(T) + T) + (Z_sp(T) + T) in parallel, the layer
+  above on T otherwise), then + T, and the output ReLU(BN(conv1x1(.))), which replaces X. Both
+  1x1 convolutions keep D channels and have no bias (as theirs); their dropout (0.1, twice) is
+  left out (our hooks take no random key; docs/models.md). Extra params {"trans", "back"} (conv
+  {"w"}), {"trans_bn", "back_bn"} (BN {"scale", "bias"}); state: the two BNs' running statistics.
 
 `relationship_layer(...)` returns a `rsmp_jax.nn.layers.BlockHook`; its aux holds, when SeGRM is
 present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationship loss needs.
-The layer keeps no state ({}). M_p of a pooling mode with hard rows (HARD_ROWS: "majority",
+The "paper" body keeps no state ({}). M_p of a pooling mode with hard rows (HARD_ROWS: "majority",
 "majority_uniform") selects the exact class-pooled propagation; the others the dense / blocked one.
 """
 
@@ -25,10 +33,11 @@ import jax
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.nn import init as initializers
-from rsmp_jax.nn.layers import BlockHook
-from rsmp_jax.nn.norm import layer_norm, layer_norm_apply
+from rsmp_jax.nn.layers import BlockHook, conv2d
+from rsmp_jax.nn.norm import batch_norm, layer_norm, layer_norm_apply
 
 AGGREGATIONS = ("parallel", "sequential")
+BODIES = ("paper", "released")
 _theta_init = initializers.glorot_uniform()
 
 
@@ -67,25 +76,44 @@ def spgrm(params, x, *, temperature=1.0):
     return jax.nn.relu(spatial_propagate(_gcn_values(params, x), temperature))
 
 
+def _pointwise(d):
+    """The released body's 1x1 convolution, D -> D channels, no bias (PyTorch's default init)."""
+    return conv2d(d, 1, 1, 0, bias=False)
+
+
 def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation: str = "parallel",
-                       pooling: str = "majority", temperature: float = 1.0, block=None) -> BlockHook:
+                       pooling: str = "majority", temperature: float = 1.0, block=None,
+                       body: str = "paper") -> BlockHook:
     if not (semantic or spatial):
         raise ValueError("relationship_layer: needs SeGRM, SpGRM or both")
     if aggregation not in AGGREGATIONS:
         raise ValueError(f"relationship_layer: aggregation {aggregation!r}, expected one of {AGGREGATIONS}")
+    if body not in BODIES:
+        raise ValueError(f"relationship_layer: body {body!r}, expected one of {BODIES}")
     hard = HARD_ROWS[pooling]
+    bn = batch_norm()
 
     def init(key, feature_shape, input_shape):
-        k_se, k_sp = jax.random.split(key)
-        params = {}
+        k_se, k_sp, k_trans, k_back = jax.random.split(key, 4)
+        params, state = {}, {}
         if semantic:
             params["semantic"] = segrm_init(k_se, feature_shape, input_shape[-1])
         if spatial:
             params["spatial"] = spgrm_init(k_sp, feature_shape)
-        return params, {}
+        if body == "released":
+            for name, k in (("trans", k_trans), ("back", k_back)):
+                _, params[name] = _pointwise(feature_shape[-1]).init(k, feature_shape)
+                _, params[f"{name}_bn"], state[f"{name}_bn"] = bn.init(None, feature_shape)
+        return params, state
 
-    def apply(params, state, x, inputs, *, train: bool):
-        del train
+    def conv_bn_relu(params, state, name, x, train):
+        """ReLU(BN(conv1x1(x))) with params[name], params[name + "_bn"]; updates state in place."""
+        y = _pointwise(x.shape[-1]).apply(params[name], x)
+        y, state[f"{name}_bn"] = bn.apply(params[f"{name}_bn"], state[f"{name}_bn"], y, train=train)
+        return jax.nn.relu(y)
+
+    def modules(params, x, inputs):
+        """The paper's layer on x -> (y, aux)."""
         aux, y = {}, x
         if semantic:
             m = pool_map(inputs, x.shape[1:3], pooling)
@@ -95,6 +123,17 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         if spatial:
             source = y if aggregation == "sequential" else x
             y = y + spgrm(params["spatial"], source, temperature=temperature)
-        return y, state, aux
+        return y, aux
+
+    def apply(params, state, x, inputs, *, train: bool):
+        if body == "paper":
+            y, aux = modules(params, x, inputs)
+            return y, state, aux
+        new_state = dict(state)
+        t = conv_bn_relu(params, new_state, "trans", x, train)
+        y, aux = modules(params, t, inputs)
+        if semantic and spatial and aggregation == "parallel":
+            y = y + t            # theirs: (Z_se(T) + T) + (Z_sp(T) + T)
+        return conv_bn_relu(params, new_state, "back", y + t, train), new_state, aux
 
     return BlockHook(init, apply)

@@ -24,6 +24,8 @@ Config keys (all but "name" optional; `DEFAULTS` holds the defaults):
                  "average" or "soft_max" (the authors'; rsmp_jax.graph.pooling, docs/models.md)
     temperature  of the spatial adjacency -manhattan / T (1.0)
     block        key/row block of the blocked graph paths (None = automatic)
+    body         the relationship layers' body: "paper" (X + Z_se + Z_sp, default) or "released" (the
+                 authors' AE: 1x1 conv-BN-ReLU before and after the modules); m1..m5 only
 
 Variants (Table 1 and Table 3 of the paper):
     no_prediction  logits = log of the input map (its argmax is the prediction); no params, trainable False

@@ -27,7 +27,7 @@ def build(config: dict, *, semantic: bool = False, spatial: bool = False,
     hooks = None
     if semantic or spatial:
         layer = relationship_layer(semantic, spatial, aggregation, config["pooling"],
-                                   config["temperature"], config["block"])
+                                   config["temperature"], config["block"], config["body"])
         hooks = lambda block: layer
     net = resnet_unet(classes, config["width"], hooks=hooks)
     hard = HARD_ROWS[config["pooling"]]

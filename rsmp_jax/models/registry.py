@@ -9,6 +9,7 @@ from typing import Callable, NamedTuple
 from rsmp_jax.classes import NUM_CLASSES, VOID
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.pooling import MODES
+from rsmp_jax.graph.reasoning import BODIES
 from rsmp_jax.models import encoder_decoder, no_prediction, sscnav
 from rsmp_jax.models.model import Model
 
@@ -34,10 +35,10 @@ VARIANTS = {
 }
 
 DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
-            "temperature": 1.0, "block": None, "residual_bn_init": "one"}
+            "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one"}
 
 # keys that only some variants read: any other variant must leave them at their default
-ONLY_FOR = {"residual_bn_init": ("sscnav",)}
+ONLY_FOR = {"residual_bn_init": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5")}
 
 # key -> (predicate on the value, what a valid value is)
 _CHECKS = {
@@ -47,6 +48,7 @@ _CHECKS = {
     "pooling": (lambda v: v in MODES, f"one of {', '.join(MODES)}"),
     "temperature": (lambda v: isinstance(v, (int, float)) and v > 0, "a number > 0"),
     "block": (lambda v: v is None or (isinstance(v, int) and v >= 1), "None or an integer >= 1"),
+    "body": (lambda v: v in BODIES, f"one of {', '.join(BODIES)}"),
     "residual_bn_init": (lambda v: v in sscnav.RESIDUAL_BN_INITS, f"one of {', '.join(sscnav.RESIDUAL_BN_INITS)}"),
 }
 
