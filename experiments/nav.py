@@ -31,7 +31,7 @@ CAMERA = dict(width=128, height=128, hfov_deg=90.0, height_m=1.0, max_depth=20.0
 ROBOT = dict(radius=0.22, dt=0.2, noise_scale=0.1, noise_yaw=0.02)
 # Decision process (section 2.2.2) and Table 2 gains
 CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, turn_rate=1.2,
-               localise=3, confirm=2, rrm_min_prob=0.5, rrm_expected=False, arrive_confirm=3, arrive_steps=10, relocalise=True,
+               localise=3, confirm=2, rrm_min_prob=0.5, rrm_expected=False, rrm_window=1, arrive_confirm=3, arrive_steps=10, relocalise=True,
                look_around=False)
 # seed: the test runs' start jitter and actuation noise; 1215 was never used while developing (rounds 1-3 of
 # this file used seed 0 for the test runs and 50 for the validation runs)
@@ -61,7 +61,7 @@ VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=2), dict
 # look_around + arrive_steps 5 (chosen); this third run starts from the chosen one.
 CHOSEN2 = dict(look_around=True, arrive_steps=5)
 BUILDINGS = dict(seed=300, test=5, shapes=["T", "straight", "L"], rooms=[4, 5], table4_seeds=1, figure10_seeds=2,
-                 max_steps=500, validation_rooms=[1],
+                 max_steps=500, validation_rooms=[1], validation_tours=0,
                  control=[CHOSEN2, dict(CHOSEN2, rrm_min_prob=0.3), dict(CHOSEN2, confirm=1),
                           dict(CHOSEN2, confirm=1, rrm_min_prob=0.3), dict(CHOSEN2, rrm_expected=True, rrm_min_prob=0.3)])
 
@@ -102,6 +102,11 @@ SIZES = {
     # as many SRM images as `srm_grid`; 100 epochs (the SRM's validation accuracy peaked within 10-40 epochs)
     "srm_exact": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.25, srm_per_state=1,
                       srm_grid=True, epochs=100, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
+    # `srm_fine`: experiments/results/nav/srm_fine, `srm_exact` at twice the stations again (every 0.125 m: twice the
+    # training images per state, and a test set twice as large), `layout4` features (so `layout`, `halves` and `mean`
+    # can be compared on validation by slicing the cache: VALIDATION_SRM)
+    "srm_fine": dict(prm_spacing=2.0, circle_headings=4, rr_poses=4, none_poses=60, srm_spacing=0.125, srm_per_state=1,
+                     srm_grid=True, epochs=100, seeds=1, variants=0, variant_loop=False, max_steps=300, batch=8, variant={}),
     "smoke": dict(prm_spacing=4.0, circle_headings=4, rr_poses=2, none_poses=16, srm_spacing=4.0, srm_per_state=1,
                   epochs=20, seeds=1, variants=0, variant_loop=False, max_steps=40, batch=4, variant={}),
 }
@@ -110,7 +115,20 @@ SIZES = {
 # many-building run's test): the third run's candidates were made after tracing the second run's test failures,
 # which used runs.seed 1215, so its seed-1215 test runs are not independent of them
 SIZES["buildings_fresh"] = SIZES["buildings"]
+# `rsmp nav validate --heads-only --config experiments/nav.py:srm_fine`: the SRM head's settings compared on its
+# validation split only (compare: the SRM alone; the layout4 cache sliced to `layout`, weight decay, epochs)
+VALIDATION_SRM = dict(VALIDATION, compare=["srm"], heads=[dict(), dict(features="layout"), dict(weight_decay=1e-3),
+                                                         dict(weight_decay=1e-2), dict(epochs=300)])
 FRESH_SEED = 1216
+# `buildings4` (fourth run): the same buildings, collections and heads; a validation set that can separate the
+# candidates (the third run's five tied at 20/20, and the test failures were tours): validation_tours = 2 more Room 1
+# tours and 2 reverse tours on building 0 (24 runs a candidate); candidates: the third run's choice, and the same with
+# rrm_window 3 (the expected region's 3RM probability summed over the last 3 frames / 3: against single-frame spikes
+# (the early turns) and flicker (the misses)); test seeds FRESH_SEED4, never run before
+CHOSEN3 = dict(CHOSEN2, confirm=1, rrm_min_prob=0.3)
+BUILDINGS4 = dict(BUILDINGS, validation_tours=2, control=[CHOSEN3, dict(CHOSEN3, rrm_window=3, rrm_expected=True)])
+SIZES["buildings4"] = SIZES["buildings"]
+FRESH_SEED4 = 1217
 
 
 def get_config(arg: str = "small") -> dict:
@@ -118,8 +136,9 @@ def get_config(arg: str = "small") -> dict:
         raise KeyError(f"unknown nav config {arg!r}; known: {sorted(SIZES)}")
     return dict(
         name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL,
-        runs=dict(RUNS, seed=FRESH_SEED) if arg == "buildings_fresh" else RUNS, validation=VALIDATION, collect=SIZES[arg],
-        buildings=BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
+        runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4}.get(arg, RUNS["seed"])),
+        validation=VALIDATION_SRM if arg == "srm_fine" else VALIDATION, collect=SIZES[arg],
+        buildings=BUILDINGS4 if arg == "buildings4" else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
         # training set (86% train accuracy; 3RM test 85.1% with it vs 92.0% without on the `medium` set)
@@ -137,6 +156,6 @@ def get_config(arg: str = "small") -> dict:
         # "mean" (the paper's 1280-d global pool), "halves" (2560-d, left/right halves pooled apart) or
         # "layout" (halves + column/row means of the stride-16 and stride-8 maps, 5632-d): on the
         # `medium` set's SRM images the SRM head reached 68.9% (halves) vs 77.6% (layout) test accuracy
-        features="layout4" if arg == "srm" else "layout",
+        features="layout4" if arg in ("srm", "srm_fine") else "layout",
         seed=0,
     )

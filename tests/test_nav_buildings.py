@@ -74,7 +74,12 @@ def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
     target = max(b.rooms, key=lambda r: r.host).index
     t4 = [t for t in table4_tasks(b, CFG, 2, room=target, aisles=("A", "B")) if t.name == "PLOR"]
     tour = tuple((r.aisle_b if r.index % 2 == 0 else r.aisle_a).name for r in b.rooms[1:])
-    tasks = t4 + figure10_tasks(b, CFG, 1, goals=tour)
+    assert buildings.tour(b) == tour and buildings.tour(b, reverse=True) == tuple(
+        (r.aisle_b if r.index % 2 == 0 else r.aisle_a).name for r in b.rooms[-2::-1])
+    back = figure10_tasks(b, CFG, 1, goals=buildings.tour(b, reverse=True), start=len(b.rooms))
+    assert back[0].name.startswith(f"R{len(b.rooms)}->") and back[0].goals[-1] == b.room(1).aisle_a.name
+    assert regions.prm_names(b)[regions.semantic_region(b, np.array(back[0].start[:2]))] == b.rooms[-1].aisle_a.name
+    tasks = t4 + figure10_tasks(b, CFG, 1, goals=tour) + back
     loop = dict(control=CFG["control"], robot=CFG["robot"], max_steps=500)
     res = closed_loop.run(tasks, env, closed_loop.oracle_perception(b), names, loop)
     assert [r["goals"][-1][-1] for r in res[:2]] == ["A", "B"]
@@ -87,7 +92,13 @@ def test_oracle_closed_loop_reaches_both_aisles_across_the_junction(generated):
 
 def test_validation_tasks_start_on_each_extra_rooms_segment(generated):
     shape, b, _ = generated
-    cfg = dict(CFG, buildings=dict(CFG["buildings"], validation_rooms=[1, 2]))
+    cfg = dict(CFG, buildings=dict(CFG["buildings"], validation_rooms=[1, 2], validation_tours=2),
+               building=bld.generate(CFG["building"], 11, shape))
+    t4, tours = buildings.building_tasks(cfg, 50)
+    t4v, tours_v = buildings.building_tasks(cfg, 50, validation=True)
+    n = cfg["buildings"]["figure10_seeds"]
+    assert t4v == t4 and tours_v[:n] == tours and len(tours_v) == n + 4
+    assert [t.name[:3] for t in tours_v[n:]] == ["R1-", "R1-", f"R{len(b.rooms)}-", f"R{len(b.rooms)}-"]
     tasks = buildings.validation_tasks(b, cfg, 50)
     assert len(tasks) == 2 * 9 * cfg["buildings"]["table4_seeds"] and tasks[0].name == "R1 PLOR" and tasks[9].name == "R2 PLOR"
     names = regions.prm_names(b)

@@ -190,6 +190,13 @@ def test_a_turn_starts_on_confirm_frames_of_an_expected_rotation_region():
     assert frames_to_turn([door, [0, 0, 0, 1.0], door], confirm=1) == (1, -np.pi / 2)
     assert frames_to_turn([door, door], rrm_min_prob=0.5) is None
     assert frames_to_turn([split, split]) is None and frames_to_turn([split, split], rrm_expected=True) == (2, np.pi / 2)
+    # rrm_window: the expected region's probability summed over the leg's last W frames / W
+    none = [0, 0, 0, 1.0]
+    window = dict(confirm=1, rrm_expected=True, rrm_window=3, rrm_min_prob=0.28)
+    assert frames_to_turn([door, none, none, none], confirm=1) == (1, -np.pi / 2)   # one frame suffices without
+    assert frames_to_turn([door, none, none, none], **window) is None              # a single spike: 0.15 at most
+    assert frames_to_turn([door, none, door, none], **window) == (3, -np.pi / 2)    # flicker: (0.45 + 0 + 0.45) / 3
+    assert frames_to_turn([none, door, none, none, door, none], **window) is None  # 0.45 a frame, 3 frames apart
 
 
 def test_robot_is_blocked_by_walls_and_counts_the_collision():

@@ -8,7 +8,8 @@ shapes cycled over the buildings, room counts). In each: collect and train as `r
 (experiment.collect / experiment.train on that building alone), then closed loop: Table 4 (the
 nine corridor starts towards the room with the longest approach, goals alternating between its
 aisles A and B over the repeats) and Figure 10 (from Room 1's aisle A through every other room in
-order, goals alternating B, A, B, ...). The validation building runs every candidate override of
+order, goals alternating B, A, B, ...; the validation building also runs `validation_tours` more of
+them and as many reverse tours, from the last room back to Room 1). The validation building runs every candidate override of
 cfg["control"] in cfg["buildings"]["control"] with the validation seed and the best (most
 successes, then fewest collisions, then the first listed) is written to out/validation.json; the
 test buildings run with it on the test seed (runs.seed) only. Each building's results go to
@@ -49,9 +50,10 @@ def table4_room(b: bld.Building, approach: float) -> int:
     return next(r.index for r in b.rooms if room_for(r) >= best - 1e-9)
 
 
-def tour(b: bld.Building) -> tuple:
-    """Figure 10's goals: Rooms 2..n in order, aisle B in the even rooms, A in the odd ones."""
-    return tuple((r.aisle_b if r.index % 2 == 0 else r.aisle_a).name for r in b.rooms[1:])
+def tour(b: bld.Building, reverse: bool = False) -> tuple:
+    """Figure 10's goals: Rooms 2..n in order (reverse: from Room n, Rooms n-1..1), aisle B in the even
+    rooms, A in the odd ones."""
+    return tuple((r.aisle_b if r.index % 2 == 0 else r.aisle_a).name for r in (b.rooms[-2::-1] if reverse else b.rooms[1:]))
 
 
 def nav_config(cfg: dict, bcfg: dict) -> dict:
@@ -91,12 +93,15 @@ def prepare(bcfg: dict, work: str, params) -> dict:
     return times
 
 
-def building_tasks(bcfg: dict, seed: int) -> tuple:
+def building_tasks(bcfg: dict, seed: int, validation: bool = False) -> tuple:
+    """(Table 4 tasks, tours): figure10_seeds Room 1 tours; on the validation building (`validation`)
+    validation_tours more seeds of it and as many reverse tours from the last room."""
     spec = bcfg["buildings"]
     b = bld.make_building(bcfg["building"])
     t4 = table4_tasks(b, bcfg, spec["table4_seeds"], seed=seed, aisles=("A", "B"))
-    f10 = figure10_tasks(b, bcfg, spec["figure10_seeds"], goals=tour(b), seed=seed)
-    return t4, f10
+    n = spec["validation_tours"] if validation else 0
+    f10 = figure10_tasks(b, bcfg, spec["figure10_seeds"] + n, goals=tour(b), seed=seed)
+    return t4, f10 + (figure10_tasks(b, bcfg, n, goals=tour(b, reverse=True), seed=seed, start=len(b.rooms)) if n else [])
 
 
 def validation_tasks(b: bld.Building, bcfg: dict, seed: int) -> list:
@@ -162,7 +167,7 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     wk = os.path.join(work, "b0")
     times = prepare(bcfg, wk, params)
     seed = cfg["validation"]["seed"]
-    t4, f10 = building_tasks(bcfg, seed)
+    t4, f10 = building_tasks(bcfg, seed, validation=True)
     b = bld.make_building(bcfg["building"])
     more = validation_tasks(b, bcfg, seed)
     heads_digest = _read_json(os.path.join(wk, "stages.json"))["train"]
@@ -189,7 +194,9 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
              f"Building 0 ({cfg['buildings']['shapes'][0]}), seed {cfg['validation']['seed']} (the test buildings use "
              f"runs.seed {cfg['runs']['seed']}): Table 4 towards Room {bcfg['runs']['table4_room']} ({len(t4)} episodes), "
-             f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 ({len(f10)}) per candidate.", "",
+             f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 tours ({len(f10)}: "
+             f"{spec['figure10_seeds'] + spec['validation_tours']} from Room 1, {spec['validation_tours']} reverse from Room "
+             f"{len(b.rooms)}) per candidate.", "",
              "Chosen: most successes, then most right localisations (a start region the PRM vote named that the robot "
              "truly stood in), then fewest collisions, then the shortest paths (mean path / shortest over the successful "
              "runs), then the first listed.", "",
@@ -257,7 +264,7 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
     most probable classes and the SRM's top class, with their probabilities."""
     bcfg = nav_config(cfg, building_config(cfg, k))
     wk = os.path.join(work, f"b{k}")
-    t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"] if k == 0 else cfg["runs"]["seed"])
+    t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"] if k == 0 else cfg["runs"]["seed"], validation=k == 0)
     picked = [t for t in t4 + f10 if t.name == task]
     if not picked:
         raise UserError(f"nav trace: building {k} has no task {task!r} (tasks: {', '.join(t.name for t in t4 + f10)})")

@@ -14,7 +14,10 @@ still; with it on, the robot turns once round in place and the region with the l
 probabilities over the turn's frames wins, the paper's PRM views being full circles too), "follow" (Table 2 on the SRM state; the
 3RM must name an expected region of the current leg `confirm` frames in a row to start a turn: its
 top class, or with `rrm_expected` the most probable of the leg's expected regions, counts only with
-probability >= `rrm_min_prob`), "turn" (rotate in place by pi/2 in the commanded direction, open
+probability >= `rrm_min_prob`; with `rrm_window` = W > 1 that probability is first the sum of the
+leg's last W frames' probabilities / W (fewer frames at a leg's start count as zeros), so a
+single-frame spike counts less and a region that flickers over several frames more),
+"turn" (rotate in place by pi/2 in the commanded direction, open
 loop), "arrive" (the PRM has
 named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_steps` more steps),
 "done". `strategy(state_name, cfg)` is Table 2 alone.
@@ -61,6 +64,7 @@ class ControllerState:
     votes: tuple = ()            # PRM argmax names seen while localising
     tally: object = None         # sum of the PRM probability vectors seen while localising (look_around)
     streak: tuple = ("", 0)      # (name, consecutive frames) of the last 3RM / PRM detection
+    recent: tuple = ()           # the current leg's last rrm_window 3RM probability vectors (rrm_window > 1)
     turn_left: float = 0.0       # rad of the current turn still to rotate (signed)
     countdown: int = 0           # steps left in "arrive"
     events: tuple = ()           # (step, text) log of decisions, for the report
@@ -117,7 +121,7 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
         delta = float(np.clip(state.turn_left, -rate, rate))
         left = state.turn_left - delta
         mode = ("follow" if state.plan is not None else "localise") if abs(left) < 1e-9 else "turn"
-        return replace(state, turn_left=left, mode=mode, streak=("", 0)), np.array([0.0, 0.0, delta / cfg["dt"]])
+        return replace(state, turn_left=left, mode=mode, streak=("", 0), recent=()), np.array([0.0, 0.0, delta / cfg["dt"]])
     if state.mode == "arrive":
         if state.countdown <= 0:
             return replace(state, mode="done", events=state.events + ((t, "arrived"),)), zero
@@ -125,16 +129,18 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
     if state.mode == "done":
         return state, zero
     leg = state.plan.legs[state.leg]
+    recent = state.recent
     if leg.expect:  # look for the rotation region that ends this leg
-        rrm = rotation_seen(probs["rrm"], names["rrm"], leg.expect, cfg)
+        recent = (recent + (np.asarray(probs["rrm"]),))[-cfg["rrm_window"]:] if cfg["rrm_window"] > 1 else ()
+        rrm = rotation_seen(np.sum(recent, axis=0) / cfg["rrm_window"] if recent else probs["rrm"], names["rrm"], leg.expect, cfg)
         streak = _bump(state.streak, rrm) if rrm in leg.expect else ("", 0)
         if streak[1] >= cfg["confirm"]:
             turn = leg.expect[rrm] * np.pi / 2
-            return replace(state, leg=state.leg + 1, mode="turn", turn_left=turn, streak=("", 0),
+            return replace(state, leg=state.leg + 1, mode="turn", turn_left=turn, streak=("", 0), recent=(),
                            events=state.events + ((t, f"{rrm}: turn {'left' if turn > 0 else 'right'}"),)), zero
     else:  # last leg: walk until the PRM names the goal
         streak = _bump(state.streak, prm) if prm == state.goal else ("", 0)
         if streak[1] >= cfg["arrive_confirm"]:
             return replace(state, mode="arrive", countdown=cfg["arrive_steps"], streak=streak,
                            events=state.events + ((t, f"goal {prm} recognised"),)), strategy(srm, cfg)
-    return replace(state, streak=streak), strategy(srm, cfg)
+    return replace(state, streak=streak, recent=recent), strategy(srm, cfg)

@@ -270,7 +270,8 @@ def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128
 def validate_heads(cfg: dict, work: str, params=None) -> list:
     """Head settings compared on each head's validation split only (the test split is never
     read): per override of cfg["heads"] / cfg["features"] (a pooling the cache's contains) in cfg["validation"]["heads"], the
-    validation accuracy and balanced accuracy of heads fitted on the train split."""
+    validation accuracy and balanced accuracy of heads fitted on the train split; only the heads
+    cfg["validation"]["compare"] names (default all three)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
     arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
     if cfg["features"] not in ("layout", "layout4"):
@@ -286,6 +287,8 @@ def validate_heads(cfg: dict, work: str, params=None) -> list:
         view = dict(arrays, features=feats)
         row = {}
         for k, head in enumerate(HEADS):
+            if head not in cfg["validation"].get("compare", HEADS):
+                continue
             x, y = _subset(view, splits, head, 0)
             xv, yv = _subset(view, splits, head, 1)
             p, _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, len(meta["names"][head])),

@@ -225,14 +225,16 @@ def validation_markdown(cfg: dict, tasks: list, rows: list) -> str:
 
 
 def validation_heads_markdown(cfg: dict, rows: list) -> str:
-    """rows: [(override, {head: {"val", "accuracy", "balanced_accuracy"}})] of `experiment.validate_heads`."""
+    """rows: [(override, {head: {"val", "accuracy", "balanced_accuracy"}})] of `experiment.validate_heads` (the heads
+    compared: those of the first row)."""
+    compared = [h for h in HEADS if rows and h in rows[0][1]]
     text = [f"# Head settings chosen on the validation split (config `{cfg['name']}`)", "",
             "Heads fitted on each head's train split, scored on its validation split (spatially disjoint, "
             "collect.head_splits); the test split is not read. Defaults: "
             f"features `{cfg['features']}`, relu_logits {cfg['heads']['relu_logits']}, weight_decay {cfg['heads']['weight_decay']}.", "",
-            "| override | " + " | ".join(f"{TITLES[h]} val accuracy % (balanced)" for h in HEADS) + " |",
-            "|---|" + "---|" * len(HEADS)]
+            "| override | " + " | ".join(f"{TITLES[h]} val accuracy % (balanced)" for h in compared) + " |",
+            "|---|" + "---|" * len(compared)]
     for over, row in rows:
         text.append(f"| {over or 'defaults'} | " + " | ".join(
-            f"{100 * row[h]['accuracy']:.1f} ({100 * row[h]['balanced_accuracy']:.1f}), n = {row[h]['val']}" for h in HEADS) + " |")
+            f"{100 * row[h]['accuracy']:.1f} ({100 * row[h]['balanced_accuracy']:.1f}), n = {row[h]['val']}" for h in compared) + " |")
     return "\n".join(text) + "\n"

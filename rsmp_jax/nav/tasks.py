@@ -61,14 +61,14 @@ def table4_tasks(b: bld.Building, cfg: dict, seeds: int, room: int = None, seed:
     return tasks
 
 
-def figure10_tasks(b: bld.Building, cfg: dict, seeds: int, goals: tuple = None, seed: int = None) -> list:
-    """Room 1 -> 2 -> 3 -> 4 (or the regions `goals`, in order): start in Room 1's aisle A,
+def figure10_tasks(b: bld.Building, cfg: dict, seeds: int, goals: tuple = None, seed: int = None, start: int = 1) -> list:
+    """Room 1 -> 2 -> 3 -> 4 (or the regions `goals`, in order): start in Room `start`'s (1) aisle A,
     runs.room_start_depth m in from the door, facing out (seeds from runs.seed or `seed`)."""
-    r1 = b.room(1)
+    r1 = b.room(start)
     goals = tuple(b.room(k).aisle_a.name for k in (2, 3, 4)) if goals is None else tuple(goals)
     seed = cfg["runs"]["seed"] if seed is None else seed
     into = r1.aisle_a.direction()
-    name = "->".join(["R1"] + [g[:-1] if g.endswith("A") else g for g in goals])
+    name = "->".join([f"R{start}"] + [g[:-1] if g.endswith("A") else g for g in goals])
     tasks = []
     for s in range(seeds):
         rng = np.random.default_rng([seed, s, 99])
