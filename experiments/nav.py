@@ -115,6 +115,9 @@ SIZES = {
 # many-building run's test): the third run's candidates were made after tracing the second run's test failures,
 # which used runs.seed 1215, so its seed-1215 test runs are not independent of them
 SIZES["buildings_fresh"] = SIZES["buildings"]
+# `srm_fine_layout`: `srm_fine`'s collection with the pooling its validation chose (`layout`, sliced from the layout4
+# cache: cache_features), for `rsmp nav train` / `run --table3-only` with --work data/nav/srm_fine
+SIZES["srm_fine_layout"] = SIZES["srm_fine"]
 # `rsmp nav validate --heads-only --config experiments/nav.py:srm_fine`: the SRM head's settings compared on its
 # validation split only (compare: the SRM alone; the layout4 cache sliced to `layout`, weight decay, epochs)
 VALIDATION_SRM = dict(VALIDATION, compare=["srm"], heads=[dict(), dict(features="layout"), dict(weight_decay=1e-3),
@@ -137,7 +140,7 @@ def get_config(arg: str = "small") -> dict:
     return dict(
         name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL,
         runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4}.get(arg, RUNS["seed"])),
-        validation=VALIDATION_SRM if arg == "srm_fine" else VALIDATION, collect=SIZES[arg],
+        validation=VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION, collect=SIZES[arg],
         buildings=BUILDINGS4 if arg == "buildings4" else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
@@ -158,4 +161,4 @@ def get_config(arg: str = "small") -> dict:
         # `medium` set's SRM images the SRM head reached 68.9% (halves) vs 77.6% (layout) test accuracy
         features="layout4" if arg in ("srm", "srm_fine") else "layout",
         seed=0,
-    )
+    ) | (dict(cache_features="layout4") if arg == "srm_fine_layout" else {})

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rsmp_jax.errors import UserError
-from rsmp_jax.nav import collect, efficientnet, torch_weights
+from rsmp_jax.nav import collect, efficientnet, experiment, torch_weights
 
 FIXTURE = os.path.join(os.path.dirname(__file__), "fixtures", "nav_efficientnet_lite0_features.npz")
 
@@ -107,6 +107,8 @@ def test_fixed_input_matches_stored_features(params, features_224):
     layout4 = np.asarray(collect._features(params, x, "layout4"))
     assert maps[4].shape == (1, 56, 56, 24) and layout4.shape == (1, layout.shape[1] + 112 * 24)
     np.testing.assert_allclose(layout4, np.concatenate([layout, strips(maps[4])], -1), rtol=1e-4, atol=1e-5)
+    # a layout4 cache holds the layout features (experiment.pooled_view; cache_features in a config)
+    np.testing.assert_allclose(experiment.pooled_view(layout4, "layout4", "layout", (224, 224)), layout, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(maps[32].mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
 
 
@@ -251,6 +253,16 @@ def test_feature_cache_from_another_network_is_refused(tmp_path, params):
         collect.load_dataset(path, params, "halves")
     with pytest.raises(UserError, match="not found"):
         collect.load_dataset(str(tmp_path / "missing.npz"), params)
+    # a config with cache_features reads a layout4 cache as its `layout` features (128 x 128: 5632 of 7168)
+    feats = np.arange(2 * 7168, dtype=np.float32).reshape(2, 7168)
+    cache4 = {"network": efficientnet.fingerprint("layout4"), "weights": efficientnet.weights_digest(params)}
+    collect.save_dataset(str(tmp_path / "dataset.npz"), {"features": feats}, cache4)
+    cfg = {"features": "layout", "cache_features": "layout4", "camera": {"width": 128, "height": 128}}
+    arrays, meta = experiment.base_dataset(cfg, str(tmp_path), params)
+    np.testing.assert_array_equal(arrays["features"], feats[:, :5632])
+    assert meta["network"] == efficientnet.fingerprint("layout")
+    with pytest.raises(UserError, match="another network"):
+        experiment.base_dataset({k: v for k, v in cfg.items() if k != "cache_features"}, str(tmp_path), params)
 
 
 def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):

@@ -105,12 +105,24 @@ def _save_heads(path, tree, meta):
     write_npz(path, dict(meta=np.array(json.dumps(meta)), **out))
 
 
+def base_dataset(cfg: dict, work: str, params) -> tuple:
+    """-> (arrays, meta) of work/dataset.npz with features of pooling cfg["features"]: sliced
+    (pooled_view) from a cache of pooling cfg["cache_features"] where the config names one (a
+    `layout4` cache holds `layout`, `halves` and `mean`), else the cache's own."""
+    source = cfg.get("cache_features", cfg["features"])
+    arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, source)
+    if source == cfg["features"]:
+        return arrays, meta
+    feats = pooled_view(arrays["features"], source, cfg["features"], (cfg["camera"]["width"], cfg["camera"]["height"]))
+    return dict(arrays, features=feats), dict(meta, network=efficientnet.fingerprint(cfg["features"]))
+
+
 def train(cfg: dict, work: str, params=None) -> dict:
     """Fit the three heads on the cached features: work/heads_eval.npz on each head's train split
     (best validation accuracy; Table 3 tests these), work/heads.npz with the same settings on all
     of the head's images (the heads the robot drives with). Returns the evaluation fits' logs."""
     params = params or efficientnet.load_params(cfg.get("weights"))
-    arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
+    arrays, meta = base_dataset(cfg, work, params)
     splits = splits_of(arrays, cfg)
     key = jax.random.PRNGKey(cfg["seed"])
     evaluation, deployed, logs = {}, {}, {}
@@ -273,16 +285,17 @@ def validate_heads(cfg: dict, work: str, params=None) -> list:
     validation accuracy and balanced accuracy of heads fitted on the train split; only the heads
     cfg["validation"]["compare"] names (default all three)."""
     params = params or efficientnet.load_params(cfg.get("weights"))
-    arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
-    if cfg["features"] not in ("layout", "layout4"):
+    source = cfg.get("cache_features", cfg["features"])
+    arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, source)
+    if source not in ("layout", "layout4"):
         raise UserError(f"{work}/dataset.npz: the pooling comparison needs a `layout` or `layout4` feature cache "
-                        f"(this one: {cfg['features']})")
+                        f"(this one: {source})")
     splits = splits_of(arrays, cfg)
     key = jax.random.PRNGKey(cfg["seed"])
     rows = []
     for over in cfg["validation"]["heads"]:
         hcfg = dict(cfg["heads"], **{k: v for k, v in over.items() if k != "features"})
-        feats = pooled_view(arrays["features"], cfg["features"], over.get("features", cfg["features"]),
+        feats = pooled_view(arrays["features"], source, over.get("features", cfg["features"]),
                             (cfg["camera"]["width"], cfg["camera"]["height"]))
         view = dict(arrays, features=feats)
         row = {}
@@ -335,7 +348,7 @@ def run(cfg: dict, work: str, out: str, params=None, closed: bool = True) -> dic
     params = params or efficientnet.load_params(cfg.get("weights"))
     models, meta, loop_cfg = loop_setup(cfg, work, params)
     head_params, relu = models["heads"], cfg["heads"]["relu_logits"]
-    arrays, _ = col.load_dataset(os.path.join(work, "dataset.npz"), params, cfg["features"])
+    arrays, _ = base_dataset(cfg, work, params)
     os.makedirs(out, exist_ok=True)
     seeds = cfg["collect"]["seeds"]
     summary = {"config": cfg["name"], "table3": {}, "table4": {}, "figure10": {}, "variants": []}
