@@ -15,11 +15,11 @@ SECTIONS = {
     "camera": ({"width", "height", "hfov_deg", "height_m", "max_depth"}, set()),
     "robot": ({"radius", "dt", "noise_scale", "noise_yaw"}, set()),
     "control": ({"speed", "correct_forward", "strafe", "correct_rate", "turn_rate", "localise", "confirm",
-                 "rrm_min_prob", "rrm_expected", "arrive_confirm", "arrive_steps", "relocalise", "look_around"}, set()),
+                 "rrm_min_prob", "rrm_expected", "rrm_window", "arrive_confirm", "arrive_steps", "relocalise", "look_around"}, set()),
     "runs": ({"table4_room", "approach", "offset", "yaw_deg", "room_start_depth", "seed"}, set()),
-    "validation": ({"rooms", "seed", "seeds", "control", "heads"}, set()),
+    "validation": ({"rooms", "seed", "seeds", "control", "heads"}, {"compare"}),
     "buildings": ({"seed", "test", "shapes", "rooms", "table4_seeds", "figure10_seeds", "max_steps", "control",
-                   "validation_rooms"}, set()),
+                   "validation_rooms", "validation_tours"}, set()),
     "collect": ({"prm_spacing", "circle_headings", "rr_poses", "none_poses", "srm_spacing", "srm_per_state",
                  "epochs", "seeds", "variants", "variant_loop", "max_steps", "batch", "variant"}, {"srm_grid"}),
     "heads": ({"lr", "epochs", "batch", "relu_logits", "weight_decay", "protocols"}, set()),
@@ -44,7 +44,7 @@ def check_config(cfg, where: str) -> None:
         raise UserError(f"{where}: get_config must return a dict, got {type(cfg).__name__}")
     if "model" in cfg and "building" not in cfg:
         raise UserError(f"{where}: a map-prediction config; `rsmp nav` takes a nav config (experiments/nav.py:NAME)")
-    _check_keys(cfg, SECTIONS, (), where, "")
+    _check_keys(cfg, SECTIONS, {"cache_features"}, where, "")
     for section, keys in SECTIONS.items():
         if keys is None:
             continue
