@@ -34,26 +34,31 @@ def register(subparsers) -> None:
     p.set_defaults(run=run_figures)
 
 
+def _out_dir(args) -> str:
+    """--out, or the protocol's default results folder."""
+    from rsmp_jax.eval.tables import results_dir
+
+    return args.out or results_dir(args.protocol)
+
+
 def run_tables(args) -> None:
     from rsmp_jax.configs import load_attribute
-    from rsmp_jax.eval.tables import results_dir, write_tables
+    from rsmp_jax.eval.tables import write_tables
 
-    out = args.out or results_dir(args.protocol)
-    for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, out):
+    for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, _out_dir(args)):
         print(f"wrote {path}")
 
 
 def run_ablation(args) -> None:
     from rsmp_jax.campaign.ablation import run_ablation as run
     from rsmp_jax.errors import UserError
-    from rsmp_jax.eval.tables import results_dir
 
     try:
         seeds = tuple(int(s) for s in args.seeds.split(",") if s.strip())
     except ValueError:
         raise UserError(f"--seeds: expected comma-separated integers, got {args.seeds!r}") from None
     variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
-    for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=args.out or results_dir(args.protocol), records=args.records,
+    for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=_out_dir(args), records=args.records,
                     seeds=seeds, variants=variants, progress=not args.no_progress):
         print(f"wrote {path}")
 
@@ -63,9 +68,8 @@ def run_figures(args) -> None:
 
     from rsmp_jax.campaign.figures import comparison_figure, episode_figure
     from rsmp_jax.eval.figures import PANELS
-    from rsmp_jax.eval.tables import results_dir
 
-    out = Path(args.out or results_dir(args.protocol))
+    out = Path(_out_dir(args))
     (figure8, _), (figure9, _) = PANELS
     for path in (comparison_figure(args.runs, args.protocol, out / figure8, seed=args.seed),
                  episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)):

@@ -107,10 +107,10 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         return params, state
 
     def conv_bn_relu(params, state, name, x, train):
-        """ReLU(BN(conv1x1(x))) with params[name], params[name + "_bn"]; updates state in place."""
-        y = _pointwise(x.shape[-1]).apply(params[name], x)
-        y, state[f"{name}_bn"] = bn.apply(params[f"{name}_bn"], state[f"{name}_bn"], y, train=train)
-        return jax.nn.relu(y)
+        """ReLU(BN(conv1x1(x))) with params[name], params[name + "_bn"] -> (y, new BN statistics)."""
+        y, stats = bn.apply(params[f"{name}_bn"], state[f"{name}_bn"], _pointwise(x.shape[-1]).apply(params[name], x),
+                            train=train)
+        return jax.nn.relu(y), stats
 
     def modules(params, x, inputs):
         """The paper's layer on x -> (y, aux)."""
@@ -129,11 +129,11 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         if body == "paper":
             y, aux = modules(params, x, inputs)
             return y, state, aux
-        new_state = dict(state)
-        t = conv_bn_relu(params, new_state, "trans", x, train)
+        t, trans_stats = conv_bn_relu(params, state, "trans", x, train)
         y, aux = modules(params, t, inputs)
         if semantic and spatial and aggregation == "parallel":
             y = y + t            # theirs: (Z_se(T) + T) + (Z_sp(T) + T)
-        return conv_bn_relu(params, new_state, "back", y + t, train), new_state, aux
+        out, back_stats = conv_bn_relu(params, state, "back", y + t, train)
+        return out, {"trans_bn": trans_stats, "back_bn": back_stats}, aux
 
     return BlockHook(init, apply)
