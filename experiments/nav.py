@@ -8,6 +8,8 @@
                                                        # many generated buildings: collect -> train -> run in each
     rsmp nav buildings --config experiments/nav.py:buildings_fresh --work data/nav/buildings --out experiments/results/nav/buildings_fresh
                                                        # the same on fresh test seeds
+    rsmp nav buildings --config experiments/nav.py:buildings5 --work data/nav/buildings5 --out experiments/results/nav/buildings5
+                                                       # the fifth run: a larger 3RM collection in every building
 
 The paper's building (Figure 9): one corridor, four rooms, two aisles a room (room "x": metres along
 the corridor from its start; side +1: its left = north). Rooms 1..4 are laid
@@ -132,6 +134,12 @@ CHOSEN3 = dict(CHOSEN2, confirm=1, rrm_min_prob=0.3)
 BUILDINGS4 = dict(BUILDINGS, validation_tours=2, control=[CHOSEN3, dict(CHOSEN3, rrm_window=3, rrm_expected=True)])
 SIZES["buildings4"] = SIZES["buildings"]
 FRESH_SEED4 = 1217
+# `buildings5` (fifth run): the fourth run's buildings, validation set and candidates with a stronger 3RM: its
+# collection at the sizes the single-building `small` set uses (rr_poses 60, none_poses 600, against 25 / 300; the
+# fourth run's test failures were all 3RM door / corner decisions, with oracle perception 55/55), everything else as
+# `buildings`; fresh collections and heads (its own --work folder) and test seeds FRESH_SEED5, never run before
+SIZES["buildings5"] = dict(SIZES["buildings"], rr_poses=60, none_poses=600)
+FRESH_SEED5 = 1218
 
 
 def get_config(arg: str = "small") -> dict:
@@ -139,9 +147,10 @@ def get_config(arg: str = "small") -> dict:
         raise KeyError(f"unknown nav config {arg!r}; known: {sorted(SIZES)}")
     return dict(
         name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL,
-        runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4}.get(arg, RUNS["seed"])),
+        runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4,
+                              "buildings5": FRESH_SEED5}.get(arg, RUNS["seed"])),
         validation=VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION, collect=SIZES[arg],
-        buildings=BUILDINGS4 if arg == "buildings4" else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
+        buildings=BUILDINGS4 if arg in ("buildings4", "buildings5") else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
         # training set (86% train accuracy; 3RM test 85.1% with it vs 92.0% without on the `medium` set)

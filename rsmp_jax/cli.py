@@ -7,6 +7,7 @@ The stages, in the order data flows through them (each command's --help says mor
   train                        a map predictor: RSMPNet M0-M5 or a baseline, chosen by a config
   eval, predict, ship          scores on a split (mIoU, mF1, mAcc); predictions for maps or a recording (by
                                default with the shipped model); installing a run as the shipped model
+  knockout                     a trained model scored with its relationship modules switched off
   ablation, tables             every run of the paper's Tables 1-3, and the tables
   nav                          the navigation system: collect images, train heads, run closed loop
 

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from rsmp_jax.eval.knockout import knocked_out, knockout_settings
 from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
 from rsmp_jax.graph.pooling import MODES, pool_labels, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
@@ -216,3 +217,24 @@ def test_relationship_layer_single_modules():
     assert set(params) == {"spatial"} and aux == {}
     with pytest.raises(ValueError):
         relationship_layer(False, False)
+
+
+def test_knocked_out_module_leaves_the_other_branch_exactly():
+    """rsmp knockout: zeroing a module's Theta removes its branch and nothing else (paper body)."""
+    h, w = 4, 4
+    maps, _, x, _ = inputs(h, w, seed=9, b=1)
+    layer = relationship_layer(True, True)
+    params, state = layer.init(jax.random.key(4), (h, w, D), maps["hard"].shape[1:])
+    tree = {"hooks": {"up0": params, "layer1": params}, "head": {"w": jnp.ones(3)}}
+    apply = jax.jit(lambda p, x, m: layer.apply(p, state, x, m, train=False)[0])
+    no_se = knocked_out(tree, ["up0"], "semantic")
+    p = params["spatial"]
+    want = x + jax.nn.relu(spatial_propagate_dense(layer_norm_apply(p["ln"], x) @ p["theta"]))
+    np.testing.assert_allclose(apply(no_se["hooks"]["up0"], x, maps["hard"]), want, atol=1e-5)
+    both = knocked_out(no_se, ["up0"], "spatial")["hooks"]["up0"]
+    np.testing.assert_array_equal(apply(both, x, maps["hard"]), x)
+    assert no_se["hooks"]["layer1"] is params and np.all(params["semantic"]["theta"] != 0)   # others untouched
+    names = [name for name, _, _ in knockout_settings(tree)]
+    assert names == ["every module on", "SeGRM off at every block", "SpGRM off at every block",
+                     "both off at every block", "SeGRM off at layer1", "SpGRM off at layer1",
+                     "SeGRM off at up0", "SpGRM off at up0"]   # the network's order, not the dict's

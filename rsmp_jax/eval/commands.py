@@ -35,6 +35,13 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="default: rsmp_jax/pretrained/ of the package")
     p.set_defaults(run=run_ship)
 
+    p = subparsers.add_parser("knockout", help="score a trained model with each relationship module (SeGRM, SpGRM) "
+                                               "switched off, everywhere and block by block (nothing retrained)")
+    p.add_argument("--run-dir", default=None, help="a run directory or a shipped-model folder; default: the shipped model")
+    p.add_argument("--split", default="val")
+    p.add_argument("--out", default=None, help="Markdown path (the JSON beside it); default: print only")
+    p.set_defaults(run=run_knockout)
+
 
 def run_eval(args) -> None:
     from rsmp_jax.errors import UserError
@@ -68,3 +75,20 @@ def run_ship(args) -> None:
     out = ship_run(args.run_dir, args.out)
     print(f"installed {args.run_dir} as the shipped model: {out} ({(out / MODEL).stat().st_size / 1e6:.1f} MB "
           f"model.npz, config.json, metrics-test.json, README.md); commit it with `git add {out}`")
+
+
+def run_knockout(args) -> None:
+    from pathlib import Path
+
+    from rsmp_jax.eval.knockout import knockout, knockout_table
+    from rsmp_jax.files import check_writable, write_json, write_text
+
+    if args.out is not None:
+        check_writable(args.out, "--out", folder=False)
+    result = knockout(args.run_dir, args.split)
+    text = knockout_table(result, f"Relationship modules switched off: {result['config']} on {args.split}")
+    sys.stdout.write(text)
+    if args.out is not None:
+        write_text(args.out, text)
+        write_json(Path(args.out).with_suffix(".json"), result)
+        print(f"wrote {args.out} and its .json")
