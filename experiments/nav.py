@@ -139,6 +139,13 @@ FRESH_SEED4 = 1217
 # fourth run's test failures were all 3RM door / corner decisions, with oracle perception 55/55), everything else as
 # `buildings`; fresh collections and heads (its own --work folder) and test seeds FRESH_SEED5, never run before
 SIZES["buildings5"] = dict(SIZES["buildings"], rr_poses=60, none_poses=600)
+# `srm_hires`: `srm_exact`'s collection rendered at 224 x 224 (EfficientNet-Lite0's own input size) instead of
+# 128 x 128: the SRM's remaining errors are the centre lateral bin against a side bin at the right heading, which a
+# sharper view of the corridor's edges may separate. Chosen against `srm_exact` on the SRM's validation split only
+# (VALIDATION_SRM_ONLY for both), then read once on test
+SIZES["srm_hires"] = SIZES["srm_exact"]
+HIRES_CAMERA = dict(CAMERA, width=224, height=224)
+VALIDATION_SRM_ONLY = dict(VALIDATION, compare=["srm"], heads=[dict()])
 FRESH_SEED5 = 1218
 
 
@@ -146,10 +153,11 @@ def get_config(arg: str = "small") -> dict:
     if arg not in SIZES:
         raise KeyError(f"unknown nav config {arg!r}; known: {sorted(SIZES)}")
     return dict(
-        name=arg, building=BUILDING, camera=CAMERA, robot=ROBOT, control=CONTROL,
+        name=arg, building=BUILDING, camera=HIRES_CAMERA if arg == "srm_hires" else CAMERA, robot=ROBOT, control=CONTROL,
         runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4,
                               "buildings5": FRESH_SEED5}.get(arg, RUNS["seed"])),
-        validation=VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION, collect=SIZES[arg],
+        validation=(VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION_SRM_ONLY if arg in ("srm_exact", "srm_hires")
+                    else VALIDATION), collect=SIZES[arg],
         buildings=BUILDINGS4 if arg in ("buildings4", "buildings5") else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
