@@ -139,14 +139,14 @@ FRESH_SEED4 = 1217
 # fourth run's test failures were all 3RM door / corner decisions, with oracle perception 55/55), everything else as
 # `buildings`; fresh collections and heads (its own --work folder) and test seeds FRESH_SEED5, never run before
 SIZES["buildings5"] = dict(SIZES["buildings"], rr_poses=60, none_poses=600)
+FRESH_SEED5 = 1218
 # `srm_hires`: `srm_exact`'s collection rendered at 224 x 224 (EfficientNet-Lite0's own input size) instead of
 # 128 x 128: the SRM's remaining errors are the centre lateral bin against a side bin at the right heading, which a
 # sharper view of the corridor's edges may separate. Chosen against `srm_exact` on the SRM's validation split only
-# (VALIDATION_SRM_ONLY for both), then read once on test
+# (VALIDATION_SRM_ONLY for both), to be read once on test if chosen (it was not: docs/navigation.md)
 SIZES["srm_hires"] = SIZES["srm_exact"]
 HIRES_CAMERA = dict(CAMERA, width=224, height=224)
 VALIDATION_SRM_ONLY = dict(VALIDATION, compare=["srm"], heads=[dict()])
-FRESH_SEED5 = 1218
 
 
 def get_config(arg: str = "small") -> dict:
