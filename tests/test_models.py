@@ -149,7 +149,11 @@ def m5_step():
         logits, _, aux = model.apply(params, state, batch["map"], train=True)  # what the loss saw
         m, a_obj = aux["full"]["m"], aux["full"]["a_obj"]
         bce = (relation_bce(m, a_obj, batch["labels"], None, "zero"), relation_bce_dense(m, a_obj, batch["labels"]))
-        return loss, new_state, metrics, grads, logits, m, bce
+        # eval mode (batch norm on running statistics): two traces agree to float32 rounding there
+        _, (_, eval_metrics) = model.loss(params, state, batch, train=False)
+        eval_aux = model.apply(params, state, batch["map"], train=False)[2]["full"]
+        eval_bce = (eval_metrics["relation_bce"], relation_bce(eval_aux["m"], eval_aux["a_obj"], batch["labels"], None, "zero"))
+        return loss, new_state, metrics, grads, logits, m, bce + eval_bce
 
     # the same program with LLVM's slow optimisations off: half the compile time of a test that
     # runs it once (the numerics are XLA's either way; the tolerances below are float32's)
@@ -158,14 +162,16 @@ def m5_step():
 
 
 def test_m5_loss_is_lambda_ce_plus_relation_bce(m5_step):
-    model, _, _, _, (loss, _, metrics, _, _, m, (fast_bce, dense_bce)) = m5_step
+    model, _, _, _, (loss, _, metrics, _, _, m, (fast_bce, dense_bce, loss_bce_eval, fast_bce_eval)) = m5_step
     lam = model.config["lambda"]
     np.testing.assert_allclose(loss, lam * metrics["ce"] + (1 - lam) * metrics["relation_bce"], rtol=1e-6)
     # the fast relationship loss (hard M_p, class counts) equals the N x N formula on the same aux
     np.testing.assert_allclose(fast_bce, dense_bce, rtol=1e-5)
-    # the loss's own forward is a second trace of the same network: batch norm over 2 values per
-    # channel at the 1 x 1 bottleneck (layer4, lat4) amplifies float32 rounding between the two
-    np.testing.assert_allclose(metrics["relation_bce"], fast_bce, rtol=1e-3)
+    # the loss's L_A is the one on the `full` block's aux. Checked in eval mode: in training mode the
+    # loss's forward is a second trace whose batch norm over 2 values per channel at the 1 x 1
+    # bottleneck amplifies float32 rounding (0.2 % apart on one machine, well inside on another)
+    np.testing.assert_allclose(loss_bce_eval, fast_bce_eval, rtol=1e-5)
+    np.testing.assert_allclose(metrics["relation_bce"], fast_bce, rtol=1e-2)
     assert 2.0 < float(metrics["ce"]) < 6.0 and np.isfinite(float(loss))
     m = np.asarray(m)  # majority pooling at full resolution: one-hot rows where observed, else zero
     assert set(np.unique(m.sum(-1))) <= {0.0, 1.0} and m.sum() > 0
