@@ -1,6 +1,6 @@
 """Which relationship modules does a trained model use? Score it with modules switched off.
 
-    result = knockout(source, "val")   # {"rows": [{"name", "layers", "module", "all", "unobserved"}, ...]}
+    result = knockout(source, "val")   # {"rows": [{"name", "blocks", "modules", "all", "unobserved"}, ...]}
 
 A module (SeGRM "semantic" or SpGRM "spatial") is switched off at a block by zeroing its Theta:
 Z = ReLU(softmax(A) LN(X) Theta) is then exactly 0, so the layer's sum loses that branch and keeps
@@ -87,4 +87,3 @@ def knockout_table(result: dict, title: str) -> str:
             cells += [fmt(value, "mIoU"), f"{100 * (value - base[subset]['mIoU']):+.2f}"]
         lines.append(f"| {row['name']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
