@@ -147,6 +147,13 @@ FRESH_SEED5 = 1218
 SIZES["srm_hires"] = SIZES["srm_exact"]
 HIRES_CAMERA = dict(CAMERA, width=224, height=224)
 VALIDATION_SRM_ONLY = dict(VALIDATION, compare=["srm"], heads=[dict()])
+# `srm_mirror`: `srm_exact`'s collection (the same poses and images) plus each SRM view flipped left-right, whose
+# state is the mirrored one (regions.mirror_state: PLOR <-> PROL, PCOC itself); heads.mirror fits the SRM on its
+# training images and their mirrors (twice the images a state, and a left-right symmetric training set for the
+# centre-against-side confusions). Compared with the same heads without the mirrors on the SRM's validation split
+# only (the first row: mirror off), to be read once on test if chosen
+SIZES["srm_mirror"] = dict(SIZES["srm_exact"], srm_mirror=True)
+VALIDATION_SRM_MIRROR = dict(VALIDATION_SRM_ONLY, heads=[dict(mirror=False), dict()])
 
 
 def get_config(arg: str = "small") -> dict:
@@ -157,7 +164,7 @@ def get_config(arg: str = "small") -> dict:
         runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4,
                               "buildings5": FRESH_SEED5}.get(arg, RUNS["seed"])),
         validation=(VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION_SRM_ONLY if arg in ("srm_exact", "srm_hires")
-                    else VALIDATION), collect=SIZES[arg],
+                    else VALIDATION_SRM_MIRROR if arg == "srm_mirror" else VALIDATION), collect=SIZES[arg],
         buildings=BUILDINGS4 if arg in ("buildings4", "buildings5") else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
@@ -165,7 +172,7 @@ def get_config(arg: str = "small") -> dict:
         # protocols: the collections (0 PRM, 1 3RM, 2 SRM) each head trains and is tested on; the SRM on its own
         # stations only, as the paper collects it
         heads=dict(lr=3e-3, epochs=SIZES[arg]["epochs"], batch=256, relu_logits=False, weight_decay=1e-4,
-                   protocols=dict(prm=[0, 1, 2], rrm=[0, 1, 2], srm=[2])),
+                   protocols=dict(prm=[0, 1, 2], rrm=[0, 1, 2], srm=[2])) | (dict(mirror=True) if arg == "srm_mirror" else {}),
         # spatially disjoint splits (collect.head_splits): whole `block` m floor blocks (x `sectors` yaw sectors per
         # head: the 3RM's classes are single places, so its units are a block and a 45 degree heading sector), then
         # training images within gap_m AND gap_deg of a val/test image are dropped

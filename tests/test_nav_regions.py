@@ -275,6 +275,36 @@ def test_splits_are_spatially_disjoint_with_a_gap():
     assert collect.near_any(a, np.array([[0.3, 0.0, 0.1]]), 0.5, 15.0).tolist() == [True, False, False]
 
 
+def test_mirrored_srm_views_get_the_mirrored_state_and_only_train_images_are_mirrored():
+    """regions.mirror_state is the state of the pose mirrored about the lane's centre line (offset and
+    heading negated), checked on random corridor poses of both directions; heads.mirror
+    (experiment._fit_rows) adds the mirrors of the rows it is given and of no others."""
+    from rsmp_jax.nav import experiment
+
+    assert [SRM_NAMES[regions.mirror_state(SRM_NAMES.index(n))] for n in ("PLOR", "PCOC", "PROC", "PCOL")] == \
+        ["PROL", "PCOC", "PLOC", "PCOR"]
+    assert regions.mirror_state(np.array([-1, 0, 8])).tolist() == [-1, 8, 0]
+    rng = np.random.default_rng(3)
+    checked = 0
+    for heading in (0.0, np.pi):
+        for _ in range(200):
+            x, d, a = rng.uniform(1.0, 3.0), rng.uniform(-0.8, 0.8), rng.uniform(-0.6, 0.6)  # west of Room 1's door
+            s, m = (regions.pose_state(B, np.array(p)) for p in ((x, YC + d, heading + a), (x, YC - d, heading - a)))
+            if s >= 0 and not regions.near_bin_edge(B, np.array([[x, YC + d, heading + a]])).any():
+                assert m == regions.mirror_state(s), (x, d, a, heading)
+                checked += 1
+    assert checked > 200
+    feats = np.arange(12.0).reshape(6, 2)
+    arrays = dict(features=feats, srm=np.array([0, 1, 5, -1, 4, 3]), mirror_index=np.array([0, 1, 2, 4, 5]),
+                  mirror_features=-feats[[0, 1, 2, 4, 5]])
+    keep = np.array([True, False, True, False, False, True])
+    x, y = experiment._fit_rows(arrays, "srm", keep, {"mirror": True})
+    assert y.tolist() == [0, 5, 3, 8, 3, 5] and np.array_equal(x, np.concatenate([feats[keep], -feats[keep]]))
+    assert experiment._fit_rows(arrays, "srm", keep, {})[1].tolist() == [0, 5, 3]
+    with pytest.raises(UserError, match="srm_mirror"):
+        experiment._fit_rows(dict(features=feats, srm=arrays["srm"]), "srm", keep, {"mirror": True})
+
+
 def test_building_variants_differ_and_stay_valid():
     v = bld.make_building(bld.variant(CFG["building"], 7))
     assert [r.style for r in v.rooms] != [r.style for r in B.rooms] or v.lighting != B.lighting

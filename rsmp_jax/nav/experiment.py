@@ -61,6 +61,11 @@ def _collect_one(env, cfg, params, seed, sizes, desc):
     labels = col.label_poses(b, poses)
     feats = col.extract_features(params, env["render"], poses, cfg["collect"]["batch"], cfg["features"], desc=desc)
     arrays = dict(features=feats, poses=poses, protocol=protocol, **labels)
+    if sizes.get("srm_mirror"):  # the SRM collection's views flipped left-right (heads.mirror trains on them)
+        idx = np.flatnonzero((protocol == 2) & (labels["srm"] >= 0))
+        arrays["mirror_index"] = idx
+        arrays["mirror_features"] = col.extract_features(params, lambda p: env["render"](p)[:, :, ::-1], poses[idx],
+                                                         cfg["collect"]["batch"], cfg["features"], desc=f"{desc}, SRM mirrored")
     return arrays, col.meta_for(params, cfg["features"], cfg["camera"], b)
 
 
@@ -92,6 +97,21 @@ def _labelled(arrays, head, protocols=(0, 1, 2)):
     return arrays["features"][keep], arrays[head][keep]
 
 
+def _fit_rows(arrays: dict, head: str, keep: np.ndarray, hcfg: dict) -> tuple:
+    """(features, labels) a head fits on: the images `keep` (N,) bool and, for the SRM with
+    hcfg["mirror"], the left-right mirrored views of those same images (collect.srm_mirror),
+    labelled regions.mirror_state; held-out images' mirrors never enter."""
+    x, y = arrays["features"][keep], arrays[head][keep]
+    if head != "srm" or not hcfg.get("mirror"):
+        return x, y
+    if "mirror_features" not in arrays:
+        raise UserError("heads.mirror needs the mirrored SRM views in the feature cache: set collect.srm_mirror "
+                        "and re-run `rsmp nav collect`")
+    rows = keep[arrays["mirror_index"]]
+    return (np.concatenate([x, arrays["mirror_features"][rows]]),
+            np.concatenate([y, regions.mirror_state(arrays["srm"][arrays["mirror_index"][rows]])]))
+
+
 def splits_of(arrays: dict, cfg: dict) -> dict:
     """The spatially disjoint per-head splits of a dataset (collect.head_splits)."""
     return col.head_splits(arrays, cfg["split"], cfg["heads"]["protocols"])
@@ -113,8 +133,16 @@ def base_dataset(cfg: dict, work: str, params) -> tuple:
     arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, source)
     if source == cfg["features"]:
         return arrays, meta
-    feats = pooled_view(arrays["features"], source, cfg["features"], (cfg["camera"]["width"], cfg["camera"]["height"]))
-    return dict(arrays, features=feats), dict(meta, network=efficientnet.fingerprint(cfg["features"]))
+    return (_pooled_arrays(arrays, source, cfg["features"], cfg["camera"]),
+            dict(meta, network=efficientnet.fingerprint(cfg["features"])))
+
+
+def _pooled_arrays(arrays: dict, source: str, pooling: str, camera: dict) -> dict:
+    """`arrays` with its features (and mirrored SRM features) in pooling `pooling` (pooled_view)."""
+    size = (camera["width"], camera["height"])
+    return dict(arrays, features=pooled_view(arrays["features"], source, pooling, size),
+                **({"mirror_features": pooled_view(arrays["mirror_features"], source, pooling, size)}
+                   if "mirror_features" in arrays else {}))
 
 
 def train(cfg: dict, work: str, params=None) -> dict:
@@ -127,13 +155,14 @@ def train(cfg: dict, work: str, params=None) -> dict:
     key = jax.random.PRNGKey(cfg["seed"])
     evaluation, deployed, logs = {}, {}, {}
     for k, head in enumerate(HEADS):
-        x, y = _subset(arrays, splits, head, 0)
+        x, y = _fit_rows(arrays, head, splits[head] == 0, cfg["heads"])
         if len(y) == 0:
             raise UserError(f"{work}/dataset.npz: no training images for the {TITLES[head]}")
         n = len(meta["names"][head])
         evaluation[head], logs[head] = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, n), jax.random.fold_in(key, 2 * k + 1),
                                                  (x, y), _subset(arrays, splits, head, 1), cfg["heads"])
-        xa, ya = _labelled(arrays, head, cfg["heads"]["protocols"][head])
+        xa, ya = _fit_rows(arrays, head, (arrays[head] >= 0) & np.isin(arrays["protocol"], cfg["heads"]["protocols"][head]),
+                           cfg["heads"])
         deployed[head], _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), xa, n), jax.random.fold_in(key, 2 * k + 1),
                                       (xa, ya), (xa[:0], ya[:0]), cfg["heads"])
     sizes = {h: {name: int((splits[h] == v).sum()) for v, name in ((0, "train"), (1, "val"), (2, "test"), (-1, "unused"))}
@@ -295,14 +324,12 @@ def validate_heads(cfg: dict, work: str, params=None) -> list:
     rows = []
     for over in cfg["validation"]["heads"]:
         hcfg = dict(cfg["heads"], **{k: v for k, v in over.items() if k != "features"})
-        feats = pooled_view(arrays["features"], source, over.get("features", cfg["features"]),
-                            (cfg["camera"]["width"], cfg["camera"]["height"]))
-        view = dict(arrays, features=feats)
+        view = _pooled_arrays(arrays, source, over.get("features", cfg["features"]), cfg["camera"])
         row = {}
         for k, head in enumerate(HEADS):
             if head not in cfg["validation"].get("compare", HEADS):
                 continue
-            x, y = _subset(view, splits, head, 0)
+            x, y = _fit_rows(view, head, splits[head] == 0, hcfg)
             xv, yv = _subset(view, splits, head, 1)
             p, _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, len(meta["names"][head])),
                              jax.random.fold_in(key, 2 * k + 1), (x, y), (xv, yv), hcfg)

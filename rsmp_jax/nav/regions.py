@@ -34,6 +34,13 @@ SRM_NAMES = tuple(f"P{p}O{o}" for p in ("L", "C", "R") for o in ("R", "C", "L"))
 NONE = "none"
 
 
+def mirror_state(state):
+    """SRM state ids (any shape; -1 = undefined stays -1) of the left-right mirrored views:
+    P{L,C,R}O{R,C,L} -> P{R,C,L}O{L,C,R}, i.e. id 3 p + o -> 3 (2 - p) + (2 - o) = 8 - id."""
+    state = np.asarray(state)
+    return np.where(state >= 0, len(SRM_NAMES) - 1 - state, state)
+
+
 @dataclass(frozen=True)
 class RotationRegion:
     name: str
