@@ -153,7 +153,11 @@ VALIDATION_SRM_ONLY = dict(VALIDATION, compare=["srm"], heads=[dict()])
 # centre-against-side confusions). Compared with the same heads without the mirrors on the SRM's validation split
 # only (the first row: mirror off), to be read once on test if chosen
 SIZES["srm_mirror"] = dict(SIZES["srm_exact"], srm_mirror=True)
-VALIDATION_SRM_MIRROR = dict(VALIDATION_SRM_ONLY, heads=[dict(mirror=False), dict()])
+# `srm_mirror_wd`: `srm_mirror` with weight decay 1e-3, the best row of that validation (95.4 % against 95.1 % for the
+# defaults: one image of 324); same collection (--work data/nav/srm_mirror)
+SIZES["srm_mirror_wd"] = SIZES["srm_mirror"]
+VALIDATION_SRM_MIRROR = dict(VALIDATION_SRM_ONLY, heads=[dict(mirror=False), dict(), dict(weight_decay=1e-3),
+                                                          dict(weight_decay=1e-2), dict(epochs=300)])
 
 
 def get_config(arg: str = "small") -> dict:
@@ -164,7 +168,7 @@ def get_config(arg: str = "small") -> dict:
         runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4,
                               "buildings5": FRESH_SEED5}.get(arg, RUNS["seed"])),
         validation=(VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION_SRM_ONLY if arg in ("srm_exact", "srm_hires")
-                    else VALIDATION_SRM_MIRROR if arg == "srm_mirror" else VALIDATION), collect=SIZES[arg],
+                    else VALIDATION_SRM_MIRROR if arg.startswith("srm_mirror") else VALIDATION), collect=SIZES[arg],
         buildings=BUILDINGS4 if arg in ("buildings4", "buildings5") else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
@@ -172,7 +176,8 @@ def get_config(arg: str = "small") -> dict:
         # protocols: the collections (0 PRM, 1 3RM, 2 SRM) each head trains and is tested on; the SRM on its own
         # stations only, as the paper collects it
         heads=dict(lr=3e-3, epochs=SIZES[arg]["epochs"], batch=256, relu_logits=False, weight_decay=1e-4,
-                   protocols=dict(prm=[0, 1, 2], rrm=[0, 1, 2], srm=[2])) | (dict(mirror=True) if arg == "srm_mirror" else {}),
+                   protocols=dict(prm=[0, 1, 2], rrm=[0, 1, 2], srm=[2])) | (dict(mirror=True) if arg.startswith("srm_mirror") else {})
+                   | (dict(weight_decay=1e-3) if arg == "srm_mirror_wd" else {}),
         # spatially disjoint splits (collect.head_splits): whole `block` m floor blocks (x `sectors` yaw sectors per
         # head: the 3RM's classes are single places, so its units are a block and a 45 degree heading sector), then
         # training images within gap_m AND gap_deg of a val/test image are dropped

@@ -19,7 +19,8 @@ or a floor block and a 90 degree yaw sector (the 3RM, whose classes are single p
 training pose within 0.5 m and 15 degrees of a held-out pose is dropped (the gap).
 
 A dataset is an .npz: features (N, F) float32 (F = 1280, 2560 or 5632: efficientnet.features), poses (N, 3), prm / rrm / srm (N,) int labels,
-protocol (N,) int (0 PRM, 1 3RM, 2 SRM), and "meta", a
+protocol (N,) int (0 PRM, 1 3RM, 2 SRM), with sizes["srm_mirror"] also mirror_features (M, F) of the SRM
+collection's labelled views flipped left-right and mirror_index (M,), the rows they flip, and "meta", a
 JSON string with the feature network's fingerprint and weights digest, the camera and the class
 names. `load_dataset` refuses a cache made by another network or weights with a UserError.
 """
