@@ -10,7 +10,7 @@
 # 3. M5 on PROTOCOL (experiments/PROTOCOL.py:m5) for at most TRAIN_S seconds (interrupted then: the run keeps
 #    its last checkpoint, every 1,000 steps on the paper protocol), scored on test -> $OUT/ (config, log,
 #    val curve, test metrics). Resumable: a second call trains the same run directory on.
-# On this CPU machine `OUT=/tmp/gc BENCH_WIDTHS=0.125 BENCH_STEPS=2 bash benchmarks/gpu_check.sh smoke 60`
+# On this CPU machine `OUT=/tmp/gc BENCH_WIDTHS=0.125 BENCH_STEPS=2 PYTHON=.venv/bin/python bash benchmarks/gpu_check.sh smoke 60`
 # runs the same steps in a few minutes.
 set -uo pipefail
 OUT=${OUT:?set OUT to the folder for the results}

@@ -92,8 +92,13 @@ def _subset(arrays, splits, head, split):
     return arrays["features"][keep], arrays[head][keep]
 
 
+def _labelled_mask(arrays, head, protocols=(0, 1, 2)) -> np.ndarray:
+    """(N,) bool: the images of `protocols` where the head's label is defined."""
+    return (arrays[head] >= 0) & np.isin(arrays["protocol"], protocols)
+
+
 def _labelled(arrays, head, protocols=(0, 1, 2)):
-    keep = (arrays[head] >= 0) & np.isin(arrays["protocol"], protocols)
+    keep = _labelled_mask(arrays, head, protocols)
     return arrays["features"][keep], arrays[head][keep]
 
 
@@ -161,8 +166,7 @@ def train(cfg: dict, work: str, params=None) -> dict:
         n = len(meta["names"][head])
         evaluation[head], logs[head] = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, n), jax.random.fold_in(key, 2 * k + 1),
                                                  (x, y), _subset(arrays, splits, head, 1), cfg["heads"])
-        xa, ya = _fit_rows(arrays, head, (arrays[head] >= 0) & np.isin(arrays["protocol"], cfg["heads"]["protocols"][head]),
-                           cfg["heads"])
+        xa, ya = _fit_rows(arrays, head, _labelled_mask(arrays, head, cfg["heads"]["protocols"][head]), cfg["heads"])
         deployed[head], _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), xa, n), jax.random.fold_in(key, 2 * k + 1),
                                       (xa, ya), (xa[:0], ya[:0]), cfg["heads"])
     sizes = {h: {name: int((splits[h] == v).sum()) for v, name in ((0, "train"), (1, "val"), (2, "test"), (-1, "unused"))}
