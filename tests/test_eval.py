@@ -160,6 +160,9 @@ def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
     assert "- M2 > M0: not resolved: m2 - m0 = +19.00 with n = 1, 3" in text  # one seed is not enough
     assert verdict(found, [("m0", "no_prediction")], ("no_prediction",)) == "holds"
     assert verdict(found, [("m0", "no_prediction")]).startswith("not resolved")
+    mixed = verdict(found, [("m5", "m0"), ("m1", "m0"), ("m0", "m5")])  # every pair is named, worst group first
+    assert mixed == ("reversed: m0 - m5 = -10.00 (2 SE = 1.63) (not resolved: m1 - m0 = -1.00 (2 SE = 1.63); "
+                     "holds: m5 - m0 = +10.00 (2 SE = 1.63))")
 
 
 def test_panels_show_several_methods_side_by_side(tmp_path):

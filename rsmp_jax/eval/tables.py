@@ -93,11 +93,12 @@ def mean_std(runs: list, subset: str, key: str) -> str:
 
 def verdict(runs: dict, pairs, deterministic=()) -> str:
     """Does every (better, worse) pair hold on test mIoU over all cells, by more than 2 standard
-    errors of the difference of means? -> "holds", "reversed: ...", "not resolved: ..." or "not run"."""
+    errors of the difference of means? -> "holds", "reversed: ...", "not resolved: ..." or "not run";
+    a verdict other than "holds" also lists the pairs that are not reversed, resolved or not."""
     missing = sorted({v for pair in pairs for v in pair if v not in runs})
     if missing:
         return f"not run ({', '.join(missing)} missing)"
-    notes, reversed_ = [], []
+    notes, reversed_, held = [], [], []
     for better, worse in pairs:
         (m1, s1, n1), (m2, s2, n2) = summary(runs[better], "all", "mIoU"), summary(runs[worse], "all", "mIoU")
         spreads = [0.0 if v in deterministic else s for v, s in ((better, s1), (worse, s2))]
@@ -106,12 +107,12 @@ def verdict(runs: dict, pairs, deterministic=()) -> str:
             continue
         se = float(np.sqrt(spreads[0] ** 2 / n1 + spreads[1] ** 2 / n2))
         gap = f"{better} - {worse} = {100 * (m1 - m2):+.2f} (2 SE = {200 * se:.2f})"
-        if m1 - m2 > 2 * se:
-            continue
-        (reversed_ if m2 - m1 > 2 * se else notes).append(gap)
-    if reversed_:
-        return "reversed: " + "; ".join(reversed_)
-    return "not resolved: " + "; ".join(notes) if notes else "holds"
+        (held if m1 - m2 > 2 * se else reversed_ if m2 - m1 > 2 * se else notes).append(gap)
+    if not (reversed_ or notes):
+        return "holds"
+    groups = [("reversed", reversed_), ("not resolved", notes), ("holds", held)]
+    head, *rest = [f"{name}: {'; '.join(gaps)}" for name, gaps in groups if gaps]
+    return head + (f" ({'; '.join(rest)})" if rest else "")
 
 
 def table_markdown(table: dict, runs: dict, protocol: str, out_dir, figures=()) -> str:
