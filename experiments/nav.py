@@ -159,6 +159,12 @@ SIZES["srm_mirror_wd"] = SIZES["srm_mirror"]
 VALIDATION_SRM_MIRROR = dict(VALIDATION_SRM_ONLY, heads=[dict(mirror=False), dict(), dict(weight_decay=1e-3),
                                                           dict(weight_decay=1e-2), dict(epochs=300)])
 
+# `small_curve`: `small`'s collection (--work data/nav/small), its PRM and 3RM heads fitted on a quarter, a half and
+# all of their training images (heads.train_fraction, nested subsets) and scored on validation only: do the honest
+# split's accuracies still climb with the images a place (the paper collects ~10x `small`'s)?
+SIZES["small_curve"] = SIZES["small"]
+VALIDATION_CURVE = dict(VALIDATION, compare=["prm", "rrm"], heads=[dict(train_fraction=0.25), dict(train_fraction=0.5), dict()])
+
 
 def get_config(arg: str = "small") -> dict:
     if arg not in SIZES:
@@ -168,7 +174,8 @@ def get_config(arg: str = "small") -> dict:
         runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4,
                               "buildings5": FRESH_SEED5}.get(arg, RUNS["seed"])),
         validation=(VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION_SRM_ONLY if arg in ("srm_exact", "srm_hires")
-                    else VALIDATION_SRM_MIRROR if arg.startswith("srm_mirror") else VALIDATION), collect=SIZES[arg],
+                    else VALIDATION_SRM_MIRROR if arg.startswith("srm_mirror") else VALIDATION_CURVE if arg == "small_curve"
+                    else VALIDATION), collect=SIZES[arg],
         buildings=BUILDINGS4 if arg in ("buildings4", "buildings5") else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
                                                          max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own

@@ -301,6 +301,9 @@ def test_mirrored_srm_views_get_the_mirrored_state_and_only_train_images_are_mir
     x, y = experiment._fit_rows(arrays, "srm", keep, {"mirror": True})
     assert y.tolist() == [0, 5, 3, 8, 3, 5] and np.array_equal(x, np.concatenate([feats[keep], -feats[keep]]))
     assert experiment._fit_rows(arrays, "srm", keep, {})[1].tolist() == [0, 5, 3]
+    many = dict(features=np.arange(4000.0)[:, None], srm=np.zeros(4000, np.int64))
+    half, quarter = (experiment._fit_rows(many, "srm", np.ones(4000, bool), {"train_fraction": f})[0][:, 0] for f in (0.5, 0.25))
+    assert 1800 < len(half) < 2200 and 800 < len(quarter) < 1200 and set(quarter) <= set(half)  # nested subsets
     with pytest.raises(UserError, match="srm_mirror"):
         experiment._fit_rows(dict(features=feats, srm=arrays["srm"]), "srm", keep, {"mirror": True})
 

@@ -22,7 +22,7 @@ SECTIONS = {
                    "validation_rooms", "validation_tours"}, set()),
     "collect": ({"prm_spacing", "circle_headings", "rr_poses", "none_poses", "srm_spacing", "srm_per_state",
                  "epochs", "seeds", "variants", "variant_loop", "max_steps", "batch", "variant"}, {"srm_grid", "srm_mirror"}),
-    "heads": ({"lr", "epochs", "batch", "relu_logits", "weight_decay", "protocols"}, {"mirror"}),
+    "heads": ({"lr", "epochs", "batch", "relu_logits", "weight_decay", "protocols"}, {"mirror", "train_fraction"}),
     "split": ({"train", "val", "seed", "block", "gap_m", "gap_deg", "sectors"}, set()),
     "jitter": ({"xy", "yaw_deg"}, set()),
     "start_jitter": ({"xy", "yaw_deg"}, set()),

@@ -105,7 +105,11 @@ def _labelled(arrays, head, protocols=(0, 1, 2)):
 def _fit_rows(arrays: dict, head: str, keep: np.ndarray, hcfg: dict) -> tuple:
     """(features, labels) a head fits on: the images `keep` (N,) bool and, for the SRM with
     hcfg["mirror"], the left-right mirrored views of those same images (collect.srm_mirror),
-    labelled regions.mirror_state; held-out images' mirrors never enter."""
+    labelled regions.mirror_state; held-out images' mirrors never enter. hcfg["train_fraction"] f < 1
+    keeps a seeded random f of the `keep` images (nested: a smaller f keeps a subset of a larger one's),
+    for learning curves on validation."""
+    if hcfg.get("train_fraction", 1.0) < 1.0:
+        keep = keep & (np.random.default_rng(0).random(len(keep)) < hcfg["train_fraction"])
     x, y = arrays["features"][keep], arrays[head][keep]
     if head != "srm" or not hcfg.get("mirror"):
         return x, y
@@ -338,7 +342,7 @@ def validate_heads(cfg: dict, work: str, params=None) -> list:
             p, _ = heads.fit(heads.init(jax.random.fold_in(key, 2 * k), x, len(meta["names"][head])),
                              jax.random.fold_in(key, 2 * k + 1), (x, y), (xv, yv), hcfg)
             m = heads.metrics(yv, heads.labels(p, xv, hcfg["relu_logits"]), y, len(meta["names"][head]))
-            row[head] = {"val": m["test"], "accuracy": m["accuracy"], "balanced_accuracy": m["balanced_accuracy"]}
+            row[head] = {"val": m["test"], "train": int(len(y)), "accuracy": m["accuracy"], "balanced_accuracy": m["balanced_accuracy"]}
         rows.append((over, row))
     return rows
 

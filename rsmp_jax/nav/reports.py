@@ -236,5 +236,6 @@ def validation_heads_markdown(cfg: dict, rows: list) -> str:
             "|---|" + "---|" * len(compared)]
     for over, row in rows:
         text.append(f"| {over or 'defaults'} | " + " | ".join(
-            f"{100 * row[h]['accuracy']:.1f} ({100 * row[h]['balanced_accuracy']:.1f}), n = {row[h]['val']}" for h in compared) + " |")
+            f"{100 * row[h]['accuracy']:.1f} ({100 * row[h]['balanced_accuracy']:.1f}), n = {row[h]['val']} "
+            f"(trained on {row[h]['train']})" for h in compared) + " |")
     return "\n".join(text) + "\n"
