@@ -94,7 +94,7 @@ def mean_std(runs: list, subset: str, key: str) -> str:
 def verdict(runs: dict, pairs, deterministic=()) -> str:
     """Does every (better, worse) pair hold on test mIoU over all cells, by more than 2 standard
     errors of the difference of means? -> "holds", "reversed: ...", "not resolved: ..." or "not run";
-    a verdict other than "holds" also lists the pairs that are not reversed, resolved or not."""
+    after the worst group, the other pairs follow in parentheses ("not resolved: ...; holds: ...")."""
     missing = sorted({v for pair in pairs for v in pair if v not in runs})
     if missing:
         return f"not run ({', '.join(missing)} missing)"

@@ -77,9 +77,10 @@ def _run(args) -> int:
             print(f"train: validation accuracy {finals} -> {args.work}/heads.npz ({time.time() - t0:.0f} s)")
         elif stage == "validate":
             head_rows, rows = experiment.validate_all(cfg, args.work, args.out, params, control=not args.heads_only)
-            control = "" if args.heads_only else f"; control {[(over, sm['success'], sm['episodes']) for over, sm in rows]}"
+            control, also = ("", "") if args.heads_only else (
+                f"; control {[(over, sm['success'], sm['episodes']) for over, sm in rows]}", ", validation.md")
             print(f"validate: heads {[(over, {h: round(100 * v['accuracy'], 1) for h, v in r.items()}) for over, r in head_rows]}"
-                  f"{control} -> {args.out}/validation_heads.md{'' if args.heads_only else ', validation.md'} ({time.time() - t0:.0f} s)")
+                  f"{control} -> {args.out}/validation_heads.md{also} ({time.time() - t0:.0f} s)")
         else:
             s = experiment.run(cfg, args.work, args.out, params, closed=not args.table3_only)
             t3 = {h: round(100 * v["accuracy"], 1) for h, v in s["table3"].items()}
