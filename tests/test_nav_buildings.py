@@ -107,6 +107,15 @@ def test_validation_tasks_start_on_each_extra_rooms_segment(generated):
         assert {names[regions.semantic_region(b, np.array(t.start[:2]))] for t in chunk} == {b.corridors[room.host].lane.name}
 
 
+def test_validation_building_can_be_given_its_own_seed_and_shape():
+    spec = CFG["buildings"]
+    assert buildings.building_config(CFG, 0) == bld.generate(CFG["building"], spec["seed"], spec["shapes"][0], tuple(spec["rooms"]))
+    own = dict(CFG, buildings=dict(spec, validation_building=dict(seed=306, shape="L")))
+    assert buildings.building_config(own, 0) == bld.generate(CFG["building"], 306, "L", tuple(spec["rooms"]))
+    assert buildings.shape_of(own, 0) == "L" and buildings.shape_of(own, 1) == buildings.shape_of(CFG, 1)
+    assert buildings.building_config(own, 1) == buildings.building_config(CFG, 1)  # the test buildings stay
+
+
 def test_bad_layouts_are_refused():
     cfg = bld.generate(CFG["building"], 11, "T")
     clash = dict(cfg, rooms=cfg["rooms"] + [dict(cfg["rooms"][0])])

@@ -4,7 +4,8 @@ controller settings chosen on a validation building, one summary table.
     rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
 
 Building 0 is the validation building, 1..n the test buildings (cfg["buildings"]: generator seed,
-shapes cycled over the buildings, room counts). In each: collect and train as `rsmp nav all` does
+shapes cycled over the buildings, room counts; optionally validation_building: {"seed", "shape"} of
+building 0 instead of the first seed and shape). In each: collect and train as `rsmp nav all` does
 (experiment.collect / experiment.train on that building alone), then closed loop: Table 4 (the
 nine corridor starts towards the room with the longest approach, goals alternating between its
 aisles A and B over the repeats) and Figure 10 (from Room 1's aisle A through every other room in
@@ -34,10 +35,23 @@ from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks, walkable
 
 
 def building_config(cfg: dict, k: int) -> dict:
-    """Building k's config (0: the validation building): bld.generate with seed buildings.seed + k."""
+    """Building k's config (0: the validation building): bld.generate with seed buildings.seed + k and
+    shape shapes[k % len(shapes)]; building 0 from buildings.validation_building's seed and shape
+    instead when the config gives one."""
     spec = cfg["buildings"]
     shapes = spec["shapes"]
-    return bld.generate(cfg["building"], spec["seed"] + k, shapes[k % len(shapes)], tuple(spec["rooms"]))
+    seed, shape = spec["seed"] + k, shapes[k % len(shapes)]
+    if k == 0 and "validation_building" in spec:
+        seed, shape = spec["validation_building"]["seed"], spec["validation_building"]["shape"]
+    return bld.generate(cfg["building"], seed, shape, tuple(spec["rooms"]))
+
+
+def shape_of(cfg: dict, k: int) -> str:
+    """Building k's corridor shape, as building_config draws it."""
+    spec = cfg["buildings"]
+    if k == 0 and "validation_building" in spec:
+        return spec["validation_building"]["shape"]
+    return spec["shapes"][k % len(spec["shapes"])]
 
 
 def table4_room(b: bld.Building, approach: float) -> int:
@@ -192,7 +206,7 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
-             f"Building 0 ({cfg['buildings']['shapes'][0]}), seed {cfg['validation']['seed']} (the test buildings use "
+             f"Building 0 ({shape_of(cfg, 0)}), seed {cfg['validation']['seed']} (the test buildings use "
              f"runs.seed {cfg['runs']['seed']}): Table 4 towards Room {bcfg['runs']['table4_room']} ({len(t4)} episodes), "
              f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 tours ({len(f10)}: "
              f"{spec['figure10_seeds'] + spec['validation_tours']} from Room 1, {spec['validation_tours']} reverse from Room "
@@ -240,7 +254,7 @@ def test_building(cfg: dict, k: int, work: str, out: str, params, control: dict 
     t3 = experiment.table3_rows(arrays, splits, params_eval, bcfg["heads"]["relu_logits"], meta["names"], bcfg["heads"]["protocols"])
     b = bld.make_building(bcfg["building"])
     env = experiment.environment(bcfg["building"], bcfg)
-    shape = cfg["buildings"]["shapes"][k % len(cfg["buildings"]["shapes"])]
+    shape = shape_of(cfg, k)
     reports.plot_trajectories(res, env, os.path.join(out, f"b{k}_trajectories.png"),
                               f"Test building {k} ({shape}, {len(b.rooms)} rooms): Table 4 towards Room "
                               f"{bcfg['runs']['table4_room']} (A/B) + the Room 1 tour {' '.join(tour(b))}")

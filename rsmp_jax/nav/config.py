@@ -19,7 +19,7 @@ SECTIONS = {
     "runs": ({"table4_room", "approach", "offset", "yaw_deg", "room_start_depth", "seed"}, set()),
     "validation": ({"rooms", "seed", "seeds", "control", "heads"}, {"compare"}),
     "buildings": ({"seed", "test", "shapes", "rooms", "table4_seeds", "figure10_seeds", "max_steps", "control",
-                   "validation_rooms", "validation_tours"}, set()),
+                   "validation_rooms", "validation_tours"}, {"validation_building"}),
     "collect": ({"prm_spacing", "circle_headings", "rr_poses", "none_poses", "srm_spacing", "srm_per_state",
                  "epochs", "seeds", "variants", "variant_loop", "max_steps", "batch", "variant"}, {"srm_grid", "srm_mirror"}),
     "heads": ({"lr", "epochs", "batch", "relu_logits", "weight_decay", "protocols"}, {"mirror", "train_fraction"}),
