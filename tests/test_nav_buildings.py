@@ -157,6 +157,8 @@ def test_buildings_driver_on_the_smoke_config(tmp_path):
     assert f"{len(steps)} steps" in lines[2] and steps[0].split("|")[5].strip() == "C"
     with pytest.raises(UserError, match="no task 'nope'"):
         buildings.trace(CFG, 1, "nope", work, out, params)
+    with pytest.raises(UserError, match="has 1 task\\(s\\) named 'PCOC'; pick one as PCOC#1 .. PCOC#1"):
+        buildings.trace(CFG, 1, "PCOC#2", work, out, params)  # tours repeat a name over seeds: NAME#K picks one
     # a second run finds the collection and heads cached
     assert buildings.prepare(buildings.nav_config(CFG, buildings.building_config(CFG, 1)), os.path.join(work, "b1"), params) == \
         {"collect": 0.0, "train": 0.0}

@@ -271,7 +271,8 @@ def test_building(cfg: dict, k: int, work: str, out: str, params, control: dict 
 
 def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: dict = None) -> str:
     """Building k's task named `task` (k = 0: the validation seed; else the test seed runs.seed; a
-    Table 4 start state, or the Figure 10 tour's name) driven alone with `control` (default: the
+    Table 4 start state, or the Figure 10 tour's name; "NAME#K": the K-th of the tasks so named,
+    e.g. the tour's second seed; default the first) driven alone with `control` (default: the
     one chosen on the validation building, chosen_control(out)), every step's
     perception logged next to the truth -> out/trace-b<k>-<task>.md; returns the path. Columns: the
     pose, the true semantic and rotation region (regions.py), the PRM's top class, the 3RM's two
@@ -279,9 +280,14 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
     bcfg = nav_config(cfg, building_config(cfg, k))
     wk = os.path.join(work, f"b{k}")
     t4, f10 = building_tasks(bcfg, cfg["validation"]["seed"] if k == 0 else cfg["runs"]["seed"], validation=k == 0)
-    picked = [t for t in t4 + f10 if t.name == task]
-    if not picked:
-        raise UserError(f"nav trace: building {k} has no task {task!r} (tasks: {', '.join(t.name for t in t4 + f10)})")
+    name, _, nth = task.partition("#")
+    same = [t for t in t4 + f10 if t.name == name]
+    if not same:
+        raise UserError(f"nav trace: building {k} has no task {name!r} (tasks: {', '.join(dict.fromkeys(t.name for t in t4 + f10))})")
+    if not (nth or "1").isdigit() or not 1 <= int(nth or 1) <= len(same):
+        raise UserError(f"nav trace: {task!r}: building {k} has {len(same)} task(s) named {name!r}; "
+                        f"pick one as {name}#1 .. {name}#{len(same)}")
+    picked = [same[int(nth or 1) - 1]]
     control = chosen_control(out) if control is None else control
     env, models, meta, loop_cfg = _loop(bcfg, wk, params, control)
     b, names, rows = env["building"], meta["names"], []
@@ -302,11 +308,12 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
     (res,) = closed_loop.run(picked, env, logged, names, loop_cfg)
     events = "; ".join(f"goal {leg['goal']}: " + ", ".join(f"t{t} {e}" for t, e in leg["events"]) for leg in res["legs"])
     lines = [f"# Trace: building {k}, task {task}, control {control or 'defaults'} (config `{cfg['name']}`)", "",
+             f"Task {picked[0].name}, seed {picked[0].seed} ({int(nth or 1)} of {len(same)} so named). "
              f"Success: {res['success']}; {res['steps']} steps, {res['collisions']} blocked. Decisions (steps count from "
              f"each goal's start): {events}.", "",
              "| step | x | y | yaw deg | true region | true rotation region | PRM top | 3RM top | 3RM second | SRM top |",
              "|---|---|---|---|---|---|---|---|---|---|"] + rows
-    path = os.path.join(out, f"trace-b{k}-{task.replace('>', '').replace('-', '')}.md")
+    path = os.path.join(out, f"trace-b{k}-{name.replace('>', '').replace('-', '')}{'-' + nth if nth not in ('', '1') else ''}.md")
     os.makedirs(out, exist_ok=True)
     write_text(path, "\n".join(lines) + "\n")
     return path

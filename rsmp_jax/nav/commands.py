@@ -112,7 +112,7 @@ def register(subparsers) -> None:
     parser.add_argument("--control", type=int, default=None,
                         help="buildings (test buildings) and trace: drive with candidate I of the config's buildings.control "
                              "instead of the validation choice (a comparison)")
-    parser.add_argument("--task", default="PCOC", help="trace: a Table 4 start state or the Figure 10 tour's name (default %(default)s)")
+    parser.add_argument("--task", default="PCOC", help="trace: a Table 4 start state or the Figure 10 tour's name; NAME#K: the K-th task so named (default %(default)s)")
     parser.add_argument("--top", type=int, default=3, help="predict: classes shown per head (default %(default)s)")
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")
