@@ -112,7 +112,7 @@ def test_validation_building_can_be_given_its_own_seed_and_shape():
     assert buildings.building_config(CFG, 0) == bld.generate(CFG["building"], spec["seed"], spec["shapes"][0], tuple(spec["rooms"]))
     own = dict(CFG, buildings=dict(spec, validation_building=dict(seed=306, shape="L")))
     assert buildings.building_config(own, 0) == bld.generate(CFG["building"], 306, "L", tuple(spec["rooms"]))
-    assert buildings.shape_of(own, 0) == "L" and buildings.shape_of(own, 1) == buildings.shape_of(CFG, 1)
+    assert buildings.drawn(own, 0) == (306, "L") and buildings.drawn(own, 1) == buildings.drawn(CFG, 1) == (spec["seed"] + 1, spec["shapes"][1])
     assert buildings.building_config(own, 1) == buildings.building_config(CFG, 1)  # the test buildings stay
 
 

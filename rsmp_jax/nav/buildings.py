@@ -34,24 +34,18 @@ from rsmp_jax.nav.reports import HEADS
 from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks, walkable
 
 
+def drawn(cfg: dict, k: int) -> tuple:
+    """(generator seed, corridor shape) of building k: buildings.seed + k and shapes[k % len(shapes)];
+    building 0 (the validation building) from buildings.validation_building when the config gives one."""
+    spec = cfg["buildings"]
+    if k == 0 and "validation_building" in spec:
+        return spec["validation_building"]["seed"], spec["validation_building"]["shape"]
+    return spec["seed"] + k, spec["shapes"][k % len(spec["shapes"])]
+
+
 def building_config(cfg: dict, k: int) -> dict:
-    """Building k's config (0: the validation building): bld.generate with seed buildings.seed + k and
-    shape shapes[k % len(shapes)]; building 0 from buildings.validation_building's seed and shape
-    instead when the config gives one."""
-    spec = cfg["buildings"]
-    shapes = spec["shapes"]
-    seed, shape = spec["seed"] + k, shapes[k % len(shapes)]
-    if k == 0 and "validation_building" in spec:
-        seed, shape = spec["validation_building"]["seed"], spec["validation_building"]["shape"]
-    return bld.generate(cfg["building"], seed, shape, tuple(spec["rooms"]))
-
-
-def shape_of(cfg: dict, k: int) -> str:
-    """Building k's corridor shape, as building_config draws it."""
-    spec = cfg["buildings"]
-    if k == 0 and "validation_building" in spec:
-        return spec["validation_building"]["shape"]
-    return spec["shapes"][k % len(spec["shapes"])]
+    """Building k's config (0: the validation building): bld.generate with drawn(cfg, k)."""
+    return bld.generate(cfg["building"], *drawn(cfg, k), tuple(cfg["buildings"]["rooms"]))
 
 
 def table4_room(b: bld.Building, approach: float) -> int:
@@ -206,7 +200,7 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
-             f"Building 0 ({shape_of(cfg, 0)}), seed {cfg['validation']['seed']} (the test buildings use "
+             f"Building 0 ({drawn(cfg, 0)[1]}), seed {cfg['validation']['seed']} (the test buildings use "
              f"runs.seed {cfg['runs']['seed']}): Table 4 towards Room {bcfg['runs']['table4_room']} ({len(t4)} episodes), "
              f"towards Rooms {spec['validation_rooms']} ({len(more)}) and Figure 10 tours ({len(f10)}: "
              f"{spec['figure10_seeds'] + spec['validation_tours']} from Room 1, {spec['validation_tours']} reverse from Room "
@@ -254,7 +248,7 @@ def test_building(cfg: dict, k: int, work: str, out: str, params, control: dict 
     t3 = experiment.table3_rows(arrays, splits, params_eval, bcfg["heads"]["relu_logits"], meta["names"], bcfg["heads"]["protocols"])
     b = bld.make_building(bcfg["building"])
     env = experiment.environment(bcfg["building"], bcfg)
-    shape = shape_of(cfg, k)
+    shape = drawn(cfg, k)[1]
     reports.plot_trajectories(res, env, os.path.join(out, f"b{k}_trajectories.png"),
                               f"Test building {k} ({shape}, {len(b.rooms)} rooms): Table 4 towards Room "
                               f"{bcfg['runs']['table4_room']} (A/B) + the Room 1 tour {' '.join(tour(b))}")
