@@ -144,8 +144,8 @@ FRESH_SEED5 = 1218
 # fourth run's building 0 (T) gave 24/24 for both candidates, while its test failures were in the straight buildings 1
 # and 4 and the T building 3; so building 0 here is a straight one, generator seed 306 (the first after the test
 # buildings' 301-305, never generated before) with the same validation set (Table 4 towards its Table 4 room and Room
-# 1, 4 tours and 2 reverse tours); test seeds FRESH_SEED6, never run before (driven only if the choice differs from
-# the fourth run's, whose test buildings already measure that rule)
+# 1, 4 tours and 2 reverse tours); test seeds FRESH_SEED6, never run before (driven because the choice differed from
+# the fourth run's; docs/navigation.md "Sixth run")
 BUILDINGS6 = dict(BUILDINGS4, validation_building=dict(seed=306, shape="straight"))
 SIZES["buildings6"] = SIZES["buildings"]
 FRESH_SEED6 = 1219

@@ -278,10 +278,11 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
     same = [t for t in t4 + f10 if t.name == name]
     if not same:
         raise UserError(f"nav trace: building {k} has no task {name!r} (tasks: {', '.join(dict.fromkeys(t.name for t in t4 + f10))})")
-    if not (nth or "1").isdigit() or not 1 <= int(nth or 1) <= len(same):
+    index = int(nth) if nth.isdigit() else 0 if nth else 1
+    if not 1 <= index <= len(same):
         raise UserError(f"nav trace: {task!r}: building {k} has {len(same)} task(s) named {name!r}; "
                         f"pick one as {name}#1 .. {name}#{len(same)}")
-    picked = [same[int(nth or 1) - 1]]
+    picked = [same[index - 1]]
     control = chosen_control(out) if control is None else control
     env, models, meta, loop_cfg = _loop(bcfg, wk, params, control)
     b, names, rows = env["building"], meta["names"], []
@@ -302,12 +303,12 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
     (res,) = closed_loop.run(picked, env, logged, names, loop_cfg)
     events = "; ".join(f"goal {leg['goal']}: " + ", ".join(f"t{t} {e}" for t, e in leg["events"]) for leg in res["legs"])
     lines = [f"# Trace: building {k}, task {task}, control {control or 'defaults'} (config `{cfg['name']}`)", "",
-             f"Task {picked[0].name}, seed {picked[0].seed} ({int(nth or 1)} of {len(same)} so named). "
+             f"Task {picked[0].name}, seed {picked[0].seed} ({index} of {len(same)} so named). "
              f"Success: {res['success']}; {res['steps']} steps, {res['collisions']} blocked. Decisions (steps count from "
              f"each goal's start): {events}.", "",
              "| step | x | y | yaw deg | true region | true rotation region | PRM top | 3RM top | 3RM second | SRM top |",
              "|---|---|---|---|---|---|---|---|---|---|"] + rows
-    path = os.path.join(out, f"trace-b{k}-{name.replace('>', '').replace('-', '')}{'-' + nth if nth not in ('', '1') else ''}.md")
+    path = os.path.join(out, f"trace-b{k}-{name.replace('>', '').replace('-', '')}{f'-{index}' if index > 1 else ''}.md")
     os.makedirs(out, exist_ok=True)
     write_text(path, "\n".join(lines) + "\n")
     return path
