@@ -34,7 +34,7 @@ ROBOT = dict(radius=0.22, dt=0.2, noise_scale=0.1, noise_yaw=0.02)
 # Decision process (section 2.2.2) and Table 2 gains
 CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, turn_rate=1.2,
                localise=3, confirm=2, rrm_min_prob=0.5, rrm_expected=False, rrm_window=1, arrive_confirm=3, arrive_steps=10, relocalise=True,
-               look_around=False)
+               look_around=False, bump_retry=0, retry_walk=0)
 # seed: the test runs' start jitter and actuation noise; 1215 was never used while developing (rounds 1-3 of
 # this file used seed 0 for the test runs and 50 for the validation runs)
 RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_depth=1.0, seed=1215)
@@ -149,6 +149,15 @@ FRESH_SEED5 = 1218
 BUILDINGS6 = dict(BUILDINGS4, validation_building=dict(seed=306, shape="straight"))
 SIZES["buildings6"] = SIZES["buildings"]
 FRESH_SEED6 = 1219
+# `buildings7` (seventh run): the sixth run's buildings, validation set, collections and heads (data/nav/buildings6
+# copied to the new --work folder: the settings digests are the same), candidates: the sixth run's choice (its
+# validation runs reused: with bump_retry 0 the controller is unchanged), and the same with the blocked-turn recovery
+# (controller.py: bump_retry 5; in the sixth run every successful run, validation or test, had 0 blocked steps and
+# every failure 200-440; retry_walk 3 or 8 steps); test seeds FRESH_SEED7, never run before
+CHOSEN6 = dict(CHOSEN3, rrm_window=3, rrm_expected=True)
+BUILDINGS7 = dict(BUILDINGS6, control=[CHOSEN6, dict(CHOSEN6, bump_retry=5, retry_walk=3), dict(CHOSEN6, bump_retry=5, retry_walk=8)])
+SIZES["buildings7"] = SIZES["buildings"]
+FRESH_SEED7 = 1220
 # `srm_hires`: `srm_exact`'s collection rendered at 224 x 224 (EfficientNet-Lite0's own input size) instead of
 # 128 x 128: the SRM's remaining errors are the centre lateral bin against a side bin at the right heading, which a
 # sharper view of the corridor's edges may separate. Chosen against `srm_exact` on the SRM's validation split only
@@ -181,12 +190,13 @@ def get_config(arg: str = "small") -> dict:
     return dict(
         name=arg, building=BUILDING, camera=HIRES_CAMERA if arg == "srm_hires" else CAMERA, robot=ROBOT, control=CONTROL,
         runs=dict(RUNS, seed={"buildings_fresh": FRESH_SEED, "buildings4": FRESH_SEED4,
-                              "buildings5": FRESH_SEED5, "buildings6": FRESH_SEED6}.get(arg, RUNS["seed"])),
+                              "buildings5": FRESH_SEED5, "buildings6": FRESH_SEED6, "buildings7": FRESH_SEED7}.get(arg, RUNS["seed"])),
         validation=(VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION_SRM_ONLY if arg in ("srm_exact", "srm_hires")
                     else VALIDATION_SRM_MIRROR if arg.startswith("srm_mirror") else VALIDATION_CURVE if arg == "small_curve"
                     else VALIDATION), collect=SIZES[arg],
-        buildings=BUILDINGS4 if arg in ("buildings4", "buildings5") else BUILDINGS6 if arg == "buildings6" else BUILDINGS if arg != "smoke" else dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1,
-                                                         max_steps=40, validation_rooms=[], control=[dict(), dict(relocalise=False)]),
+        buildings={"buildings4": BUILDINGS4, "buildings5": BUILDINGS4, "buildings6": BUILDINGS6, "buildings7": BUILDINGS7,
+                   "smoke": dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1, max_steps=40,
+                                 validation_rooms=[], control=[dict(), dict(relocalise=False)])}.get(arg, BUILDINGS),
         # relu_logits: Eq. 3's ReLU on the logits; off here: with it the 3RM head underfits its own
         # training set (86% train accuracy; 3RM test 85.1% with it vs 92.0% without on the `medium` set)
         # protocols: the collections (0 PRM, 1 3RM, 2 SRM) each head trains and is tested on; the SRM on its own

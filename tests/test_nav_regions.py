@@ -199,6 +199,44 @@ def test_a_turn_starts_on_confirm_frames_of_an_expected_rotation_region():
     assert frames_to_turn([none, door, none, none, door, none], **window) is None  # 0.45 a frame, 3 frames apart
 
 
+def test_a_blocked_turn_is_backed_off_undone_and_the_leg_walked_on_before_looking_again():
+    """bump_retry: bump_retry blocked steps on a leg that began with a turn -> back off along the
+    leg's own moves (blocked ones without their translation), turn back, the leg before again,
+    retry_walk steps on Table 2 alone (a door seen then is ignored), then look again."""
+    names = {"prm": ["C", "R1A"], "rrm": ["RR12", "none"], "srm": list(SRM_NAMES)}
+    plan = topology.Plan(("C", "R1A"), (topology.Leg("C", {"RR12": 1}), topology.Leg("R1A", {})))
+    cfg = dict(CFG["control"], dt=CFG["robot"]["dt"], confirm=1, rrm_min_prob=0.5, bump_retry=3, retry_walk=2)
+    door, none = np.array([0.9, 0.1]), np.array([0.0, 1.0])
+    turn = int(np.ceil(np.pi / 2 / (cfg["turn_rate"] * cfg["dt"])))          # steps of a 90 degree turn
+
+    def drive(frames, **over):
+        state, log = controller.ControllerState("R1A", plan=plan, mode="follow"), []
+        for t, (rrm, srm, bumped) in enumerate(frames):
+            probs = {"prm": np.array([1.0, 0.0]), "rrm": rrm, "srm": np.eye(9)[SRM_NAMES.index(srm)]}
+            state, command = controller.step(state, probs, names, None, dict(cfg, **over), t, bumped)
+            log.append((state.mode, state.leg, command))
+        return state, log
+
+    # the door; the turn; 2 free moves (the first correcting: PLOR turns and strafes), 3 blocked ones (each bump is
+    # read on the next frame); then the door only
+    frames = ([(door, "PCOC", False)] + [(none, "PCOC", False)] * turn + [(none, "PLOR", False)] + [(none, "PCOC", False)] * 2
+              + [(none, "PCOC", True)] * 2 + [(door, "PCOC", True)] + [(door, "PCOC", False)] * (6 + turn + 3))
+    state, log = drive(frames)
+    modes = [m for m, _, _ in log]
+    assert modes[0] == "turn" and log[turn][:2] == ("follow", 1)                 # the door: turn left, leg 1
+    k = turn + 6                                                                 # the third bump read
+    assert modes[k] == "back" and modes[k + 6] == "turn" and log[k + 6][1] == 0  # 5 moves replayed, then back to leg 0
+    moved = [c for _, _, c in log[turn + 1:turn + 3]]                            # the two free moves
+    replay = [c for _, _, c in log[k + 1:k + 6]]
+    assert np.allclose(replay[:3], 0) and np.allclose(replay[3:], [-moved[1], -moved[0]]) and moved[0][2] != 0
+    assert sum(c[2] for _, _, c in log[k + 6:k + 7 + turn]) * cfg["dt"] == pytest.approx(-np.pi / 2)  # turned back
+    after = k + 7 + turn
+    assert modes[after - 1:after + 3] == ["follow", "follow", "follow", "turn"]  # two blind steps, then the door again
+    assert [e for _, e in state.events][1] == "blocked 3 steps: back off, turn back, walk 2 steps, look again"
+    off, log_off = drive(frames, bump_retry=0)
+    assert set(m for m, _, _ in log_off[turn:]) == {"follow"} and off.leg == 1
+
+
 def test_robot_is_blocked_by_walls_and_counts_the_collision():
     s = robot.init((5.0, YC + 0.7, np.pi / 2))  # 0.3 m from the north wall, facing it
     quiet = dict(CFG["robot"], noise_scale=0.0, noise_yaw=0.0)
@@ -224,6 +262,29 @@ def test_short_closed_loop_run_reaches_its_goal(look_around):
     (bad,) = closed_loop.run([closed_loop.Task("away", (r2.door_x - 1.6, YC, np.pi), ("R2A",), 3)],
                              env, closed_loop.oracle_perception(B), names, dict(cfg, max_steps=40))
     assert not bad["success"]
+
+
+def test_a_door_named_early_is_retried_after_the_bump():
+    """A perception that names Room 2's door 1 m early (the 3RM's failure in docs/navigation.md, "Sixth
+    run") turns the robot into the wall beside the door: without bump_retry it stays blocked, with it
+    the robot backs off, walks on and turns again at the door."""
+    r2 = B.room(2)
+    oracle = closed_loop.oracle_perception(B)
+
+    def early(poses):
+        out = oracle(poses)
+        out["rrm"] = oracle(poses + np.array([1.0, 0.0, 0.0]))["rrm"]
+        return out
+    names = {"prm": list(prm_names(B)), "rrm": list(rrm_names(B)), "srm": list(SRM_NAMES)}
+    tasks = [closed_loop.Task("early", (r2.door_x - 2.5, YC - 0.1, 0.0), ("R2A",), s) for s in (1, 2)]
+    env = {"building": B, "world": WORLD}
+    runs = {n: closed_loop.run(tasks, env, early, names, dict(control=dict(CFG["control"], bump_retry=n, retry_walk=2),
+                                                             robot=CFG["robot"], max_steps=300, batch=1, relu_logits=True))
+            for n in (0, 5)}
+    assert not any(r["success"] for r in runs[0]) and all(r["collisions"] > 200 for r in runs[0])
+    assert all(r["success"] for r in runs[5]) and all(r["collisions"] < 20 for r in runs[5])
+    assert all("blocked 5 steps: back off, turn back, walk 2 steps, look again" in [e for _, e in r["legs"][0]["events"]]
+               for r in runs[5])
 
 
 def test_collection_protocols():

@@ -123,6 +123,7 @@ def run(tasks, env: dict, perceive, names: dict, cfg: dict, desc: str = None) ->
     stops = [[] for _ in range(n)]
     traj = [[np.array(t.start)] for t in tasks]
     finished = [False] * n
+    bumped = [False] * n  # the bumper: each episode's last move was blocked
     max_steps = cfg["max_steps"]
     total = 0
     bar = tqdm(total=n, desc=desc, disable=desc is None, unit="episode")
@@ -131,8 +132,10 @@ def run(tasks, env: dict, perceive, names: dict, cfg: dict, desc: str = None) ->
         probs = perceive(np.stack([robots[i].pose for i in live]))
         for j, i in enumerate(live):
             p = {k: v[j] for k, v in probs.items()}
-            ctrls[i], command = controller.step(ctrls[i], p, names, plan_fn, ctrl_cfg, steps_on_goal[i])
+            ctrls[i], command = controller.step(ctrls[i], p, names, plan_fn, ctrl_cfg, steps_on_goal[i], bumped[i])
+            before = robots[i].collisions
             robots[i] = robot.step(world, robots[i], command, rngs[i], cfg["robot"])
+            bumped[i] = robots[i].collisions > before
             traj[i].append(robots[i].pose.copy())
             steps_on_goal[i] += 1
             total += 1

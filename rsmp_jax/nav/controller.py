@@ -21,6 +21,13 @@ single-frame spike counts less and a region that flickers over several frames mo
 loop), "arrive" (the PRM has
 named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_steps` more steps),
 "done". `strategy(state_name, cfg)` is Table 2 alone.
+
+Blocked-turn recovery (`bump_retry` = N > 0; not in the paper, 0 = off in CONTROL): the one signal
+besides the images is a bumper bit, `bumped` = the last move was blocked. When a leg that began with
+a turn has N blocked steps, the turn was taken too early (into the wall beside a door): mode
+"back" replays the leg's moves backwards (open loop, blocked moves without their translation) to
+where it turned, turns back, returns to the leg before, walks `retry_walk` steps along it on
+Table 2 alone without looking, then looks for the rotation region again.
 """
 
 from collections import Counter
@@ -66,6 +73,10 @@ class ControllerState:
     streak: tuple = ("", 0)      # (name, consecutive frames) of the last 3RM / PRM detection
     recent: tuple = ()           # the current leg's last rrm_window 3RM probability vectors (rrm_window > 1)
     turn_left: float = 0.0       # rad of the current turn still to rotate (signed)
+    last_turn: float = 0.0       # rad of the turn that began the current leg (0: it began otherwise)
+    blocked: int = 0             # blocked steps on the current leg (bump_retry)
+    moves: tuple = ()            # body commands (3,) of the current leg, translation zeroed where blocked (bump_retry)
+    walk: int = 0                # steps still to walk on Table 2 alone before looking again (retry_walk)
     countdown: int = 0           # steps left in "arrive"
     events: tuple = ()           # (step, text) log of decisions, for the report
 
@@ -91,9 +102,10 @@ def _bump(streak, name):
     return (name, streak[1] + 1) if streak[0] == name else (name, 1)
 
 
-def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t: int = 0):
+def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t: int = 0, bumped: bool = False):
     """One decision. probs: {"prm", "rrm", "srm"} numpy probability vectors; names: their class
-    names. Returns (new state, body command (3,))."""
+    names; bumped: the last move was blocked (the bumper; read only with cfg["bump_retry"]).
+    Returns (new state, body command (3,))."""
     prm = names["prm"][int(np.argmax(probs["prm"]))]
     srm = names["srm"][int(np.argmax(probs["srm"]))]
     zero = np.zeros(3)
@@ -128,6 +140,21 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
         return replace(state, countdown=state.countdown - 1), strategy(srm, cfg)
     if state.mode == "done":
         return state, zero
+    if state.mode == "back":  # replay the failed leg's moves backwards, then undo the turn that began it
+        if state.moves:
+            return replace(state, moves=state.moves[:-1]), -state.moves[-1]
+        return replace(state, leg=state.leg - 1, mode="turn", turn_left=-state.last_turn, last_turn=0.0, walk=cfg["retry_walk"]), zero
+    recording = bool(cfg["bump_retry"] and state.last_turn)
+    moves = state.moves
+    if bumped and moves:  # the last move was blocked: it turned but did not translate
+        moves = moves[:-1] + (moves[-1] * np.array([0.0, 0.0, 1.0]),)
+    blocked = state.blocked + int(bumped)
+    if recording and blocked >= cfg["bump_retry"]:
+        return replace(state, mode="back", moves=moves, blocked=0, streak=("", 0), recent=(),
+                       events=state.events + ((t, f"blocked {blocked} steps: back off, turn back, walk {cfg['retry_walk']} steps, look again"),)), zero
+    go = lambda command, **changes: (replace(state, moves=moves + (command,) if recording else (), blocked=blocked, **changes), command)
+    if state.walk > 0:
+        return go(strategy(srm, cfg), walk=state.walk - 1)
     leg = state.plan.legs[state.leg]
     recent = state.recent
     if leg.expect:  # look for the rotation region that ends this leg
@@ -136,11 +163,11 @@ def step(state: ControllerState, probs: dict, names: dict, plan_fn, cfg: dict, t
         streak = _bump(state.streak, rrm) if rrm in leg.expect else ("", 0)
         if streak[1] >= cfg["confirm"]:
             turn = leg.expect[rrm] * np.pi / 2
-            return replace(state, leg=state.leg + 1, mode="turn", turn_left=turn, streak=("", 0), recent=(),
+            return replace(state, leg=state.leg + 1, mode="turn", turn_left=turn, last_turn=turn, blocked=0, moves=(), streak=("", 0), recent=(),
                            events=state.events + ((t, f"{rrm}: turn {'left' if turn > 0 else 'right'}"),)), zero
     else:  # last leg: walk until the PRM names the goal
         streak = _bump(state.streak, prm) if prm == state.goal else ("", 0)
         if streak[1] >= cfg["arrive_confirm"]:
             return replace(state, mode="arrive", countdown=cfg["arrive_steps"], streak=streak,
                            events=state.events + ((t, f"goal {prm} recognised"),)), strategy(srm, cfg)
-    return replace(state, streak=streak, recent=recent), strategy(srm, cfg)
+    return go(strategy(srm, cfg), streak=streak, recent=recent)
