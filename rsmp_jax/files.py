@@ -20,11 +20,13 @@ from rsmp_jax.errors import UserError
 
 @contextlib.contextmanager
 def atomic_path(path, fsync: bool = False):
-    """Yield a temporary path beside `path`; on a clean exit it replaces `path`.
+    """Yield a temporary path beside `path` (its folder made if missing); on a clean exit it replaces
+    `path`.
 
     With fsync=True the temporary's contents are flushed to disk before the rename (checkpoints).
     """
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         yield tmp

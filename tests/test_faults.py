@@ -102,6 +102,16 @@ def test_temporaries_of_killed_writers_are_removed(tmp_path):
     assert not stale.exists() and live.exists()
 
 
+def test_writers_make_a_missing_output_folder(tmp_path):
+    """Was: `rsmp nav buildings --out NEW --control I` drove every episode, then lost them all to a
+    FileNotFoundError on the first picture written into the missing folder."""
+    from rsmp_jax.files import write_bytes, write_text
+
+    write_text(tmp_path / "new" / "deeper" / "a.md", "table")
+    write_bytes(tmp_path / "other" / "b.png", b"png")
+    assert (tmp_path / "new" / "deeper" / "a.md").read_text() == "table" and (tmp_path / "other" / "b.png").read_bytes() == b"png"
+
+
 @pytest.mark.parametrize("key, value, expected", [
     ("learning_rate", -1e-3, "a finite number > 0"),
     ("learning_rate", float("nan"), "a finite number > 0"),
