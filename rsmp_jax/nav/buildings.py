@@ -197,7 +197,6 @@ def validate_building(cfg: dict, work: str, out: str, params, candidates=None):
     result = {"chosen": rows[best]["control"], "seed": seed, "times_s": times,
               "candidates": [dict(c, table4=reports.summary(c["runs"][:len(t4)]), table4_more=reports.summary(c["runs"][len(t4):n4]),
                                   figure10=reports.summary(c["runs"][n4:])) for c in rows]}
-    os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation.json"), json.dumps(result, indent=1, default=float))
     lines = [f"# Controller settings chosen on the validation building (config `{cfg['name']}`)", "",
              f"Building 0 ({drawn(cfg, 0)[1]}), seed {cfg['validation']['seed']} (the test buildings use "
@@ -309,7 +308,6 @@ def trace(cfg: dict, k: int, task: str, work: str, out: str, params, control: di
              "| step | x | y | yaw deg | true region | true rotation region | PRM top | 3RM top | 3RM second | SRM top |",
              "|---|---|---|---|---|---|---|---|---|---|"] + rows
     path = os.path.join(out, f"trace-b{k}-{name.replace('>', '').replace('-', '')}{f'-{index}' if index > 1 else ''}.md")
-    os.makedirs(out, exist_ok=True)
     write_text(path, "\n".join(lines) + "\n")
     return path
 
@@ -346,7 +344,6 @@ def summary_table(cfg: dict, out: str) -> str:
     fails = reports.failures([dict(run, task=f"b{r['building']} {run['task']}") for r in rows for run in r["runs"]])
     lines += ["", "## Failures (last decisions before the stop)", "", fails or "none"]
     text = "\n".join(lines) + "\n"
-    os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "buildings.md"), text)
     write_text(os.path.join(out, "buildings.json"), json.dumps(
         {"validation": {k: v for k, v in val.items() if k != "candidates"},
