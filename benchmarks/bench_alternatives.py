@@ -1,6 +1,7 @@
 """Rewrites of the width-0.25 step's costliest ops, each side by side with what the layers do now.
 
-    .venv/bin/python benchmarks/bench_alternatives.py [--repeats 5] [--parts ops step] [--out experiments/results/bench/alternatives.md]
+    .venv/bin/python benchmarks/bench_alternatives.py [--repeats 5] [--parts ops flat step] [--models m0 m5 sscnav]
+        [--out experiments/results/bench/alternatives.md]
 
 Meant for the cpu campaign's setting: one thread per process, as its lanes run
 (`XLA_FLAGS="--xla_cpu_multi_thread_eigen=false" taskset -c 0 ...`, docs/training.md), and timed in
@@ -22,6 +23,13 @@ the reference's largest value).
   forward + backward.
 - the pixel cross-entropy (8 x 64 x 64 x 27 logits), value and gradient: today's logsumexp minus
   the label's logit, against log_softmax then take_along_axis (what it was).
+- flat (slow: six compilations of whole steps): 1x1 convolutions and the other channel products as the
+  N-D contraction `x (..., K) @ w` (what they were) against one 2-D product over the flattened
+  leading axes (`layers.matmul_last`, today), fwd + bwd at the shapes of the UNet's laterals and
+  SSCNav's 1x1 blocks; SSCNav's stride-2 transposed convolutions as XLA's convolution of the dilated
+  input (what they were) against the polyphase form (today), fwd + bwd at its three up-sampling
+  shapes; then whole train steps of M0, M5 and SSCNav at width 0.5 (the cpu_wide protocol's), each
+  compiled with both changes and without.
 - step (slow: six compilations of the whole step; not run unless asked): the M0 train step at width 0.25 compiled with
   XLA:CPU's library fusion types as today (the default); YNNPACK with only dots and convolutions,
   those plus element-wise, and none; XNNPACK convolutions, and XNNPACK dots + convolutions.
@@ -38,8 +46,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from rsmp_jax.files import write_text
-from rsmp_jax.models import build_model
+from rsmp_jax.graph import reasoning
+from rsmp_jax.models import build_model, sscnav
 from rsmp_jax.models.losses import pixel_cross_entropy
+from rsmp_jax.nn import layers
 from rsmp_jax.train.optim import adam
 from rsmp_jax.train.step import init_train_state, make_train_step
 
@@ -199,6 +209,64 @@ def op_rows(repeats: int) -> list[str]:
     return rows
 
 
+def nd_matmul(x, w):
+    """x (..., K) @ w (K, N) as one N-D contraction (the layers' form before `layers.matmul_last`)."""
+    return x @ w
+
+
+def flat_op_rows(repeats: int) -> list[str]:
+    keys = iter(jax.random.split(jax.random.key(1), 32))
+    rows = []
+    for hw, k, n in ((64, 16, 27), (32, 64, 16), (8, 128, 128), (8, 256, 256)):
+        x, w = jax.random.normal(next(keys), (BATCH, hw, hw, k)), jax.random.normal(next(keys), (k, n)) / k ** 0.5
+        g = jax.random.normal(next(keys), (BATCH, hw, hw, n))
+        rows += table(f"{BATCH}x{hw}x{hw}x{k} @ {k}x{n}, fwd + bwd",
+                      {"N-D contraction (before)": forward_backward(nd_matmul),
+                       "flattened 2-D product (today)": forward_backward(layers.matmul_last)}, (x, w, g), repeats)
+    for hw, c in ((8, 32), (16, 32), (32, 32)):  # SSCNav's up4, up5, top at width 0.5: (hw -> 2 hw), 3x3, padding 1
+        x, w = jax.random.normal(next(keys), (BATCH, hw, hw, c)), jax.random.normal(next(keys), (3, 3, c, c)) / c
+        g = jax.random.normal(next(keys), (BATCH, 2 * hw, 2 * hw, c))
+        forms = {"dilated-input convolution (before)": sscnav.dilated_conv_transpose,
+                 "polyphase, 4 convolutions (today)": sscnav.polyphase_conv_transpose}
+        rows += table(f"transposed conv {BATCH}x{hw}x{hw}x{c} -> {2 * hw}x{2 * hw}, fwd + bwd",
+                      {name: forward_backward(lambda x, w, f=f: f(x, w, 2, 1, 1)) for name, f in forms.items()},
+                      (x, w, g), repeats)
+    return rows
+
+
+def flat_step_rows(repeats: int, models) -> list[str]:
+    """Whole train steps at width 0.5: N-D channel products and dilated transposed convolutions
+    (before) against today's flattened products and polyphase transposed convolutions."""
+    batch = jax.device_put(random_batch(0))
+    steps, states, metrics = {}, {}, {}
+    today = layers.matmul_last, sscnav.polyphase_conv_transpose
+    for model_name in models:
+        for form, (matmul, transpose) in (("before", (nd_matmul, sscnav.dilated_conv_transpose)), ("today", today)):
+            # module attributes the layers read when the step is traced
+            layers.matmul_last = reasoning.matmul_last = matmul
+            sscnav.polyphase_conv_transpose = transpose
+            model, opt = build_model({"name": model_name, "width": 0.5}), adam(2e-3)
+            state = init_train_state(model, opt, jax.random.PRNGKey(0), SHAPE)
+            steps[model_name, form] = make_train_step(model, opt).lower(state, batch).compile()
+            states[model_name, form], metrics[model_name, form] = steps[model_name, form](state, batch)
+    layers.matmul_last = reasoning.matmul_last = today[0]
+    sscnav.polyphase_conv_transpose = today[1]
+    cpu = {key: [] for key in steps}
+    for _ in range(repeats):
+        for key, step in steps.items():
+            start = time.process_time()
+            states[key], m = step(states[key], batch)
+            jax.block_until_ready(m)
+            cpu[key].append(time.process_time() - start)
+    rows = []
+    for (model_name, form), times in cpu.items():
+        ref = (model_name, "before")
+        base, norm = float(np.median(cpu[ref])), float(metrics[ref]["grad_norm"])
+        rows.append(f"| {model_name} | {form} | {1e3 * np.median(times):.1f} | {base / np.median(times):.2f}x | "
+                    f"{abs(float(metrics[model_name, form]['grad_norm']) - norm) / norm:.1e} |")
+    return rows
+
+
 def step_rows(repeats: int) -> list[str]:
     model, opt = build_model({"name": "m0", "width": 0.25}), adam(2e-4)
     batch = jax.device_put(random_batch(0))
@@ -224,21 +292,32 @@ def step_rows(repeats: int) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--parts", nargs="+", choices=("ops", "step"), default=["ops"],
-                        help="ops: the single-op rewrites; step: the whole step under XLA's YNNPACK / XNNPACK fusion options")
+    parser.add_argument("--parts", nargs="+", choices=("ops", "flat", "step"), default=["ops"],
+                        help="ops: the single-op rewrites; flat: N-D against flattened channel products, ops and "
+                             "whole steps at width 0.5; step: the whole step under XLA's YNNPACK / XNNPACK fusion options")
+    parser.add_argument("--models", nargs="+", choices=("m0", "m5", "sscnav"), default=["m0", "m5", "sscnav"],
+                        help="the whole steps of the flat part")
     parser.add_argument("--out", default="experiments/results/bench/alternatives.md")
     args = parser.parse_args()
     load_start = os.getloadavg()[0]
-    rows = op_rows(args.repeats) if "ops" in args.parts else []
+    rows = (op_rows(args.repeats) if "ops" in args.parts else []) + (flat_op_rows(args.repeats) if "flat" in args.parts else [])
+    flat_steps = flat_step_rows(args.repeats, args.models) if "flat" in args.parts else []
     step = step_rows(args.repeats) if "step" in args.parts else []
     lines = [f"# Rewrites of the costliest ops, side by side (`benchmarks/bench_alternatives.py {' '.join(sys.argv[1:])}`)", "",
              f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores, XLA_FLAGS="
              f"`{os.environ.get('XLA_FLAGS', '')}`, load average {load_start:.1f} at the start and "
              f"{os.getloadavg()[0]:.1f} at the end; jax {jax.__version__}; batch {BATCH}. CPU ms: this process's "
              f"CPU time per call (median of {args.repeats} interleaved calls); `gain` is the first row's CPU time "
-             "over this row's (> 1: faster than today); wall ms for reference only (inflated by the load).", "",
+             "over this row's (> 1: faster than the first row); wall ms for reference only (inflated by the load).", "",
              *(["| op | variant | CPU ms | gain | wall ms | max rel. difference |", "|---|---|---:|---:|---:|---:|", *rows]
                if rows else [])]
+    if flat_steps:
+        lines += ["", "Whole train steps at width 0.5 (cpu_wide), batch 8, Adam: before = every channel product "
+                  "(1x1 convolutions, im2col, dense, the GCN's Theta) an N-D contraction and SSCNav's transposed "
+                  "convolutions on the dilated input; today = flattened products and polyphase transposed "
+                  "convolutions (relative difference of the first step's gradient norm).", "",
+                  "| model | layers | CPU ms per step | gain | grad-norm difference |",
+                  "|---|---|---:|---:|---:|", *flat_steps]
     if step:
         lines += ["", "Whole M0 train step, width 0.25, by XLA:CPU's library fusion types "
                   f"(`{YNN_OPTION}`, `{XNN_OPTION}`; relative difference of the first step's gradient norm).", "",

@@ -11,9 +11,8 @@ from rsmp_jax.classes import VOID
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
 from rsmp_jax.models.losses import pixel_cross_entropy
-from rsmp_jax.models.sscnav import (DOWN, UP, _plain, conv_transpose2d, ignore_label_cross_entropy, pointwise,
-                                   repeated, sscnav_network)
-from rsmp_jax.nn.layers import conv2d
+from rsmp_jax.models.sscnav import (DOWN, UP, _plain, conv_transpose2d, dilated_conv_transpose, ignore_label_cross_entropy,
+                                   polyphase_conv_transpose, repeated, sscnav_network)
 
 KEY = jax.random.key(0)
 B, H, W, C = 2, 32, 32, 27
@@ -229,7 +228,8 @@ def test_conv_transpose2d_equals_the_scatter_definition():
     by the padding (our kernel is the spatially flipped one of that definition)."""
     rng = np.random.default_rng(0)
     x = rng.normal(size=(2, 3, 4, 5)).astype(np.float32)
-    for kernel, stride, padding, output_padding in ((3, 2, 1, 1), (3, 1, 1, 0), (1, 1, 0, 0)):
+    for kernel, stride, padding, output_padding in ((3, 2, 1, 1), (3, 1, 1, 0), (1, 1, 0, 0), (4, 2, 1, 0), (3, 2, 0, 0),
+                                                    (5, 3, 2, 1), (2, 3, 0, 2)):
         layer = conv_transpose2d(6, kernel, stride, padding, output_padding)
         out_shape, params = layer.init(KEY, x.shape[1:])
         w = np.asarray(params["w"])[::-1, ::-1]
@@ -241,13 +241,20 @@ def test_conv_transpose2d_equals_the_scatter_definition():
         assert want.shape[1:] == out_shape
 
 
-def test_pointwise_equals_a_1x1_convolution():
-    x = np.random.default_rng(5).normal(size=(2, 6, 5, 7)).astype(np.float32)
-    for stride in (1, 2):
-        fast, conv = pointwise(4, stride), conv2d(4, 1, stride, bias=False)
-        shape, params = fast.init(KEY, x.shape[1:])
-        assert shape == conv.init(KEY, x.shape[1:])[0]
-        np.testing.assert_allclose(fast.apply(params, x), conv.apply(params, x), atol=1e-5)
+@pytest.mark.parametrize("kernel,stride,padding,output_padding", [(3, 2, 1, 1), (5, 3, 2, 1), (2, 3, 0, 2)])
+def test_polyphase_conv_transpose_gradients_equal_the_dilated_convolution(kernel, stride, padding, output_padding):
+    """Both input and kernel gradients (SSCNav's stride-2 up stages, an odd stride, and phases no tap reaches)."""
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(rng.normal(size=(2, 3, 4, 5)), jnp.float32)
+    w = jnp.asarray(rng.normal(size=(kernel, kernel, 5, 6)), jnp.float32)
+    fast, slow = (lambda x, w, f=f: f(x, w, stride, padding, output_padding)
+                  for f in (polyphase_conv_transpose, dilated_conv_transpose))
+    y, vjp = jax.vjp(fast, x, w)
+    want, vjp_want = jax.vjp(slow, x, w)
+    np.testing.assert_allclose(y, want, rtol=1e-5, atol=1e-5)
+    g = jnp.asarray(rng.normal(size=y.shape), jnp.float32)
+    for a, b in zip(vjp(g), vjp_want(g)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-4)
 
 
 def test_sscnav_zero_residual_init_starts_every_block_as_its_shortcut():

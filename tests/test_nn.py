@@ -99,6 +99,18 @@ def test_max_pool_shape_and_numpy_reference(window, stride, padding):
         np.testing.assert_allclose(y[:, i, j], patch.max((1, 2)))
 
 
+@pytest.mark.parametrize("shape", [(7, 5), (2, 3, 4, 5)])
+def test_matmul_last_equals_einsum_with_gradients(shape):
+    """The flattened 2-D product (conv2d's matmul paths, dense) against the N-D contraction."""
+    rng = np.random.default_rng(12)
+    x, w = (jnp.asarray(rng.normal(size=s), jnp.float32) for s in (shape, (5, 6)))
+    einsum = lambda x, w: jnp.einsum("...k,kn->...n", x, w)
+    np.testing.assert_allclose(layers.matmul_last(x, w), np.einsum("...k,kn->...n", x, w), rtol=1e-5, atol=1e-5)
+    g = jnp.asarray(rng.normal(size=(*shape[:-1], 6)), jnp.float32)
+    for a, b in zip(jax.vjp(layers.matmul_last, x, w)[1](g), jax.vjp(einsum, x, w)[1](g)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+
+
 def test_dense_shape_and_value():
     layer = dense(5)
     out_shape, params = layer.init(KEY, (3,))

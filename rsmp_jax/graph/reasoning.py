@@ -33,7 +33,7 @@ import jax
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.nn import init as initializers
-from rsmp_jax.nn.layers import BlockHook, conv2d
+from rsmp_jax.nn.layers import BlockHook, conv2d, matmul_last
 from rsmp_jax.nn.norm import batch_norm, layer_norm, layer_norm_apply
 
 AGGREGATIONS = ("parallel", "sequential")
@@ -48,7 +48,7 @@ def _gcn_init(key, d):
 
 def _gcn_values(params, x):
     """LN(X) . Theta, the values every propagation step mixes."""
-    return layer_norm_apply(params["ln"], x) @ params["theta"]
+    return matmul_last(layer_norm_apply(params["ln"], x), params["theta"])
 
 
 def segrm_init(key, feature_shape, num_classes: int):

@@ -68,10 +68,11 @@ RESIDUAL_BN_INITS = {"one": 1.0, "zero": 0.0}  # residual_bn_init -> each block'
 
 
 def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int = 0, output_padding: int = 0) -> Layer:
-    """PyTorch's ConvTranspose2d (no bias, dilation 1) as an input-dilated convolution, NHWC, HWIO
-    kernel "w". Out size: (n - 1) stride - 2 padding + kernel + output_padding. Init: PyTorch's
-    default, U(+-1/sqrt(features k^2)) (its fan_in is the transposed weight's second axis)."""
-    pads = ((kernel - 1 - padding, kernel - 1 - padding + output_padding),) * 2
+    """PyTorch's ConvTranspose2d (no bias, dilation 1), NHWC, HWIO kernel "w" (the spatially flipped
+    one of PyTorch's definition). Out size: (n - 1) stride - 2 padding + kernel + output_padding.
+    Init: PyTorch's default, U(+-1/sqrt(features k^2)) (its fan_in is the transposed weight's second
+    axis). Computed as `polyphase_conv_transpose`: the sums of the convolution of the stride-dilated
+    input without its multiplications by the inserted zeros (1 - 1/stride^2 of them)."""
     draw = initializers.he_uniform(5 ** 0.5)
 
     def init(key, in_shape):
@@ -80,23 +81,58 @@ def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int =
         return (*out_hw, features), {"w": jnp.swapaxes(draw(key, (kernel, kernel, features, c)), 2, 3)}
 
     def apply(params, x):
-        return jax.lax.conv_general_dilated(x, params["w"], (1, 1), pads, lhs_dilation=(stride, stride),
-                                            dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        return polyphase_conv_transpose(x, params["w"], stride, padding, output_padding)
 
     return Layer(init, apply)
 
 
-def pointwise(features: int, stride: int = 1) -> Layer:
-    """A 1x1 convolution without bias (HWIO kernel "w" (1, 1, C_in, features), PyTorch's default init)
-    as a matrix product over the channels (strided: on the subsampled map); equal to
-    conv2d(features, 1, stride, bias=False). Inside a scan, XLA's CPU backend differentiates the
-    product about 4x faster than the 1x1 convolution (measured on the 512-channel stages)."""
-    conv = conv2d(features, 1, stride, bias=False)
+def dilated_conv_transpose(x, w, stride: int, padding: int, output_padding: int):
+    """The transposed convolution as XLA's convolution of the input dilated by `stride`
+    (x (B, h, w, C), w (k, k, C, F) -> (B, H, W, F)); the reference of `polyphase_conv_transpose`."""
+    k = w.shape[0]
+    pads = ((k - 1 - padding, k - 1 - padding + output_padding),) * 2
+    return jax.lax.conv_general_dilated(x, w, (1, 1), pads, lhs_dilation=(stride, stride),
+                                        dimension_numbers=("NHWC", "HWIO", "NHWC"))
 
-    def apply(params, x):
-        return jnp.einsum("nhwc,co->nhwo", x[:, ::stride, ::stride], params["w"][0, 0])
 
-    return Layer(conv.init, apply)
+def _phase_taps(k: int, stride: int, padding: int, phase: int) -> tuple[slice, int, int]:
+    """The kernel taps that reach outputs o = stride m + phase (a slice: every stride-th tap), how many,
+    and the input offset of the first: output o reads the dilated input at o + tap - (k - 1 - padding),
+    a real cell where that is a multiple of stride, namely cell m + offset + j for the j-th tap."""
+    first = next((t for t in range(k) if (phase + t - (k - 1 - padding)) % stride == 0), k)
+    count = len(range(first, k, stride))
+    return slice(first, k, stride), count, (phase + first - (k - 1 - padding)) // stride
+
+
+def polyphase_conv_transpose(x, w, stride: int, padding: int, output_padding: int):
+    """The transposed convolution as stride^2 stride-1 convolutions at the input's resolution, one per
+    output phase (row and column index mod stride) with the kernel taps that reach it, interleaved
+    (x (B, h, w, C), w (k, k, C, F) -> (B, H, W, F); equal to `dilated_conv_transpose`)."""
+    if stride == 1:
+        return dilated_conv_transpose(x, w, 1, padding, output_padding)
+    b, h, wd, _ = x.shape
+    k, f = w.shape[0], w.shape[-1]
+    out = [(n - 1) * stride - 2 * padding + k + output_padding for n in (h, wd)]
+    length = [-(-n // stride) for n in out]  # outputs per phase and axis (the last phases' extra one is cropped)
+    rows = []
+    for py in range(stride):
+        row = []
+        for px in range(stride):
+            (sy, ny, oy), (sx, nx, ox) = (_phase_taps(k, stride, padding, p) for p in (py, px))
+            if ny == 0 or nx == 0:
+                row.append(jnp.zeros((b, *length, f), x.dtype))  # no tap reaches this phase
+                continue
+            pads = [(-o, n_out - 1 + o + taps - n, 0) for o, taps, n_out, n in ((oy, ny, length[0], h), (ox, nx, length[1], wd))]
+            row.append(jax.lax.conv_general_dilated(jax.lax.pad(x, jnp.zeros((), x.dtype), ((0, 0, 0), *pads, (0, 0, 0))),
+                                                    w[sy, sx], (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC")))
+        rows.append(jnp.stack(row, 3).reshape(b, length[0], length[1] * stride, f))  # columns interleaved
+    y = jnp.stack(rows, 2).reshape(b, length[0] * stride, length[1] * stride, f)
+    return y[:, :out[0], :out[1]]
+
+
+def conv1x1(features: int, stride: int = 1) -> Layer:
+    """A 1x1 convolution without bias (PyTorch's default init; conv2d computes it as a matrix product)."""
+    return conv2d(features, 1, stride, bias=False)
 
 
 def _leaky(x):
@@ -108,7 +144,7 @@ def bottleneck(features: int, middle: Layer, shortcut: Layer | None, resize: boo
     """leaky(bn3(conv3(leaky(bn2(middle(leaky(bn1(conv1(x)))))))) + shortcut(x)), conv1/conv3 1x1.
     shortcut: None (identity) or a conv whose output gets its own BN; resize: bilinear to the output
     size; last_scale: bn3's starting scale."""
-    convs = {"conv1": pointwise(features), "conv2": middle, "conv3": pointwise(features)}
+    convs = {"conv1": conv1x1(features), "conv2": middle, "conv3": conv1x1(features)}
     bn = batch_norm()
 
     def init(key, in_shape):
@@ -162,21 +198,21 @@ def repeated(block: Module, count: int) -> Module:
 def _plain(features: int, up: bool, last_scale: float) -> Module:
     """The repeated block of a stage: three 1x1 convolutions (the released code's kernel_size=1 default;
     a 1x1 transposed convolution with as many inputs as outputs is a 1x1 convolution)."""
-    return bottleneck(features, pointwise(features), None, resize=up, last_scale=last_scale)
+    return bottleneck(features, conv1x1(features), None, resize=up, last_scale=last_scale)
 
 
 def _down_stage(info, c, last_scale: float) -> tuple[list, int]:
     blocks, channels, kernel, stride, padding, dilation = info
     out = c(channels)
     first = bottleneck(out, conv2d(out, kernel, stride, padding, dilation, bias=False),
-                       pointwise(out, stride), last_scale=last_scale)
+                       conv1x1(out, stride), last_scale=last_scale)
     return [("first", first), ("rest", repeated(_plain(out, False, last_scale), blocks - 1))], out
 
 
 def _up_stage(in_channels: int, info, c, last_scale: float) -> tuple[list, int]:
     blocks, channels, kernel, stride, padding, output_padding, _ = info
     out = c(channels)
-    shortcut = pointwise(out) if out != in_channels else None
+    shortcut = conv1x1(out) if out != in_channels else None
     last = bottleneck(out, conv_transpose2d(out, kernel, stride, padding, output_padding), shortcut, resize=True,
                       last_scale=last_scale)
     return [("rest", repeated(_plain(in_channels, True, last_scale), blocks - 1)), ("last", last)], out

@@ -64,6 +64,13 @@ def _out_size(size, pads, kernel, stride, dilation):
 IM2COL_MAX_PIXELS = 4
 
 
+def matmul_last(x, w):
+    """x (..., K) @ w (K, N) -> (..., N) as one 2-D matrix product over the flattened leading axes
+    (the same sums): XLA's CPU backend runs the N-D form's kernel gradient, a contraction over
+    several axes, 1.3-2x slower (benchmarks/bench_alternatives.py, `flat_matmul`)."""
+    return (x.reshape(-1, x.shape[-1]) @ w).reshape(*x.shape[:-1], w.shape[-1])
+
+
 def _im2col_conv(x, w, strides, pads, dilations, out_hw):
     """The same convolution as one matrix product: (B oh ow, kh kw C) patches @ (kh kw C, F)."""
     kh, kw, c, f = w.shape
@@ -72,14 +79,14 @@ def _im2col_conv(x, w, strides, pads, dilations, out_hw):
                           (x.shape[0], i * dilations[0] + (out_hw[0] - 1) * strides[0] + 1,
                            j * dilations[1] + (out_hw[1] - 1) * strides[1] + 1, c), (1, *strides, 1))
             for i in range(kh) for j in range(kw)]
-    return jnp.concatenate(taps, -1) @ w.reshape(kh * kw * c, f)
+    return matmul_last(jnp.concatenate(taps, -1), w.reshape(kh * kw * c, f))
 
 
 def _pointwise_conv(x, w, strides):
     """An unpadded 1 x 1 convolution as one matrix product over the channels of the strided pixels:
     XLA's CPU convolution computes its kernel gradient ~6.8x slower than the same matrix product
     (8x64x64x16 -> 27, side by side, load ~5.5; benchmarks/bench_layers.py)."""
-    return x[:, ::strides[0], ::strides[1]] @ w[0, 0]
+    return matmul_last(x[:, ::strides[0], ::strides[1]], w[0, 0])
 
 
 def conv2d(features: int, kernel_size=3, stride=1, padding=0, dilation=1, bias: bool = True,
@@ -134,7 +141,7 @@ def dense(features: int, bias: bool = True, w_init=initializers.he_uniform(5 ** 
         return (*in_shape[:-1], features), params
 
     def apply(params, x):
-        y = x @ params["w"]
+        y = matmul_last(x, params["w"])
         return y + params["b"] if "b" in params else y
 
     return Layer(init, apply)
