@@ -234,6 +234,18 @@ def flat_op_rows(repeats: int) -> list[str]:
     return rows
 
 
+def step_cpu_times(steps: dict, states: dict, batch, repeats: int) -> dict:
+    """key -> [CPU s of each call]: the compiled steps called in turn `repeats` times, each on its own state."""
+    cpu = {key: [] for key in steps}
+    for _ in range(repeats):
+        for key, step in steps.items():
+            start = time.process_time()
+            states[key], m = step(states[key], batch)
+            jax.block_until_ready(m)
+            cpu[key].append(time.process_time() - start)
+    return cpu
+
+
 def flat_step_rows(repeats: int, models) -> list[str]:
     """Whole train steps at width 0.5: N-D channel products and dilated transposed convolutions
     (before) against today's flattened products and polyphase transposed convolutions."""
@@ -251,13 +263,7 @@ def flat_step_rows(repeats: int, models) -> list[str]:
             states[model_name, form], metrics[model_name, form] = steps[model_name, form](state, batch)
     layers.matmul_last = reasoning.matmul_last = today[0]
     sscnav.polyphase_conv_transpose = today[1]
-    cpu = {key: [] for key in steps}
-    for _ in range(repeats):
-        for key, step in steps.items():
-            start = time.process_time()
-            states[key], m = step(states[key], batch)
-            jax.block_until_ready(m)
-            cpu[key].append(time.process_time() - start)
+    cpu = step_cpu_times(steps, states, batch, repeats)
     rows = []
     for (model_name, form), times in cpu.items():
         ref = (model_name, "before")
@@ -275,13 +281,7 @@ def step_rows(repeats: int) -> list[str]:
         state = init_train_state(model, opt, jax.random.PRNGKey(0), SHAPE)
         steps[name] = make_train_step(model, opt).lower(state, batch).compile(options or None)
         states[name], metrics[name] = steps[name](state, batch)
-    cpu = {name: [] for name in steps}
-    for _ in range(repeats):
-        for name, step in steps.items():
-            start = time.process_time()
-            states[name], m = step(states[name], batch)
-            jax.block_until_ready(m)
-            cpu[name].append(time.process_time() - start)
+    cpu = step_cpu_times(steps, states, batch, repeats)
     ref = next(iter(steps))
     base = float(np.median(cpu[ref]))
     return [f"| {name} | {1e3 * np.median(cpu[name]):.1f} | {base / np.median(cpu[name]):.2f}x | "
