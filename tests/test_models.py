@@ -229,7 +229,7 @@ def test_conv_transpose2d_equals_the_scatter_definition():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(2, 3, 4, 5)).astype(np.float32)
     for kernel, stride, padding, output_padding in ((3, 2, 1, 1), (3, 1, 1, 0), (1, 1, 0, 0), (4, 2, 1, 0), (3, 2, 0, 0),
-                                                    (5, 3, 2, 1), (2, 3, 0, 2)):
+                                                    (5, 3, 2, 1), (2, 3, 0, 2), (4, 2, 3, 1)):
         layer = conv_transpose2d(6, kernel, stride, padding, output_padding)
         out_shape, params = layer.init(KEY, x.shape[1:])
         w = np.asarray(params["w"])[::-1, ::-1]
