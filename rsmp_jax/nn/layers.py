@@ -67,7 +67,7 @@ IM2COL_MAX_PIXELS = 4
 def matmul_last(x, w):
     """x (..., K) @ w (K, N) -> (..., N) as one 2-D matrix product over the flattened leading axes
     (the same sums): XLA's CPU backend runs the N-D form's kernel gradient, a contraction over
-    several axes, 1.3-2x slower (benchmarks/bench_alternatives.py, `flat_matmul`)."""
+    several axes, 1.1-2.1x slower fwd + bwd (`benchmarks/bench_alternatives.py --parts flat`)."""
     return (x.reshape(-1, x.shape[-1]) @ w).reshape(*x.shape[:-1], w.shape[-1])
 
 
