@@ -183,6 +183,15 @@ VALIDATION_SRM_MIRROR = dict(VALIDATION_SRM_ONLY, heads=[dict(mirror=False), dic
 SIZES["small_curve"] = SIZES["small"]
 VALIDATION_CURVE = dict(VALIDATION, compare=["prm", "rrm"], heads=[dict(train_fraction=0.25), dict(train_fraction=0.5), dict()])
 
+# `small_lite2`, `srm_mirror_lite2`: `small`'s and `srm_mirror`'s collections (the same poses, seeds and images)
+# featurised by EfficientNet-Lite2 (ImageNet top-1 77.6 % against Lite0's 75.1 %; `layout` 6016-d at 128 x 128)
+# instead of Lite0: does a stronger frozen network of the same family help on the honest split? Compared on
+# validation only, against `small_curve`'s full-data row (PRM, 3RM) / `small`'s defaults row (SRM) and against
+# `srm_mirror`'s rows (the same five SRM head settings)
+SIZES["small_lite2"] = SIZES["small"]
+SIZES["srm_mirror_lite2"] = SIZES["srm_mirror"]
+VALIDATION_NETWORK = dict(VALIDATION, heads=[dict()])
+
 
 def get_config(arg: str = "small") -> dict:
     if arg not in SIZES:
@@ -193,7 +202,7 @@ def get_config(arg: str = "small") -> dict:
                               "buildings5": FRESH_SEED5, "buildings6": FRESH_SEED6, "buildings7": FRESH_SEED7}.get(arg, RUNS["seed"])),
         validation=(VALIDATION_SRM if arg.startswith("srm_fine") else VALIDATION_SRM_ONLY if arg in ("srm_exact", "srm_hires")
                     else VALIDATION_SRM_MIRROR if arg.startswith("srm_mirror") else VALIDATION_CURVE if arg == "small_curve"
-                    else VALIDATION), collect=SIZES[arg],
+                    else VALIDATION_NETWORK if arg == "small_lite2" else VALIDATION), collect=SIZES[arg],
         buildings={"buildings4": BUILDINGS4, "buildings5": BUILDINGS4, "buildings6": BUILDINGS6, "buildings7": BUILDINGS7,
                    "smoke": dict(BUILDINGS, test=1, rooms=[4, 4], table4_seeds=1, figure10_seeds=1, max_steps=40,
                                  validation_rooms=[], control=[dict(), dict(relocalise=False)])}.get(arg, BUILDINGS),
@@ -216,4 +225,4 @@ def get_config(arg: str = "small") -> dict:
         # `medium` set's SRM images the SRM head reached 68.9% (halves) vs 77.6% (layout) test accuracy
         features="layout4" if arg in ("srm", "srm_fine") else "layout",
         seed=0,
-    ) | (dict(cache_features="layout4") if arg == "srm_fine_layout" else {})
+    ) | (dict(cache_features="layout4") if arg == "srm_fine_layout" else {}) | (dict(network="lite2") if arg.endswith("_lite2") else {})

@@ -1,4 +1,4 @@
-"""The torch-free weight reader and the JAX EfficientNet-Lite0 (rsmp_jax/nav/torch_weights.py, efficientnet.py)."""
+"""The torch-free weight reader and the JAX EfficientNet-Lite0 and Lite2 (rsmp_jax/nav/torch_weights.py, efficientnet.py)."""
 
 import collections
 import io
@@ -45,12 +45,33 @@ def test_state_dict_layout(state):
     assert not any("_se_" in name for name in state)  # lite: no squeeze-and-excitation
 
 
-def test_params_shapes_follow_the_architecture(params):
-    for (k, s, e, cin, cout), name in zip(efficientnet.block_specs(), sorted(params["blocks"])):
-        block = params["blocks"][name]
-        assert block["depthwise"]["w"].shape == (k, k, 1, cin * e)
-        assert block["project"]["w"].shape == (1, 1, cin * e, cout)
-        assert ("expand" in block) == (e != 1)
+def test_lite2_reads_its_weights_and_names_itself():
+    """Lite2 (a scaled Lite0, its own pip package): the state dict's blocks are the table's, the
+    params name their network, the ImageNet head still sees a uniform and a tie (Grace Hopper; at
+    224 x 224 Lite2 ranks suit, Windsor tie, bow tie, military uniform), and `layout` / `layout4`
+    have its strip widths, `layout` the first columns of `layout4` (pooled_view)."""
+    params = efficientnet.load_params(None, "lite2")
+    assert efficientnet.network_of(params) == "lite2"
+    for (k, s, e, cin, cout), name in zip(efficientnet.block_specs("lite2"), sorted(params["blocks"])):
+        assert params["blocks"][name]["depthwise"]["w"].shape == (k, k, 1, cin * e)
+        assert params["blocks"][name]["project"]["w"].shape == (1, 1, cin * e, cout)
+    top5 = set(np.argsort(-_grace_hopper_probs(params))[:5].tolist())
+    assert 652 in top5 and {834, 906, 457} & top5  # military uniform; suit, Windsor tie, bow tie
+    c = efficientnet.strip_channels("lite2")
+    x = np.random.default_rng(0).integers(0, 256, (1, 64, 96, 3), dtype=np.uint8)
+    layout4 = np.asarray(efficientnet.features(params, x, "layout4"))
+    assert layout4.shape == (1, 2560 + (6 + 4) * c[16] + (12 + 8) * c[8] + (24 + 16) * c[4])
+    np.testing.assert_allclose(experiment.pooled_view(layout4, "layout4", "layout", (96, 64), "lite2"),
+                               np.asarray(efficientnet.features(params, x, "layout")), rtol=1e-5, atol=1e-6)
+
+
+def test_weights_of_another_network_are_refused():
+    with pytest.raises(UserError, match="more MBConv blocks than EfficientNet-Lite0"):
+        efficientnet.load_params(efficientnet.default_weights_path("lite2"), "lite0")
+    with pytest.raises(UserError, match="Lite2 needs"):
+        efficientnet.load_params(efficientnet.default_weights_path("lite0"), "lite2")
+    with pytest.raises(UserError, match="unknown feature network 'lite7'"):
+        efficientnet.load_params(None, "lite7")
 
 
 def _same_conv_reference(x, w, stride):
@@ -93,7 +114,7 @@ def test_fixed_input_matches_stored_features(params, features_224):
     ref = np.load(FIXTURE, allow_pickle=False)
     x = np.random.default_rng(int(ref["input_seed"])).integers(0, 256, tuple(ref["input_shape"]), dtype=np.uint8)
     got = np.asarray(features_224(params, x))
-    assert got.shape == (1, efficientnet.FEATURE_DIM)
+    assert got.shape == (1, efficientnet.FEATURE_DIM) and efficientnet.network_of(params) == "lite0"
     np.testing.assert_allclose(got, ref["features"], rtol=1e-4, atol=1e-4)
     # the poolings of the same maps against numpy: halves of the 7 x 7 head (columns 0-3 and
     # 3-6), then column and row means of the 14 x 14 (stride 16) and 28 x 28 (stride 8) maps
@@ -112,7 +133,8 @@ def test_fixed_input_matches_stored_features(params, features_224):
     np.testing.assert_allclose(maps[32].mean((1, 2)), ref["features"], rtol=1e-4, atol=1e-4)
 
 
-def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, features_224):
+@pytest.mark.parametrize("network", ["lite0", "lite2"])
+def test_jax_network_equals_a_torch_forward_where_torch_is_installed(network, features_224):
     """An independent forward pass in torch (its own loader, F.conv2d with groups for the
     depthwise layers, batch norm unfolded) on the original state dict, on the stored fixture's input:
     JAX, torch and the fixture agree. Torch is never a runtime dependency: the dev-only extra
@@ -121,7 +143,8 @@ def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, fea
     torch = pytest.importorskip("torch")
     import torch.nn.functional as F
 
-    sd = torch.load(efficientnet.default_weights_path(), map_location="cpu", weights_only=True)
+    params = efficientnet.load_params(None, network)
+    sd = torch.load(efficientnet.default_weights_path(network), map_location="cpu", weights_only=True)
 
     def conv(x, name, stride, groups=1):  # TF "SAME": the odd pixel of padding goes after
         w = sd[f"{name}.weight"]
@@ -136,7 +159,7 @@ def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, fea
     ref = np.load(FIXTURE, allow_pickle=False)
     x = np.random.default_rng(int(ref["input_seed"])).integers(0, 256, tuple(ref["input_shape"]), dtype=np.uint8)
     y = F.relu6(bn(conv((torch.from_numpy(x).float().permute(0, 3, 1, 2) - 127.0) / 128.0, "_conv_stem", 2), "_bn0"))
-    for i, (k, s, e, cin, cout) in enumerate(efficientnet.block_specs()):
+    for i, (k, s, e, cin, cout) in enumerate(efficientnet.block_specs(network)):
         pre, inputs = f"_blocks.{i}", y
         if e != 1:
             y = F.relu6(bn(conv(y, f"{pre}._expand_conv", 1), f"{pre}._bn0"))
@@ -146,14 +169,15 @@ def test_jax_network_equals_a_torch_forward_where_torch_is_installed(params, fea
             y = y + inputs
     want = F.relu6(bn(conv(y, "_conv_head", 1), "_bn1")).mean((2, 3)).numpy()
     got = np.asarray(features_224(params, x))
-    print(f"\ntorch {torch.__version__}: max |jax - torch| = {np.abs(got - want).max():.3g}, max |fixture - torch| = "
-          f"{np.abs(ref['features'] - want).max():.3g}, max |feature| = {np.abs(want).max():.3g}")
-    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)  # measured: 6.6e-6 at most (torch 2.13.0, CPU)
-    np.testing.assert_allclose(ref["features"], want, rtol=1e-4, atol=1e-4)
+    print(f"\n{network}, torch {torch.__version__}: max |jax - torch| = {np.abs(got - want).max():.3g}, max |feature| = "
+          f"{np.abs(want).max():.3g}" + (f", max |fixture - torch| = {np.abs(ref['features'] - want).max():.3g}" if network == "lite0" else ""))
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)  # measured: 8.8e-6 at most (lite0, lite2; torch 2.13.0, CPU)
+    if network == "lite0":  # the stored fixture is Lite0's
+        np.testing.assert_allclose(ref["features"], want, rtol=1e-4, atol=1e-4)
 
 
-def test_imagenet_class_of_a_classic_test_image(params, features_224):
-    """Grace Hopper (matplotlib's sample image) is "military uniform" (652) for ImageNet networks."""
+def _grace_hopper_probs(params, features=efficientnet.features):
+    """(1000,) ImageNet probabilities of matplotlib's grace_hopper.jpg, centre crop at 224 x 224."""
     import matplotlib.cbook
 
     path = matplotlib.cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)
@@ -162,7 +186,12 @@ def test_imagenet_class_of_a_classic_test_image(params, features_224):
     s = min(h, w)
     crop = img[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
     x = cv2.resize(crop, (224, 224), interpolation=cv2.INTER_AREA)[None]
-    probs = np.asarray(jax.nn.softmax(efficientnet.imagenet_logits(params, features_224(params, x))))[0]
+    return np.asarray(jax.nn.softmax(efficientnet.imagenet_logits(params, features(params, x))))[0]
+
+
+def test_imagenet_class_of_a_classic_test_image(params, features_224):
+    """Grace Hopper (matplotlib's sample image) is "military uniform" (652) for ImageNet networks."""
+    probs = _grace_hopper_probs(params, features_224)
     assert int(np.argmax(probs)) == 652 and probs[652] > 0.2
     assert {667, 834, 906, 457} & set(np.argsort(-probs)[1:6].tolist())  # mortarboard, suit, Windsor tie, bow tie
 
@@ -246,7 +275,7 @@ def test_feature_cache_from_another_network_is_refused(tmp_path, params):
     collect.save_dataset(path, {"features": np.zeros((1, 4), np.float32)}, {"network": "resnet18", "weights": "abc"})
     with pytest.raises(UserError, match="another network"):
         collect.load_dataset(path, params)
-    same_net_other_pooling = {"network": efficientnet.fingerprint("mean"), "weights": efficientnet.weights_digest(params)}
+    same_net_other_pooling = {"network": efficientnet.fingerprint("lite0", "mean"), "weights": efficientnet.weights_digest(params)}
     collect.save_dataset(path, {"features": np.zeros((1, 4), np.float32)}, same_net_other_pooling)
     assert collect.load_dataset(path, params, "mean")[1]["network"].endswith("pool-mean")
     with pytest.raises(UserError, match="another network"):
@@ -255,12 +284,12 @@ def test_feature_cache_from_another_network_is_refused(tmp_path, params):
         collect.load_dataset(str(tmp_path / "missing.npz"), params)
     # a config with cache_features reads a layout4 cache as its `layout` features (128 x 128: 5632 of 7168)
     feats = np.arange(2 * 7168, dtype=np.float32).reshape(2, 7168)
-    cache4 = {"network": efficientnet.fingerprint("layout4"), "weights": efficientnet.weights_digest(params)}
+    cache4 = {"network": efficientnet.fingerprint("lite0", "layout4"), "weights": efficientnet.weights_digest(params)}
     collect.save_dataset(str(tmp_path / "dataset.npz"), {"features": feats}, cache4)
     cfg = {"features": "layout", "cache_features": "layout4", "camera": {"width": 128, "height": 128}}
     arrays, meta = experiment.base_dataset(cfg, str(tmp_path), params)
     np.testing.assert_array_equal(arrays["features"], feats[:, :5632])
-    assert meta["network"] == efficientnet.fingerprint("layout")
+    assert meta["network"] == efficientnet.fingerprint("lite0", "layout")
     with pytest.raises(UserError, match="another network"):
         experiment.base_dataset({k: v for k, v in cfg.items() if k != "cache_features"}, str(tmp_path), params)
 

@@ -29,7 +29,7 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_text
 from rsmp_jax.nav import building as bld
-from rsmp_jax.nav import closed_loop, collect, efficientnet, experiment, regions, reports
+from rsmp_jax.nav import closed_loop, collect, experiment, regions, reports
 from rsmp_jax.nav.reports import HEADS
 from rsmp_jax.nav.tasks import figure10_tasks, table4_tasks, walkable
 
@@ -357,7 +357,7 @@ def run(cfg: dict, work: str, out: str, params=None, only=None, prepare_only: bo
     table. prepare_only: just collect and train in them (no closed loop; needs no validation result).
     candidates: the validation building's control candidates this call drives (validate_building).
     control: drive the test buildings with it instead of the validation choice (a comparison)."""
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or experiment.feature_params(cfg)
     ks = range(cfg["buildings"]["test"] + 1) if only is None else only
     for k in ks:
         if not 0 <= k <= cfg["buildings"]["test"]:

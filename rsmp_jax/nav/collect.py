@@ -238,7 +238,7 @@ def label_poses(b: Building, poses: np.ndarray, tol: Tolerances = Tolerances()) 
 
 
 def meta_for(params, pooling: str, camera: dict, b: Building) -> dict:
-    return {"network": efficientnet.fingerprint(pooling), "weights": efficientnet.weights_digest(params), "camera": camera,
+    return {"network": efficientnet.fingerprint(efficientnet.network_of(params), pooling), "weights": efficientnet.weights_digest(params), "camera": camera,
             "names": {"prm": list(regions.prm_names(b)), "rrm": list(regions.rrm_names(b)), "srm": list(SRM_NAMES)}}
 
 
@@ -258,7 +258,7 @@ def load_dataset(path: str, params=None, pooling: str = "mean") -> tuple:
             meta = json.loads(str(z["meta"]))
     except (OSError, ValueError, KeyError) as err:
         raise UserError(f"{path}: not a nav feature cache ({err})") from None
-    if params is not None and (meta.get("network") != efficientnet.fingerprint(pooling)
+    if params is not None and (meta.get("network") != efficientnet.fingerprint(efficientnet.network_of(params), pooling)
                                or meta.get("weights") != efficientnet.weights_digest(params)):
         raise UserError(f"{path}: features were made by another network ({meta.get('network')}, weights "
                         f"{meta.get('weights')}); re-run `rsmp nav collect`")

@@ -7,7 +7,7 @@
     rsmp nav buildings --config experiments/nav.py:buildings --work data/nav/buildings --out experiments/results/nav/buildings
     rsmp nav trace --only 3 --task PLOL ...     # one task of building 3 driven alone, each step's perception logged
 
-collect renders the paper's three image collections and caches frozen EfficientNet-Lite0 features
+collect renders the paper's three image collections and caches frozen EfficientNet-Lite0 features (Lite2: config `network`)
 in --work; train fits the PRM / 3RM / SRM heads there; validate compares the config's candidate
 controller settings on validation runs (another room, other seeds: validation.md); run drives the closed-loop experiments and
 writes tables (*.md), trajectory figures (*.png) and results.json to --out.
@@ -29,7 +29,7 @@ def _config(spec: str) -> dict:
 
 def _run(args) -> int:
     from rsmp_jax.errors import UserError
-    from rsmp_jax.nav import buildings, efficientnet, experiment
+    from rsmp_jax.nav import buildings, experiment
     from rsmp_jax.nav.reports import TITLES
 
     if args.stage == "predict" and not args.input:
@@ -42,7 +42,7 @@ def _run(args) -> int:
     if args.stage == "topology":
         print(f"topology: {experiment.write_topology(cfg, args.out)}")
         return 0
-    params = efficientnet.load_params(cfg["weights"])
+    params = experiment.feature_params(cfg)
     stages = ("collect", "train", "run") if args.stage == "all" else (args.stage,)
     control = None
     if args.control is not None:
@@ -117,5 +117,5 @@ def register(subparsers) -> None:
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="FILE.py:NAME (default %(default)s)")
     parser.add_argument("--work", default="data/nav/small", help="dataset and heads folder (default %(default)s)")
     parser.add_argument("--out", default="experiments/results/nav", help="results folder, or the topology file (default %(default)s)")
-    parser.add_argument("--weights", default=None, help="EfficientNet-Lite0 .pth (default: the pip package's file)")
+    parser.add_argument("--weights", default=None, help="the feature network's .pth (default: its pip package's file; the config's `network`, default lite0)")
     parser.set_defaults(run=_run)

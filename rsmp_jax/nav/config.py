@@ -45,7 +45,7 @@ def check_config(cfg, where: str) -> None:
         raise UserError(f"{where}: get_config must return a dict, got {type(cfg).__name__}")
     if "model" in cfg and "building" not in cfg:
         raise UserError(f"{where}: a map-prediction config; `rsmp nav` takes a nav config (experiments/nav.py:NAME)")
-    _check_keys(cfg, SECTIONS, {"cache_features"}, where, "")
+    _check_keys(cfg, SECTIONS, {"cache_features", "network"}, where, "")
     for section, keys in SECTIONS.items():
         if keys is None:
             continue

@@ -51,6 +51,11 @@ def environment(building_cfg: dict, cfg: dict) -> dict:
             "world": robot.make_world(bld.rasterise(b), cfg["robot"]["radius"])}
 
 
+def feature_params(cfg: dict) -> dict:
+    """The frozen feature network's params: cfg["network"] (default Lite0) from cfg["weights"] or its pip package."""
+    return efficientnet.load_params(cfg.get("weights"), cfg.get("network", "lite0"))
+
+
 def variant_configs(cfg: dict) -> list:
     return [bld.variant(cfg["building"], 1000 + k) for k in range(cfg["collect"]["variants"])]
 
@@ -72,7 +77,7 @@ def _collect_one(env, cfg, params, seed, sizes, desc):
 def collect(cfg: dict, work: str, params=None) -> dict:
     """Render and featurise the datasets; returns {file name: image count}."""
     os.makedirs(work, exist_ok=True)
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     counts = {}
     env = environment(cfg["building"], cfg)
     arrays, meta = _collect_one(env, cfg, params, cfg["seed"], cfg["collect"], "collect base building")
@@ -142,15 +147,15 @@ def base_dataset(cfg: dict, work: str, params) -> tuple:
     arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, source)
     if source == cfg["features"]:
         return arrays, meta
-    return (_pooled_arrays(arrays, source, cfg["features"], cfg["camera"]),
-            dict(meta, network=efficientnet.fingerprint(cfg["features"])))
+    return (_pooled_arrays(arrays, source, cfg["features"], cfg),
+            dict(meta, network=efficientnet.fingerprint(efficientnet.network_of(params), cfg["features"])))
 
 
-def _pooled_arrays(arrays: dict, source: str, pooling: str, camera: dict) -> dict:
+def _pooled_arrays(arrays: dict, source: str, pooling: str, cfg: dict) -> dict:
     """`arrays` with its features (and mirrored SRM features) in pooling `pooling` (pooled_view)."""
-    size = (camera["width"], camera["height"])
-    return dict(arrays, features=pooled_view(arrays["features"], source, pooling, size),
-                **({"mirror_features": pooled_view(arrays["mirror_features"], source, pooling, size)}
+    size, network = (cfg["camera"]["width"], cfg["camera"]["height"]), cfg.get("network", "lite0")
+    return dict(arrays, features=pooled_view(arrays["features"], source, pooling, size, network),
+                **({"mirror_features": pooled_view(arrays["mirror_features"], source, pooling, size, network)}
                    if "mirror_features" in arrays else {}))
 
 
@@ -158,7 +163,7 @@ def train(cfg: dict, work: str, params=None) -> dict:
     """Fit the three heads on the cached features: work/heads_eval.npz on each head's train split
     (best validation accuracy; Table 3 tests these), work/heads.npz with the same settings on all
     of the head's images (the heads the robot drives with). Returns the evaluation fits' logs."""
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     arrays, meta = base_dataset(cfg, work, params)
     splits = splits_of(arrays, cfg)
     key = jax.random.PRNGKey(cfg["seed"])
@@ -188,11 +193,11 @@ def train_images(cfg: dict, root: str, work: str, params=None) -> dict:
     images. Returns {head: {"classes", "images", "test", "accuracy", "balanced_accuracy"}}."""
     from rsmp_jax.nav import images
 
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     cam = cfg["camera"]
     sets = images.image_folder(root, (cam["width"], cam["height"]))
     key = jax.random.PRNGKey(cfg["seed"])
-    meta = {"network": efficientnet.fingerprint(cfg["features"]), "weights": efficientnet.weights_digest(params),
+    meta = {"network": efficientnet.fingerprint(efficientnet.network_of(params), cfg["features"]), "weights": efficientnet.weights_digest(params),
             "camera": cam, "names": {}, "images": root}
     evaluation, deployed, rows = {}, {}, {}
     rng = np.random.default_rng(cfg["split"]["seed"])
@@ -230,7 +235,7 @@ def predict(cfg: dict, work: str, path: str, params=None, top: int = 3) -> list:
     recording (images.read_inputs), with work/heads.npz -> [(input name, {head: [(class, p), ...]})]."""
     from rsmp_jax.nav import images
 
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     tree, meta = load_heads(work, params, cfg["features"], required=())
     cam = meta.get("camera", cfg["camera"])
     names, imgs = images.read_inputs(path, (cam["width"], cam["height"]))
@@ -263,7 +268,7 @@ def load_heads(work: str, params, pooling: str, name: str = "heads.npz", require
     if not tree or set(tree) - set(HEADS) or set(required) - set(tree):
         expected = sorted(required) if required else f"some of {sorted(HEADS)}"
         raise UserError(f"{path}: holds the heads {sorted(tree)}, expected {expected}; re-run `rsmp nav train`")
-    if meta.get("weights") != efficientnet.weights_digest(params) or meta.get("network") != efficientnet.fingerprint(pooling):
+    if meta.get("weights") != efficientnet.weights_digest(params) or meta.get("network") != efficientnet.fingerprint(efficientnet.network_of(params), pooling):
         raise UserError(f"{path}: heads were trained on features of another network; re-run `rsmp nav train`")
     return tree, meta
 
@@ -301,9 +306,9 @@ def loop_setup(cfg, work, params):
     return models, meta, loop_cfg
 
 
-def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128, 128)) -> np.ndarray:
+def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128, 128), network: str = "lite0") -> np.ndarray:
     """Features of pooling `source` ("layout" or "layout4", efficientnet.features) -> the same
-    images' features of a pooling they contain: "layout" (the first 5632 of layout4 at 128 x 128),
+    images' features of a pooling they contain: "layout" (the first 5632 of Lite0's layout4 at 128 x 128),
     "halves" (the first 2560) or "mean" (the two halves' average: the global mean when the final
     map's width is even, as at 128 x 128, where it is 4 x 4). size: the images' (width, height)."""
     d = efficientnet.FEATURE_DIM
@@ -311,7 +316,8 @@ def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128
         return feats
     if pooling == "layout":
         w8, h8, w16, h16 = (-(-size[0] // 8), -(-size[1] // 8), -(-size[0] // 16), -(-size[1] // 16))
-        return feats[:, :2 * d + (w16 + h16) * 112 + (w8 + h8) * 40]
+        c = efficientnet.strip_channels(network)
+        return feats[:, :2 * d + (w16 + h16) * c[16] + (w8 + h8) * c[8]]
     halves = feats[:, :2 * d]
     return halves if pooling == "halves" else (halves[:, :d] + halves[:, d:]) / 2
 
@@ -321,7 +327,7 @@ def validate_heads(cfg: dict, work: str, params=None) -> list:
     read): per override of cfg["heads"] / cfg["features"] (a pooling the cache's contains) in cfg["validation"]["heads"], the
     validation accuracy and balanced accuracy of heads fitted on the train split; only the heads
     cfg["validation"]["compare"] names (default all three)."""
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     source = cfg.get("cache_features", cfg["features"])
     arrays, meta = col.load_dataset(os.path.join(work, "dataset.npz"), params, source)
     if source not in ("layout", "layout4"):
@@ -332,7 +338,7 @@ def validate_heads(cfg: dict, work: str, params=None) -> list:
     rows = []
     for over in cfg["validation"]["heads"]:
         hcfg = dict(cfg["heads"], **{k: v for k, v in over.items() if k != "features"})
-        view = _pooled_arrays(arrays, source, over.get("features", cfg["features"]), cfg["camera"])
+        view = _pooled_arrays(arrays, source, over.get("features", cfg["features"]), cfg)
         row = {}
         for k, head in enumerate(HEADS):
             if head not in cfg["validation"].get("compare", HEADS):
@@ -351,7 +357,7 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
     """Choose controller settings on validation runs, never on the test runs: the Table 4 protocol
     towards other rooms (cfg["validation"]["rooms"]) with other seeds, once per candidate override
     of cfg["control"] in cfg["validation"]["control"]; writes out/validation.md, returns the rows."""
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     models, meta, loop_cfg = loop_setup(cfg, work, params)
     val = cfg["validation"]
     env = environment(cfg["building"], cfg)
@@ -370,7 +376,7 @@ def validate(cfg: dict, work: str, out: str, params=None) -> list:
 def validate_all(cfg: dict, work: str, out: str, params=None, control: bool = True) -> tuple:
     """`rsmp nav validate`: head settings on the validation split (out/validation_heads.md), then
     (with `control`) controller settings on validation runs (out/validation.md)."""
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     head_rows = validate_heads(cfg, work, params)
     os.makedirs(out, exist_ok=True)
     write_text(os.path.join(out, "validation_heads.md"), reports.validation_heads_markdown(cfg, head_rows))
@@ -380,7 +386,7 @@ def validate_all(cfg: dict, work: str, out: str, params=None, control: bool = Tr
 def run(cfg: dict, work: str, out: str, params=None, closed: bool = True) -> dict:
     """Closed-loop experiments and all reports; returns the summary dict (also out/results.json).
     closed=False: Table 3 only (out/table3.md, the confusion PNGs, out/results.json)."""
-    params = params or efficientnet.load_params(cfg.get("weights"))
+    params = params or feature_params(cfg)
     models, meta, loop_cfg = loop_setup(cfg, work, params)
     head_params, relu = models["heads"], cfg["heads"]["relu_logits"]
     arrays, _ = base_dataset(cfg, work, params)

@@ -147,9 +147,10 @@ def write_table3(cfg, out, summary):
              "The SRM trains and is tested on its own stations (the paper's SRM collection). Heads: train split only, the "
              "epoch of best validation accuracy (work/heads_eval.npz); the closed loop drives with heads fitted the same way on "
              "all images (work/heads.npz).",
-             f"Frozen EfficientNet-Lite0 features, pooling `{cfg['features']}` (mean: 1280-d; halves: left and right "
-             "halves pooled apart, 2560-d; layout: halves + column and row means of the stride-16 and stride-8 maps, "
-             "5632-d at 128 x 128) here; Inception-V3 (2048-d global pool) in the paper.", "",
+             f"Frozen EfficientNet-{cfg.get('network', 'lite0').capitalize()} features, pooling `{cfg['features']}` (mean: "
+             "1280-d; halves: left and right halves pooled apart, 2560-d; layout: halves + column and row means of the "
+             "stride-16 and stride-8 maps, 5632-d at 128 x 128 for Lite0, 6016-d for Lite2) here; Inception-V3 (2048-d "
+             "global pool) in the paper.", "",
              "| model | output nodes | images (train / val / test / in the gap) | test classes | accuracy % | balanced accuracy % "
              "| majority-class baseline: accuracy / balanced % | images (paper) | test (paper) | accuracy % (paper) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
