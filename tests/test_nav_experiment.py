@@ -52,5 +52,5 @@ def test_smoke_pipeline_writes_consistent_reports(tmp_path):
     assert only["table3"]["prm"]["accuracy"] == summary["table3"]["prm"]["accuracy"] and only["table4"] == {}
     assert os.path.isfile(str(tmp_path / "t3" / "table3.md")) and not os.path.exists(str(tmp_path / "t3" / "navigation.md"))
     # heads trained on one pooling are refused for another
-    with pytest.raises(UserError, match="another network"):
+    with pytest.raises(UserError, match="heads were trained on features efficientnet-lite0/.*pool-layout, not .*pool-mean"):
         experiment.load_heads(work, params, "mean")

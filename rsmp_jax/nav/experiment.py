@@ -268,8 +268,10 @@ def load_heads(work: str, params, pooling: str, name: str = "heads.npz", require
     if not tree or set(tree) - set(HEADS) or set(required) - set(tree):
         expected = sorted(required) if required else f"some of {sorted(HEADS)}"
         raise UserError(f"{path}: holds the heads {sorted(tree)}, expected {expected}; re-run `rsmp nav train`")
-    if meta.get("weights") != efficientnet.weights_digest(params) or meta.get("network") != efficientnet.fingerprint(efficientnet.network_of(params), pooling):
-        raise UserError(f"{path}: heads were trained on features of another network; re-run `rsmp nav train`")
+    want = efficientnet.fingerprint(efficientnet.network_of(params), pooling)
+    if meta.get("weights") != efficientnet.weights_digest(params) or meta.get("network") != want:
+        raise UserError(f"{path}: heads were trained on features {meta.get('network')}, not {want} (the config's "
+                        "`network`, `features` and weights); re-run `rsmp nav train` or use their config")
     return tree, meta
 
 
