@@ -1,8 +1,9 @@
 """EfficientNet-Lite0 and Lite2 (Tan & Le 2019, the "lite" variants) in pure JAX, inference only, NHWC.
 
 Lite differs from B0/B2 by having no squeeze-and-excitation, ReLU6 instead of swish, and a fixed
-stem (32) and head (1280); Lite2 is Lite0 scaled in depth (21 blocks) and width (NETWORKS). The network is read off the parameters' shapes (`network_of`), so the params
-pytree holds arrays only. Convolutions use TensorFlow "SAME" padding (the weights were
+stem (32) and head (1280); Lite2 is Lite0 scaled in depth (21 blocks) and width (NETWORKS). The
+network is read off the parameters' shapes (`network_of`), so the params pytree holds arrays
+only. Convolutions use TensorFlow "SAME" padding (the weights were
 converted from the TF checkpoints), batch norm (eps 1e-3) is folded into each convolution:
 w' = w * gamma / sqrt(var + eps), b = beta - mean * gamma / sqrt(var + eps).
 
