@@ -53,7 +53,7 @@ def environment(building_cfg: dict, cfg: dict) -> dict:
 
 def feature_params(cfg: dict) -> dict:
     """The frozen feature network's params: cfg["network"] (default Lite0) from cfg["weights"] or its pip package."""
-    return efficientnet.load_params(cfg.get("weights"), cfg.get("network", "lite0"))
+    return efficientnet.load_params(cfg.get("weights"), cfg.get("network", efficientnet.DEFAULT_NETWORK))
 
 
 def variant_configs(cfg: dict) -> list:
@@ -153,7 +153,7 @@ def base_dataset(cfg: dict, work: str, params) -> tuple:
 
 def _pooled_arrays(arrays: dict, source: str, pooling: str, cfg: dict) -> dict:
     """`arrays` with its features (and mirrored SRM features) in pooling `pooling` (pooled_view)."""
-    size, network = (cfg["camera"]["width"], cfg["camera"]["height"]), cfg.get("network", "lite0")
+    size, network = (cfg["camera"]["width"], cfg["camera"]["height"]), cfg.get("network", efficientnet.DEFAULT_NETWORK)
     return dict(arrays, features=pooled_view(arrays["features"], source, pooling, size, network),
                 **({"mirror_features": pooled_view(arrays["mirror_features"], source, pooling, size, network)}
                    if "mirror_features" in arrays else {}))
@@ -308,7 +308,8 @@ def loop_setup(cfg, work, params):
     return models, meta, loop_cfg
 
 
-def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128, 128), network: str = "lite0") -> np.ndarray:
+def pooled_view(feats: np.ndarray, source: str, pooling: str, size: tuple = (128, 128),
+                network: str = efficientnet.DEFAULT_NETWORK) -> np.ndarray:
     """Features of pooling `source` ("layout" or "layout4", efficientnet.features) -> the same
     images' features of a pooling they contain: "layout" (the first 5632 of Lite0's layout4 at 128 x 128),
     "halves" (the first 2560) or "mean" (the two halves' average: the global mean when the final

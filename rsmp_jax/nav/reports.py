@@ -18,7 +18,7 @@ import numpy as np
 
 from rsmp_jax.files import save_figure, write_image, write_text
 from rsmp_jax.nav import building as bld
-from rsmp_jax.nav import regions
+from rsmp_jax.nav import efficientnet, regions
 
 HEADS = ("prm", "rrm", "srm")
 TITLES = {"prm": "PRM", "rrm": "3RM", "srm": "SRM"}
@@ -147,7 +147,7 @@ def write_table3(cfg, out, summary):
              "The SRM trains and is tested on its own stations (the paper's SRM collection). Heads: train split only, the "
              "epoch of best validation accuracy (work/heads_eval.npz); the closed loop drives with heads fitted the same way on "
              "all images (work/heads.npz).",
-             f"Frozen EfficientNet-{cfg.get('network', 'lite0').capitalize()} features, pooling `{cfg['features']}` (mean: "
+             f"Frozen EfficientNet-{cfg.get('network', efficientnet.DEFAULT_NETWORK).capitalize()} features, pooling `{cfg['features']}` (mean: "
              "1280-d; halves: left and right halves pooled apart, 2560-d; layout: halves + column and row means of the "
              "stride-16 and stride-8 maps, 5632-d at 128 x 128 for Lite0, 6016-d for Lite2) here; Inception-V3 (2048-d "
              "global pool) in the paper.", "",
