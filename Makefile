@@ -56,8 +56,10 @@ ablation: setup
 	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
 	$(RSMP) ablation --protocol $(PROTOCOL) --runs $(RUNS) --records $(RECORDS) --seeds $(SEEDS) --variants "$(VARIANTS)"
 
+# then the cross-protocol summary: experiments/results/summary.md and README.md's copy of it
 tables: setup
 	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
+	$(RSMP) summary --runs $(RECORDS) --readme README.md
 
 # Figs. 8-9 need the run directories with checkpoints (RUNS), then the tables link them.
 figures: setup

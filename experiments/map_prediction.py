@@ -121,6 +121,7 @@ TABLES = {
     },
     "lambda": {
         "title": "Loss weight lambda_M on M5 (paper Table 2)",
+        "summary_label": "M5, lambda {}",  # its rows' labels in `rsmp summary` (README)
         "rows": [
             ("0.1", "m5_lambda0.1", "", (25.95, 0.3988, 34.45)),
             ("0.3", "m5", "", (26.33, 0.4048, 35.21)),

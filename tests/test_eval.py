@@ -165,6 +165,36 @@ def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
                      "holds: m5 - m0 = +10.00 (2 SE = 1.63))")
 
 
+def test_summary_puts_protocols_side_by_side_and_refreshes_the_readme_block(tmp_path):
+    from rsmp_jax.eval.summary import README_BEGIN, README_END, read_block, replace_block, summary_markdown
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for seed, miou in enumerate((0.10, 0.12)):
+        fake_run(runs, f"cpu-m0-s{seed}", "cpu", "m0", miou, seed)
+    fake_run(runs, "cpu-np", "cpu", "no_prediction", 0.05)
+    fake_run(runs, "wide-m0", "cpu_wide", "m0", 0.2, 0)
+    tables = {"a": {"title": "A", "rows": [("M0", "m0", "", (24.87, 0.38, 33.1)), ("M5", "m5", "", None)],
+                    "orderings": [("M0 > NP", [("m0", "no_prediction")])], "deterministic": ("no_prediction",)},
+              "b": {"title": "B", "summary_label": "lam {}", "rows": [("0.1", "m5_l", "", (25.0, 0.4, 30.0)),
+                                                                      ("again", "m0", "", (1, 1, 1))]},
+              "c": {"title": "C", "rows": [("NP", "no_prediction", "", (16.69, 0.27, 21.48))]}}
+    text = summary_markdown(tables, runs, ("cpu", "cpu_wide"), tmp_path)
+    rows = {line.split(" | ")[0][2:]: line for line in text.splitlines() if line.startswith("| ")}
+    assert rows["M0"] == "| M0 | 24.87 | 11.00 ± 1.41 (2) | 20.00 (1) |"
+    assert rows["M5"] == "| M5 | - | not run | not run |"
+    assert rows["lam 0.1"] == "| lam 0.1 | 25.00 | not run | not run |" and "again" not in rows  # m0 once, first label
+    assert rows["NP"] == "| NP | 16.69 | 5.00 (1) | not run |"
+    assert rows["M0 > NP"] == "| M0 > NP | holds | not run (no_prediction missing) |"
+    assert "cpu 2.20x, cpu_wide not run (the paper: 1.49x;" in text
+    readme = f"intro\n{README_BEGIN}\nstale numbers\n{README_END}\nafter\n"
+    fresh = replace_block(readme, text)
+    assert read_block(fresh) == text and fresh.startswith("intro\n") and fresh.endswith(f"{README_END}\nafter\n")
+    assert replace_block(fresh, text) == fresh
+    with pytest.raises(UserError, match="no results summary block"):
+        replace_block("a README without the markers", text)
+
+
 def test_panels_show_several_methods_side_by_side(tmp_path):
     from rsmp_jax.eval.figures import save_panels
 

@@ -58,3 +58,18 @@ def test_the_shipped_model_is_complete_or_absent():
     config, model, _, _, step = load_model(None)  # checksum and config checked
     assert (SHIPPED / "metrics-test.json").is_file() and config["name"] in (SHIPPED / "README.md").read_text()
     assert model.trainable and step > 0
+
+
+def test_the_readme_and_the_summary_page_show_the_committed_records(monkeypatch):
+    """`make tables` writes both from experiments/results/runs: a number typed by hand, or left stale
+    after a run's record landed, fails here (rewrite them with `make tables`)."""
+    from rsmp_jax.configs import load_attribute
+    from rsmp_jax.eval.summary import read_block, summary_markdown
+
+    monkeypatch.chdir(REPO)
+    tables = load_attribute("experiments/map_prediction.py", "TABLES")
+    for page, folder in (("README.md", "."), ("experiments/results/summary.md", "experiments/results")):
+        want = summary_markdown(tables, "experiments/results/runs", out_dir=folder)
+        text = (REPO / page).read_text()
+        got = read_block(text) if page == "README.md" else text.split("\n\n", 1)[1]
+        assert got == want, f"{page} is not what `make tables` writes from the committed records: run `make tables`"

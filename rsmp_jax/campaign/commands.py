@@ -1,4 +1,4 @@
-"""`rsmp tables` and `rsmp ablation` (see docs/training.md): parse the arguments, call rsmp_jax.campaign
+"""`rsmp tables`, `rsmp summary`, `rsmp ablation` and `rsmp figures` (see docs/training.md): parse the arguments, call rsmp_jax.campaign
 and rsmp_jax.eval.tables."""
 
 
@@ -12,6 +12,15 @@ def register(subparsers) -> None:
     p.add_argument("--tables", default="experiments/map_prediction.py", help="file defining TABLES")
     p.add_argument("--out", help=OUT_HELP)
     p.set_defaults(run=run_tables)
+
+    p = subparsers.add_parser("summary", help="every row of Tables 1-3 for several protocols in one table "
+                                              "(experiments/results/summary.md and the README's copy)")
+    p.add_argument("--runs", default="experiments/results/runs", help="folder of run directories or their records")
+    p.add_argument("--protocols", default="cpu,cpu_wide", help="comma-separated protocols, one column each")
+    p.add_argument("--tables", default="experiments/map_prediction.py", help="file defining TABLES")
+    p.add_argument("--out", default="experiments/results/summary.md")
+    p.add_argument("--readme", help="also rewrite this file's results summary block (make tables: README.md)")
+    p.set_defaults(run=run_summary)
 
     p = subparsers.add_parser("ablation", help="train and evaluate every variant of the tables, then write them")
     p.add_argument("--protocol", default="cpu")
@@ -47,6 +56,30 @@ def run_tables(args) -> None:
 
     for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, _out_dir(args)):
         print(f"wrote {path}")
+
+
+def run_summary(args) -> None:
+    from pathlib import Path
+
+    from rsmp_jax.configs import load_attribute
+    from rsmp_jax.errors import UserError
+    from rsmp_jax.eval.summary import replace_block, summary_markdown
+    from rsmp_jax.files import write_text
+
+    tables = load_attribute(args.tables, "TABLES")
+    protocols = tuple(p.strip() for p in args.protocols.split(",") if p.strip())
+    readme = None
+    if args.readme:  # checked first, so that a bad --readme writes nothing
+        path = Path(args.readme)
+        if not path.is_file():
+            raise UserError(f"--readme {path}: no such file")
+        readme = (path, replace_block(path.read_text(), summary_markdown(tables, args.runs, protocols, path.parent)))
+    out = Path(args.out)
+    write_text(out, "# Map prediction: results summary\n\n" + summary_markdown(tables, args.runs, protocols, out.parent))
+    print(f"wrote {out}")
+    if readme:
+        write_text(*readme)
+        print(f"wrote {readme[0]} (its results summary block)")
 
 
 def run_ablation(args) -> None:

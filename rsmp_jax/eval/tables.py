@@ -4,7 +4,8 @@
 
 TABLES (experiments/map_prediction.py) maps a table name to {"title", "rows": [(label, variant,
 description, (paper mIoU %, paper mF1, paper mAcc %))], "orderings": [(claim, [(better, worse)
-variant pairs])], "deterministic": variants without seed noise}. The run directories under
+variant pairs])], "deterministic": variants without seed noise, optionally "summary_label": how
+`rsmp summary` names its rows}. The run directories under
 `runs_root` fill the row of their config's variant, one per seed (train.seed), when their
 config's protocol is `protocol` and they hold metrics-test.json; a row prints mean ± sample std
 and n, and each claimed ordering gets a verdict (`verdict`); a row without runs says "not run".
