@@ -174,19 +174,24 @@ def test_summary_puts_protocols_side_by_side_and_refreshes_the_readme_block(tmp_
         fake_run(runs, f"cpu-m0-s{seed}", "cpu", "m0", miou, seed)
     fake_run(runs, "cpu-np", "cpu", "no_prediction", 0.05)
     fake_run(runs, "wide-m0", "cpu_wide", "m0", 0.2, 0)
+    times = (0, 60, 120, 1000, 1060)  # a stop of 880 s (a session's end) between the third and fourth record
+    (runs / "cpu-m0-s0" / "log.jsonl").write_text("".join(json.dumps({"step": 10 * i, "time": t}) + "\n"
+                                                         for i, t in enumerate(times)))
     tables = {"a": {"title": "A", "rows": [("M0", "m0", "", (24.87, 0.38, 33.1)), ("M5", "m5", "", None)],
                     "orderings": [("M0 > NP", [("m0", "no_prediction")])], "deterministic": ("no_prediction",)},
               "b": {"title": "B", "summary_label": "lam {}", "rows": [("0.1", "m5_l", "", (25.0, 0.4, 30.0)),
                                                                       ("again", "m0", "", (1, 1, 1))]},
               "c": {"title": "C", "rows": [("NP", "no_prediction", "", (16.69, 0.27, 21.48))]}}
     text = summary_markdown(tables, runs, ("cpu", "cpu_wide"), tmp_path)
-    rows = {line.split(" | ")[0][2:]: line for line in text.splitlines() if line.startswith("| ")}
+    head, timed = text.split("Training time a run")
+    rows = {line.split(" | ")[0][2:]: line for line in head.splitlines() if line.startswith("| ")}
     assert rows["M0"] == "| M0 | 24.87 | 11.00 ± 1.41 (2) | 20.00 (1) |"
     assert rows["M5"] == "| M5 | - | not run | not run |"
     assert rows["lam 0.1"] == "| lam 0.1 | 25.00 | not run | not run |" and "again" not in rows  # m0 once, first label
     assert rows["NP"] == "| NP | 16.69 | 5.00 (1) | not run |"
     assert rows["M0 > NP"] == "| M0 > NP | holds | not run (no_prediction missing) |"
     assert "cpu 2.20x, cpu_wide not run (the paper: 1.49x;" in text
+    assert "| M0 | 3 | - |" in timed and "| NP |" not in timed  # 3 minutes of training; no logs, no row
     readme = f"intro\n{README_BEGIN}\nstale numbers\n{README_END}\nafter\n"
     fresh = replace_block(readme, text)
     assert read_block(fresh) == text and fresh.startswith("intro\n") and fresh.endswith(f"{README_END}\nafter\n")

@@ -6,7 +6,8 @@
 One row per variant, in the order of TABLES (a variant in several tables keeps its first label; a
 table's "summary_label" formats its labels, e.g. "lambda {}"): the paper's test mIoU over all cells
 and, per protocol, ours as mean ± sample std (n seeds); then each claimed ordering's verdict per
-protocol (`tables.verdict`) and M0's ratio to No Prediction (issue 11's 1.4x target). The numbers
+protocol (`tables.verdict`), M0's ratio to No Prediction (issue 11's 1.4x target) and each row's
+training time a run (`train_minutes`). The numbers
 come from the records only, as in `rsmp tables`; the README carries the same text between
 README_BEGIN and README_END, rewritten by `rsmp summary --readme` (a test holds the two equal).
 """
@@ -14,15 +15,18 @@ README_BEGIN and README_END, rewritten by `rsmp summary --readme` (a test holds 
 import os
 from pathlib import Path
 
+import numpy as np
+
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.tables import collect_runs, results_dir, summary, verdict
-from rsmp_jax.train.rundir import read_config
+from rsmp_jax.train.rundir import read_config, read_log
 
 README_BEGIN = "<!-- results summary: written by `make tables` (rsmp summary), do not edit by hand -->"
 README_END = "<!-- end of results summary -->"
 DEFAULT_PROTOCOLS = ("cpu", "cpu_wide")
 BASELINE, REFERENCE = "no_prediction", "m0"  # the ratio line: M0 over No Prediction
 TARGET_RATIO = 1.4  # issue 11: a trained M0 beats No Prediction by at least 40 % (the paper: 49 %)
+PAUSE_S = 300.0  # a gap this long between two log records is a stop (a session's end), not training
 
 
 def summary_rows(tables: dict) -> list:
@@ -41,6 +45,25 @@ def cell(runs: list) -> str:
     if mean is None:
         return f"- ({n})"
     return f"{100 * mean:.2f}" + ("" if std is None else f" ± {100 * std:.2f}") + f" ({n})"
+
+
+def train_minutes(run_dir) -> float | None:
+    """Minutes of training in a run's log: the sum of the gaps between consecutive records' times,
+    gaps over PAUSE_S (the run stopped, then resumed) left out, so compilation after a resume and the
+    final test evaluation are not counted; None without a log (No Prediction)."""
+    times = np.array([r["time"] for r in read_log(run_dir) if "time" in r]) if (Path(run_dir) / "log.jsonl").is_file() else []
+    if len(times) < 2:
+        return None
+    gaps = np.diff(times)
+    return float(gaps[gaps <= PAUSE_S].sum() / 60)
+
+
+def minutes_cell(runs: list) -> str:
+    """'median (min-max)' training minutes a run over seeds, '-' without logs."""
+    minutes = [m for m in (train_minutes(run_dir) for run_dir, _, _ in runs) if m is not None]
+    if not minutes:
+        return "-"
+    return f"{np.median(minutes):.0f}" + (f" ({min(minutes):.0f}-{max(minutes):.0f})" if len(minutes) > 1 else "")
 
 
 def width_of(runs: dict) -> str:
@@ -79,6 +102,13 @@ def summary_markdown(tables: dict, runs_root, protocols=DEFAULT_PROTOCOLS, out_d
     theirs = f"the paper: {paper[REFERENCE] / paper[BASELINE]:.2f}x; " if {REFERENCE, BASELINE} <= set(paper) else ""
     lines += ["", "'holds' = every gap above 2 standard errors of the difference of the means. "
               f"M0 (L2M) over No Prediction: {', '.join(ratios)} ({theirs}issue 11's target: {TARGET_RATIO}x)."]
+    lines += ["", "Training time a run, minutes (median over seeds, range in brackets; from the logs' record times, "
+              "single-threaded on one core of the 2-core CPU beside other work, compilation and the test evaluation "
+              "left out):", "", "| row | " + " | ".join(protocols) + " |", "|---|" + "---|" * len(protocols)]
+    for label, variant, _ in rows:
+        timed = [minutes_cell(found[p][variant]) if variant in found[p] else "-" for p in protocols]
+        if set(timed) != {"-"}:
+            lines.append(f"| {label} | " + " | ".join(timed) + " |")
     return "\n".join(lines) + "\n"
 
 
