@@ -53,6 +53,26 @@ def _acquire(path: Path, what: str) -> int:
         os.close(fd)
 
 
+def holder(folder) -> dict | None:
+    """The lock file's {"pid", "host", "command", "since"} when its process seems to hold `folder`
+    (alive on this host, or the file names another host), else None. Reads the file only, never
+    takes the lock, so it cannot get in the way of a process starting; a stale file of a killed
+    process reads None (unless its pid has been reused)."""
+    try:
+        info = json.loads((Path(folder) / LOCK).read_text())
+        pid, host = int(info["pid"]), info["host"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if host == socket.gethostname():
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except PermissionError:
+            pass  # alive, another user's
+    return info
+
+
 @contextlib.contextmanager
 def hold(folder, what: str = "folder"):
     """Hold `folder`'s lock (the folder must exist) for the `with` block."""

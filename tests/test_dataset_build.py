@@ -2,6 +2,7 @@
 the accumulated maps with the ground truth on observed cells, determinism and resuming."""
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -121,6 +122,44 @@ def test_ablation_in_parts_writes_records_that_rebuild_the_tables(campaign):
     again = write_tables(load_attribute(experiments / "map_prediction.py", "TABLES"), records, "smoke",
                          results.parent / "rebuilt")
     assert {p.name: p.read_bytes() for p in again} == second
+
+
+def test_ablation_status_says_where_each_run_stands(campaign):
+    """`rsmp ablation --status`: done (from the run or only its record), stopped (a log, nobody
+    training it: a lock file of a dead process is stale), running (a live process's lock) with its
+    time left at its logged speed, not started."""
+    import os
+    import socket
+    import subprocess
+
+    from rsmp_jax.campaign.status import campaign_status, status_table
+
+    paths, _ = campaign
+    status = lambda: {r.name: r for r in campaign_status("smoke", paths["runs"], experiments=paths["experiments"],
+                                                        records=paths["records"], seeds=(0, 1),
+                                                        variants=("m0", "no_prediction"))}
+    rows = status()
+    assert [rows[n].state for n in ("smoke-m0-s0", "smoke-m0-s1", "smoke-no_prediction-s0")] == ["done", "not started", "done"]
+    assert rows["smoke-m0-s0"].step == rows["smoke-m0-s0"].total == 6  # 24 maps / batch 4, 1 epoch
+    want = json.loads((paths["records"] / "smoke-m0-s0" / "metrics-test.json").read_text())["all"]["mIoU"]
+    assert rows["smoke-m0-s0"].test_miou == pytest.approx(100 * want)
+    run = paths["runs"] / "smoke-m0-s1"
+    run.mkdir()
+    (run / "log.jsonl").write_text("".join(json.dumps({"step": s, "maps_per_s": 2.0}) + "\n" for s in (1, 2)))
+    gone = subprocess.Popen(["true"])  # a pid that has exited
+    gone.wait()
+    lock = {"pid": gone.pid, "host": socket.gethostname(), "command": "rsmp ablation", "since": 0}
+    (run / ".lock").write_text(json.dumps(lock))
+    stopped = status()["smoke-m0-s1"]
+    assert (stopped.state, stopped.step, stopped.holder) == ("stopped", 2, None)
+    assert stopped.minutes_left == pytest.approx((6 - 2) * 4 / 2.0 / 60)  # 4 steps of batch 4 at 2 maps/s
+    (run / ".lock").write_text(json.dumps(dict(lock, pid=os.getpid())))
+    running = status()["smoke-m0-s1"]
+    assert running.state == "running" and running.holder["pid"] == os.getpid()
+    table = status_table(list(status().values()))
+    assert f"| smoke-m0-s1 | running (pid {os.getpid()} on" in table and "| 2 / 6 | 2.0 | 0 | - |" in table
+    assert "2 done, 1 running, 0 stopped, 0 not started of 3 runs" in table
+    shutil.rmtree(run)  # the campaign's other tests see it as it was
 
 
 def test_figures_8_and_9_come_from_the_run_directories_and_the_tables_link_them(campaign, capsys):

@@ -32,6 +32,9 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", default="0", help="comma-separated train seeds, e.g. 0,1,2")
     p.add_argument("--variants", default="", help="comma-separated variants (default: every variant of the tables)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--status", action="store_true",
+                   help="train nothing: print where each of these runs stands (done, running, stopped, not started) "
+                        "and the training time left")
     p.set_defaults(run=run_ablation)
 
     p = subparsers.add_parser("figures", help="the paper's Figs. 8-9 from trained runs: methods side by side, "
@@ -91,6 +94,12 @@ def run_ablation(args) -> None:
     except ValueError:
         raise UserError(f"--seeds: expected comma-separated integers, got {args.seeds!r}") from None
     variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
+    if args.status:
+        from rsmp_jax.campaign.status import campaign_status, status_table
+
+        print(status_table(campaign_status(args.protocol, args.runs, experiments=args.experiments, records=args.records,
+                                           seeds=seeds, variants=variants)), end="")
+        return
     for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=_out_dir(args), records=args.records,
                     seeds=seeds, variants=variants, progress=not args.no_progress):
         print(f"wrote {path}")
