@@ -153,6 +153,11 @@ def test_ablation_status_says_where_each_run_stands(campaign):
     stopped = status()["smoke-m0-s1"]
     assert (stopped.state, stopped.step, stopped.holder) == ("stopped", 2, None)
     assert stopped.minutes_left == pytest.approx((6 - 2) * 4 / 2.0 / 60)  # 4 steps of batch 4 at 2 maps/s
+    record = paths["records"] / "smoke-m0-s1"  # an earlier run's committed record: this run trains it again
+    shutil.copytree(paths["records"] / "smoke-m0-s0", record)
+    again = status()["smoke-m0-s1"]
+    assert (again.state, again.step) == ("stopped", 2) and again.test_miou == pytest.approx(100 * want)
+    shutil.rmtree(record)
     (run / ".lock").write_text(json.dumps(dict(lock, pid=os.getpid())))
     running = status()["smoke-m0-s1"]
     assert running.state == "running" and running.holder["pid"] == os.getpid()

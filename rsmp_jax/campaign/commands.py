@@ -1,5 +1,5 @@
-"""`rsmp tables`, `rsmp summary`, `rsmp ablation` and `rsmp figures` (see docs/training.md): parse the arguments, call rsmp_jax.campaign
-and rsmp_jax.eval.tables."""
+"""`rsmp tables`, `rsmp summary`, `rsmp ablation` and `rsmp figures` (see docs/training.md): parse the
+arguments, call rsmp_jax.campaign and rsmp_jax.eval.tables / summary."""
 
 
 OUT_HELP = "where the tables and figures go (default: experiments/results for cpu, experiments/results/PROTOCOL else)"

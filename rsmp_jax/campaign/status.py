@@ -3,10 +3,11 @@
     rows = campaign_status("cpu_wide", "runs", records="experiments/results/runs", seeds=(0, 1, 2))
     print(status_table(rows))
 
-A run (runs_root/<protocol>-<variant>-s<seed>, the names of `rsmp ablation`) is "done" when it or
-its record holds test metrics of its last step, "running" while a process holds its lock, "stopped"
-when it has logged steps but nobody trains it (`rsmp ablation` resumes it from its checkpoint) and
-"not started" otherwise. The time left is the remaining steps at the speed of its last RECENT log
+A run (runs_root/<protocol>-<variant>-s<seed>, the names of `rsmp ablation`) is "running" while a
+process holds its lock, "stopped" when it has logged fewer steps than the run has but nobody trains
+it (`rsmp ablation` resumes it from its checkpoint), else "done" when it or its record holds test
+metrics of its last step, and "not started" otherwise (a record's run trained again reads running or
+stopped, the record's test mIoU beside it). The time left is the remaining steps at the speed of its last RECENT log
 records (maps/s), so it is what the run would need alone at the current load, evaluation excluded.
 """
 
@@ -35,7 +36,7 @@ class RunStatus:
     total: int | None = None     # steps of the whole run (None: its dataset is not here)
     maps_per_s: float | None = None
     minutes_left: float | None = None
-    test_miou: float | None = None  # %, when done
+    test_miou: float | None = None  # %, when done (or of its committed record, while it is trained again)
     holder: dict | None = None   # the lock file's {"pid", "host", ...} of who trains it, when running
 
 
@@ -66,9 +67,10 @@ def run_status(run_dir, record_dir, config: dict, trainable: bool = True) -> Run
     logs = read_log(run_dir) if (run_dir / LOG).is_file() else []
     step = max((r["step"] for r in logs), default=0)
     miou = _test_miou((run_dir, record_dir), total if trainable and total is not None else None)
-    if miou is not None:  # test metrics of the last step (of any step when the dataset is not here)
-        return RunStatus(name, "done", total if total is not None else step, total, test_miou=miou)
     holder = locks.holder(run_dir) if run_dir.is_dir() else None
+    training = holder is not None or (logs and total is not None and step < total)  # e.g. a record's run re-run
+    if miou is not None and not training:  # test metrics of the last step (of any step without the dataset)
+        return RunStatus(name, "done", total if total is not None else step, total, test_miou=miou)
     if not logs and holder is None:
         return RunStatus(name, "not started", 0, total)
     speeds = [r["maps_per_s"] for r in logs[-RECENT:] if "maps_per_s" in r]
@@ -76,7 +78,7 @@ def run_status(run_dir, record_dir, config: dict, trainable: bool = True) -> Run
     left = None
     if speed and total is not None:
         left = (total - step) * config["train"]["batch_size"] / speed / 60
-    return RunStatus(name, "running" if holder else "stopped", step, total, speed, left, holder=holder)
+    return RunStatus(name, "running" if holder else "stopped", step, total, speed, left, miou, holder)
 
 
 def campaign_status(protocol: str, runs_root, *, experiments="experiments", records="experiments/results/runs",
@@ -95,7 +97,6 @@ def status_table(rows: list) -> str:
     lines = ["| run | state | step | speed (maps/s) | time left (min) | test mIoU all % |", "|---|---|---|---|---|---|"]
     for r in rows:
         step = f"{r.step} / {r.total}" if r.total else (str(r.step) if r.step else "-")
-
         who = f" (pid {r.holder['pid']} on {r.holder['host']})" if r.holder else ""
         lines.append(f"| {r.name} | {r.state}{who} | {step} | "
                      f"{f'{r.maps_per_s:.1f}' if r.maps_per_s else '-'} | "
