@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from rsmp_jax.errors import UserError
-from rsmp_jax.eval.tables import collect_runs, results_dir, summary, verdict
-from rsmp_jax.train.rundir import read_config, read_log
+from rsmp_jax.eval.tables import collect_runs, mean_std, results_dir, summary, verdict
+from rsmp_jax.train.rundir import LOG, read_config, read_log
 
 README_BEGIN = "<!-- results summary: written by `make tables` (rsmp summary), do not edit by hand -->"
 README_END = "<!-- end of results summary -->"
@@ -41,17 +41,14 @@ def summary_rows(tables: dict) -> list:
 
 def cell(runs: list) -> str:
     """'mean ± std (n)' of test mIoU over all cells, in %."""
-    mean, std, n = summary(runs, "all", "mIoU")
-    if mean is None:
-        return f"- ({n})"
-    return f"{100 * mean:.2f}" + ("" if std is None else f" ± {100 * std:.2f}") + f" ({n})"
+    return f"{mean_std(runs, 'all', 'mIoU')} ({len(runs)})"
 
 
 def train_minutes(run_dir) -> float | None:
     """Minutes of training in a run's log: the sum of the gaps between consecutive records' times,
     gaps over PAUSE_S (the run stopped, then resumed) left out, so compilation after a resume and the
     final test evaluation are not counted; None without a log (No Prediction)."""
-    times = np.array([r["time"] for r in read_log(run_dir) if "time" in r]) if (Path(run_dir) / "log.jsonl").is_file() else []
+    times = np.array([r["time"] for r in read_log(run_dir) if "time" in r]) if (Path(run_dir) / LOG).is_file() else []
     if len(times) < 2:
         return None
     gaps = np.diff(times)
