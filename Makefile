@@ -45,15 +45,16 @@ SEEDS    ?= 0
 VARIANTS ?=
 .PHONY: ablation tables figures ship
 
+# each first builds the dataset its config reads unless that is built (`rsmp build-dataset --for`: data/maps/<dataset>)
 train: setup
-	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
+	$(RSMP) build-dataset --for $(CONFIG) --workers 2
 	$(RSMP) train --config $(CONFIG) --run-dir $(RUN)
 
 eval: setup
 	$(RSMP) eval --run-dir $(RUN) --split $(SPLIT)
 
 ablation: setup
-	test -f data/maps/$(PROTOCOL)/manifest.json || $(RSMP) build-dataset --protocol $(PROTOCOL) --out data/maps/$(PROTOCOL) --workers 2
+	$(RSMP) build-dataset --for experiments/$(PROTOCOL).py --workers 2
 	$(RSMP) ablation --protocol $(PROTOCOL) --runs $(RUNS) --records $(RECORDS) --seeds $(SEEDS) --variants "$(VARIANTS)"
 
 # then the cross-protocol summary: experiments/results/summary.md and README.md's copy of it

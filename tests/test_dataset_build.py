@@ -52,6 +52,30 @@ def test_rebuild_resumes_and_is_deterministic(smoke):
         build_dataset({**protocol, "maps": {"train": 4, "val": 2, "test": 2}}, out)
 
 
+def test_build_dataset_for_a_config_builds_its_data_root_once(smoke, tmp_path, monkeypatch, capsys):
+    """`rsmp build-dataset --for CONFIG`: the protocol is the data root's name (data/maps/<protocol>),
+    nothing is built once the root holds a manifest, and a root naming no protocol is refused."""
+    from rsmp_jax import cli
+    from rsmp_jax.data import build
+
+    experiments = Path(__file__).resolve().parents[1] / "experiments"
+    config = tmp_path / "exp.py"
+    config.write_text(f"import sys\nsys.path.insert(0, {str(experiments)!r})\nfrom map_prediction import make_config\n\n"
+                      "def get_config(arg=None):\n    c = make_config('smoke', 'm0')\n"
+                      "    c['data']['root'] = arg\n    return c\n")
+    built = []
+    monkeypatch.setattr(build, "build_dataset", lambda protocol, out, source, workers: built.append(
+        (protocol["name"], out, workers)) or json.loads((smoke[0] / "manifest.json").read_text()))
+    wide = tmp_path / "maps" / "smoke"
+    assert cli.main(["build-dataset", "--for", f"{config}:{wide}", "--workers", "2"]) == 0
+    assert built == [("smoke", str(wide), 2)]
+    shutil.copytree(smoke[0], wide, dirs_exist_ok=True)
+    assert cli.main(["build-dataset", "--for", f"{config}:{wide}"]) == 0
+    assert len(built) == 1 and "already holds a finished dataset" in capsys.readouterr().out
+    assert cli.main(["build-dataset", "--for", f"{config}:{tmp_path / 'elsewhere'}"]) == 2
+    assert "does not name a dataset protocol" in capsys.readouterr().err and len(built) == 1
+
+
 def test_code_fingerprint_counts_code_not_docs(tmp_path):
     import shutil
 

@@ -1,16 +1,23 @@
 """`rsmp build-dataset` and `rsmp accumulate` (see docs/mapping.md).
 
     rsmp build-dataset --protocol cpu --out data/maps/cpu --workers 2
+    rsmp build-dataset --for experiments/cpu_wide.py --workers 2   # the dataset a training config reads
     rsmp accumulate RECORDING.mcap --out DIR [--protocol cpu] [--mpcat40] [--depth-topic ...]
 """
+
+from pathlib import Path
 
 from rsmp_jax.data.recording_options import add_recording_arguments
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("build-dataset", help="episodes -> accumulated maps + ground truth, sharded per split")
-    p.add_argument("--protocol", required=True, help="a protocol of --protocols: smoke, cpu or paper")
-    p.add_argument("--out", required=True, help="dataset folder (resumes an interrupted build of the same protocol)")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--protocol", help="a protocol of --protocols: smoke, cpu or paper (with --out)")
+    which.add_argument("--for", dest="for_config", metavar="CONFIG",
+                       help="build the dataset the training config CONFIG (e.g. experiments/cpu_wide.py) reads: "
+                            "--out is its data root data/maps/<protocol>; nothing to do once that holds a finished dataset")
+    p.add_argument("--out", help="dataset folder (resumes an interrupted build of the same protocol)")
     p.add_argument("--source", default="sim", help="'sim' (simulate the episodes) or a folder of MCAP episodes")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--protocols", default=None, help="protocol file (default experiments/datasets.py)")
@@ -34,6 +41,15 @@ def run_build_dataset(args) -> None:
 
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
+    if args.for_config is not None:
+        if args.out is not None:
+            raise UserError("--for: the dataset folder is the config's data root; leave out --out")
+        args.protocol, args.out = _dataset_of_config(args.for_config, args.protocols)
+        if (Path(args.out) / "manifest.json").is_file():
+            print(f"{args.out}: already holds a finished dataset (manifest.json), the one {args.for_config} reads")
+            return
+    elif args.out is None:
+        raise UserError("--protocol: say where the dataset goes with --out")
     check_writable(args.out, "--out", folder=True)
     start = time.perf_counter()
     manifest = build_dataset(load_protocol(args.protocol, args.protocols), args.out, args.source, args.workers)
@@ -41,6 +57,21 @@ def run_build_dataset(args) -> None:
     size = sum(s["bytes"] for split in splits.values() for s in split["shards"])
     print(f"{args.out}: " + ", ".join(f"{n} {s['num_maps']}" for n, s in splits.items())
           + f" maps, {size / 1e6:.1f} MB, {time.perf_counter() - start:.0f} s; see {args.out}/stats.md")
+
+
+def _dataset_of_config(spec: str, protocols) -> tuple:
+    """(dataset protocol, folder) of the training config `spec`: its data root, data/maps/<protocol>."""
+    from rsmp_jax.data.plan import protocol_of_folder
+    from rsmp_jax.errors import UserError
+    from rsmp_jax.train.config import load_config
+
+    root = load_config(spec)["data"]["root"]
+    protocol = protocol_of_folder(root, protocols)
+    if protocol is None:
+        raise UserError(f"--for {spec}: its data root {root} does not name a dataset protocol "
+                        f"(data/maps/<protocol>); build it with `rsmp build-dataset --protocol P --out {root}` "
+                        "(P a protocol of experiments/datasets.py)")
+    return protocol, root
 
 
 def run_accumulate(args) -> None:

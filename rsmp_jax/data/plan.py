@@ -1,6 +1,7 @@
 """What a map dataset holds: its protocol, and its shards as tasks, from the simulator or from MCAP files.
 
     load_protocol(name, path=None) -> the protocol (plain data) of experiments/datasets.py
+    protocol_of_folder(root)    -> the protocol a training config's data root names (data/maps/<name>), or None
     sim_plan(protocol, split)   -> [[{"id", "scene_seed", "episode_seed", "cap"}, ...] per shard]
     mcap_plan(protocol, folder) -> {split: [[{"id", "file", "sha256", "cap": None}, ...] per shard]}
 
@@ -36,6 +37,18 @@ def load_protocol(name: str, path=None) -> dict:
     protocol = load_config(f"{path or experiments_file('datasets.py')}:{name}", where="--protocol")
     check_protocol(protocol, f"--protocol {name}")
     return protocol
+
+
+def protocol_of_folder(root, path=None):
+    """The name of the dataset protocol that a training config's data root names by this project's
+    convention, data/maps/<protocol> (the folder's own name), or None when that name is no protocol
+    of the protocol file `path` (default experiments/datasets.py)."""
+    name = Path(root).name
+    try:
+        load_protocol(name, path)
+    except UserError:
+        return None
+    return name
 
 
 def check_protocol(protocol, where: str) -> None:

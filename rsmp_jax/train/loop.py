@@ -39,10 +39,14 @@ def open_checked_split(config: dict, split_name: str):
     """The dataset split named in the config, its map shape checked against the config."""
     from rsmp_jax.data.dataset import open_split
 
+    from rsmp_jax.data.plan import protocol_of_folder
+
     root = config["data"]["root"]
-    if not Path(root).is_dir():
-        raise UserError(f"{root}: no dataset; make it with "
-                        f"`rsmp build-dataset --protocol {config['protocol']} --out {root}`")
+    if not (Path(root) / "manifest.json").is_file():
+        protocol = protocol_of_folder(root)
+        raise UserError(f"{root}: no finished dataset; make it with `rsmp build-dataset --protocol "
+                        + (f"{protocol} --out {root} --workers 2`" if protocol else
+                           f"P --out {root}` (P a protocol of experiments/datasets.py)"))
     split = open_split(root, split_name)
     check_map_shape(split, config, f"{root}/{split_name}")
     return split
