@@ -165,6 +165,25 @@ def test_tables_average_seeds_and_judge_the_orderings(tmp_path):
                      "holds: m5 - m0 = +10.00 (2 SE = 1.63))")
 
 
+def test_class_gaps_list_the_largest_per_class_differences_and_add_up_to_the_miou_gap(tmp_path):
+    from rsmp_jax.eval.tables import class_gaps, collect_runs
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    base = fake_run(runs, "cpu-m0-s0", "cpu", "m0", 0.0, 0)["all"]["iou"]
+    for seed, (void, table) in enumerate([(-0.30, 0.02), (-0.24, 0.034)]):  # means -0.27 and +0.027
+        result = fake_run(runs, f"cpu-m5-s{seed}", "cpu", "m5", 0.0, seed)
+        result["all"]["iou"] = [v + (void if c == 0 else table if c == 3 else 0.0) for c, v in enumerate(base)]
+        (runs / f"cpu-m5-s{seed}" / "metrics-test.json").write_text(json.dumps(result))
+    text = class_gaps(collect_runs(runs, "cpu"), "m5", "m0")
+    assert ("lower on 1 of the 27 classes; largest losses void -27.00; largest gains table +2.70; "
+            "their mean, -0.90, is the mIoU gap") in text
+    assert class_gaps(collect_runs(runs, "cpu"), "m5", "m4").endswith("not run (m4 missing)")
+    tables = {"t": {"title": "T", "rows": [("M0", "m0", "", None)], "class_gaps": [("m5", "m0")]}}
+    path, = write_tables(tables, runs, "cpu", tmp_path / "out")
+    assert f"- {text}" in path.read_text()
+
+
 def test_summary_puts_protocols_side_by_side_and_refreshes_the_readme_block(tmp_path):
     from rsmp_jax.eval.summary import README_BEGIN, README_END, read_block, replace_block, summary_markdown
 

@@ -5,7 +5,8 @@
 TABLES (experiments/map_prediction.py) maps a table name to {"title", "rows": [(label, variant,
 description, (paper mIoU %, paper mF1, paper mAcc %))], "orderings": [(claim, [(better, worse)
 variant pairs])], "deterministic": variants without seed noise, optionally "summary_label": how
-`rsmp summary` names its rows}. The run directories under
+`rsmp summary` names its rows and "class_gaps": [(variant, other)] pairs whose per-class IoU
+differences are listed under the orderings (`class_gaps`)}. The run directories under
 `runs_root` fill the row of their config's variant, one per seed (train.seed), when their
 config's protocol is `protocol` and they hold metrics-test.json; a row prints mean ± sample std
 and n, and each claimed ordering gets a verdict (`verdict`); a row without runs says "not run".
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rsmp_jax.classes import NAMES
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import PANELS, save_curves, save_per_class_bars
 from rsmp_jax.eval.report import fmt
@@ -116,6 +118,23 @@ def verdict(runs: dict, pairs, deterministic=()) -> str:
     return head + (f" ({'; '.join(rest)})" if rest else "")
 
 
+def class_gaps(runs: dict, variant: str, other: str, most: int = 5) -> str:
+    """Where `variant` and `other` differ class by class: the per-class IoU over all cells (mean over
+    seeds) of variant minus other, in points, its `most` largest losses and gains, and their mean
+    over the classes both have, which is the gap of the mean mIoU when every run scores the same classes."""
+    if variant not in runs or other not in runs:
+        return f"{variant} - {other} per class: not run ({', '.join(v for v in (variant, other) if v not in runs)} missing)"
+    ours, theirs = per_class(runs[variant], "iou", np.mean), per_class(runs[other], "iou", np.mean)
+    gaps = sorted((100 * (a - b), NAMES[c]) for c, (a, b) in enumerate(zip(ours, theirs))
+                  if a is not None and b is not None)
+    listed = lambda items: ", ".join(f"{name} {gap:+.2f}" for gap, name in items)
+    losses, gains = [g for g in gaps if g[0] < 0][:most], [g for g in gaps[::-1] if g[0] > 0][:most]
+    lower = sum(gap < 0 for gap, _ in gaps)
+    return (f"{variant} - {other} per class (IoU over all cells, points, mean over seeds): lower on {lower} of "
+            f"the {len(gaps)} classes; largest losses {listed(losses) or 'none'}; largest gains "
+            f"{listed(gains) or 'none'}; their mean, {np.mean([g for g, _ in gaps]):+.2f}, is the mIoU gap")
+
+
 def table_markdown(table: dict, runs: dict, protocol: str, out_dir, figures=()) -> str:
     """The table's Markdown; figures = [(caption, path)] shown under it."""
     lines = [f"# {table['title']}: protocol `{protocol}`", "",
@@ -146,6 +165,10 @@ def table_markdown(table: dict, runs: dict, protocol: str, out_dir, figures=()) 
         lines += ["", "The paper's orderings here (test mIoU, all cells; 'holds' = every gap above 2 standard "
                   "errors of the difference of the means):", ""]
         lines += [f"- {claim}: {verdict(runs, pairs, table.get('deterministic', ()))}" for claim, pairs in orderings]
+    pairs = table.get("class_gaps", ())
+    if pairs:
+        lines += ["", "Where the rows differ, class by class:", ""]
+        lines += [f"- {class_gaps(runs, variant, other)}" for variant, other in pairs]
     for caption, path in figures:
         lines += ["", f"{caption}:", "", f"![{Path(path).name}]({os.path.relpath(path, out_dir)})"]
     return "\n".join(lines) + "\n"
