@@ -118,8 +118,8 @@ TABLES = {
                       ("parallel > sequential (M5 > M4)", [("m5", "m4")]),
                       ("each module helps (M1, M2 > M0; M3 > M1)", [("m1", "m0"), ("m2", "m0"), ("m3", "m1")]),
                       ("M5 with the released code's layer body > M0", [("m5_released", "m0")])],
-        # where RSMPNet's gap to its UNet comes from (not a claim of the paper)
-        "class_gaps": [("m5", "m0")],
+        # where each relationship-layer row's gap to the UNet comes from (not a claim of the paper)
+        "class_gaps": [(variant, "m0") for variant in ("m1", "m2", "m3", "m4", "m5", "m5_released")],
     },
     "lambda": {
         "title": "Loss weight lambda_M on M5 (paper Table 2)",
