@@ -38,7 +38,6 @@ from rsmp_jax.train.step import init_train_state, make_train_step
 def open_checked_split(config: dict, split_name: str):
     """The dataset split named in the config, its map shape checked against the config."""
     from rsmp_jax.data.dataset import open_split
-
     from rsmp_jax.data.plan import protocol_of_folder
 
     root = config["data"]["root"]
