@@ -59,10 +59,10 @@ def test_build_dataset_for_a_config_builds_its_data_root_once(smoke, tmp_path, m
     from rsmp_jax.data import build
 
     experiments = Path(__file__).resolve().parents[1] / "experiments"
+    shutil.copy(experiments / "map_prediction.py", tmp_path)  # the config's sibling, not left in sys.modules
     config = tmp_path / "exp.py"
-    config.write_text(f"import sys\nsys.path.insert(0, {str(experiments)!r})\nfrom map_prediction import make_config\n\n"
-                      "def get_config(arg=None):\n    c = make_config('smoke', 'm0')\n"
-                      "    c['data']['root'] = arg\n    return c\n")
+    config.write_text("from map_prediction import make_config\n\n\ndef get_config(arg=None):\n"
+                      "    c = make_config('smoke', 'm0')\n    c['data']['root'] = arg\n    return c\n")
     built = []
     monkeypatch.setattr(build, "build_dataset", lambda protocol, out, source, workers: built.append(
         (protocol["name"], out, workers)) or json.loads((smoke[0] / "manifest.json").read_text()))
