@@ -3,7 +3,8 @@
 A config file (experiments/*.py) defines `get_config(arg)` (or another named attribute) and is run
 with its own folder on `sys.path`, so configs can share a module beside them
 (experiments/map_prediction.py); such sibling modules are imported afresh for every load, so two
-folders that each hold a `map_prediction.py` never see each other's. What comes back is plain JSON-able data; tuples become lists, as in
+folders that each hold a `map_prediction.py` never see each other's (nor a module of that name imported from
+anywhere else). What comes back is plain JSON-able data; tuples become lists, as in
 a run directory's config.json. A missing file or attribute, or a KeyError / ValueError raised by
 get_config (an unknown name), is a UserError naming the spec; so is a file that is not valid Python.
 """
@@ -26,6 +27,8 @@ def load_attribute(path, name: str):
     module_spec = importlib.util.spec_from_file_location(f"rsmp_config_{file.stem}", file)
     module = importlib.util.module_from_spec(module_spec)
     folder = file.parent.resolve()
+    # a module of a sibling's name already imported from elsewhere would shadow the sibling: set it aside
+    shadowing = {n: sys.modules.pop(n) for n in {p.stem for p in folder.glob("*.py")} if n in sys.modules}
     before = set(sys.modules)
     sys.path.insert(0, str(folder))
     try:
@@ -35,6 +38,7 @@ def load_attribute(path, name: str):
     finally:
         sys.path.pop(0)
         _forget_modules_from(folder, set(sys.modules) - before)
+        sys.modules.update(shadowing)
     if not hasattr(module, name):
         raise UserError(f"{path}: defines no {name}")
     return getattr(module, name)

@@ -3,6 +3,7 @@ contracts: overfitting, bit-for-bit resume, NaN stop, bad input. (test_sharding.
 
 import json
 import sys
+import types
 from typing import Callable, NamedTuple
 
 import jax
@@ -225,6 +226,13 @@ def test_configs_in_two_folders_each_use_their_own_sibling_module(tmp_path):
         (tmp_path / name / "exp.py").write_text("from shared import VALUE\n\ndef get_config(arg):\n    return {'v': VALUE}\n")
     assert [load_config(tmp_path / name / "exp.py")["v"] for name in ("one", "two", "one")] == ["one", "two", "one"]
     assert "shared" not in sys.modules
+    elsewhere = types.ModuleType("shared")  # a module of that name imported from another folder
+    elsewhere.VALUE = "elsewhere"
+    sys.modules["shared"] = elsewhere
+    try:
+        assert load_config(tmp_path / "two" / "exp.py")["v"] == "two" and sys.modules["shared"] is elsewhere
+    finally:
+        del sys.modules["shared"]
 
 
 def test_cli_reports_bad_input_in_one_line(tmp_path, monkeypatch, capsys):
