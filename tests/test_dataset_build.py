@@ -73,7 +73,9 @@ def test_build_dataset_for_a_config_builds_its_data_root_once(smoke, tmp_path, m
     assert cli.main(["build-dataset", "--for", f"{config}:{wide}"]) == 0
     assert len(built) == 1 and "already holds a finished dataset" in capsys.readouterr().out
     assert cli.main(["build-dataset", "--for", f"{config}:{tmp_path / 'elsewhere'}"]) == 2
-    assert "does not name a dataset protocol" in capsys.readouterr().err and len(built) == 1
+    err = capsys.readouterr().err
+    assert "does not name a dataset protocol" in err and len(built) == 1
+    assert f"`rsmp build-dataset --protocol P --out {tmp_path / 'elsewhere'}` (P a protocol of" in err
 
 
 def test_code_fingerprint_counts_code_not_docs(tmp_path):

@@ -61,7 +61,7 @@ def run_build_dataset(args) -> None:
 
 def _dataset_of_config(spec: str, protocols) -> tuple:
     """(dataset protocol, folder) of the training config `spec`: its data root, data/maps/<protocol>."""
-    from rsmp_jax.data.plan import protocol_of_folder
+    from rsmp_jax.data.plan import build_command, protocol_of_folder
     from rsmp_jax.errors import UserError
     from rsmp_jax.train.config import load_config
 
@@ -69,8 +69,7 @@ def _dataset_of_config(spec: str, protocols) -> tuple:
     protocol = protocol_of_folder(root, protocols)
     if protocol is None:
         raise UserError(f"--for {spec}: its data root {root} does not name a dataset protocol "
-                        f"(data/maps/<protocol>); build it with `rsmp build-dataset --protocol P --out {root}` "
-                        "(P a protocol of experiments/datasets.py)")
+                        f"(data/maps/<protocol>); build it with {build_command(root, protocols)}")
     return protocol, root
 
 
