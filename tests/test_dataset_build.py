@@ -76,6 +76,11 @@ def test_build_dataset_for_a_config_builds_its_data_root_once(smoke, tmp_path, m
     err = capsys.readouterr().err
     assert "does not name a dataset protocol" in err and len(built) == 1
     assert f"`rsmp build-dataset --protocol P --out {tmp_path / 'elsewhere'}` (P a protocol of" in err
+    from rsmp_jax.data.dataset import build_command  # another protocol file travels with it
+
+    protocols = experiments / "datasets.py"
+    assert build_command(wide, protocols) == (f"`rsmp build-dataset --protocol smoke --protocols {protocols} "
+                                              f"--out {wide} --workers 2`")
 
 
 def test_code_fingerprint_counts_code_not_docs(tmp_path):

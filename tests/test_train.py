@@ -250,7 +250,7 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, monkeypatch, capsys):
     config = make_config()
     config["model"] = {"name": "m0", "width": 0.125}
     config["data"]["root"] = str(tmp_path / "nowhere")
-    with pytest.raises(UserError, match="nowhere: no finished dataset; make it with `rsmp build-dataset --protocol P"):
+    with pytest.raises(UserError, match=r"nowhere: no finished dataset \(no manifest.json\); make it with `rsmp build-dataset --protocol P"):
         train(config, tmp_path / "run", progress=False)
     config["data"]["root"] = str(tmp_path / "smoke")  # the folder's name is a dataset protocol
     with pytest.raises(UserError, match=f"--protocol smoke --out {tmp_path / 'smoke'} --workers 2`"):

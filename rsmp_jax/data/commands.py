@@ -61,7 +61,8 @@ def run_build_dataset(args) -> None:
 
 def _dataset_of_config(spec: str, protocols) -> tuple:
     """(dataset protocol, folder) of the training config `spec`: its data root, data/maps/<protocol>."""
-    from rsmp_jax.data.plan import build_command, protocol_of_folder
+    from rsmp_jax.data.dataset import build_command
+    from rsmp_jax.data.plan import protocol_of_folder
     from rsmp_jax.errors import UserError
     from rsmp_jax.train.config import load_config
 

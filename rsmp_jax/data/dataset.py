@@ -2,7 +2,8 @@
 
 `open_split(root, split)` reads `root/manifest.json` (written by `rsmp build-dataset`), checks
 the format, the map shape (H, W, 27), that every shard of the split exists with its size and
-sha256 and holds arrays of the manifest's shapes, and raises UserError naming the file otherwise.
+sha256 and holds arrays of the manifest's shapes, and raises UserError naming the file otherwise
+(for a folder with no manifest, with the command that builds it: `build_command(root)`).
 
 `MapSplit`: `num_maps` int, `map_shape` (H, W, C), `manifest` dict (the whole manifest).
 `MapSplit.batches(batch_size, seed, epoch, shuffle=True, drop_last=True)` yields dicts of
@@ -33,11 +34,24 @@ from rsmp_jax.data.shards import check_shard_header, read_shard, sha256
 from rsmp_jax.errors import UserError
 
 
+def build_command(root, path=None) -> str:
+    """The `rsmp build-dataset` command that makes the dataset at `root`: with its protocol where the
+    folder's name is one of the protocol file `path` (`protocol_of_folder`), else with a placeholder P."""
+    from rsmp_jax.data.plan import protocol_of_folder
+
+    protocol = protocol_of_folder(root, path)
+    protocols = "" if path is None else f" --protocols {path}"
+    if protocol is None:
+        return (f"`rsmp build-dataset --protocol P{protocols} --out {root}` "
+                f"(P a protocol of {path or 'experiments/datasets.py'})")
+    return f"`rsmp build-dataset --protocol {protocol}{protocols} --out {root} --workers 2`"
+
+
 def open_split(root: str, split: str, verify: bool = True) -> "MapSplit":
     root = Path(root)
     path = root / "manifest.json"
     if not path.is_file():
-        raise UserError(f"{path}: no manifest (build the dataset with `rsmp build-dataset --out {root}`)")
+        raise UserError(f"{root}: no finished dataset (no manifest.json); make it with {build_command(root)}")
     try:
         manifest = json.loads(path.read_text())
     except json.JSONDecodeError as err:

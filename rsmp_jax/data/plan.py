@@ -51,15 +51,6 @@ def protocol_of_folder(root, path=None):
     return name
 
 
-def build_command(root, path=None) -> str:
-    """The `rsmp build-dataset` command that makes the dataset at `root`: with its protocol where the
-    folder's name is one (`protocol_of_folder`), else with a placeholder P and where to find one."""
-    protocol = protocol_of_folder(root, path)
-    if protocol is None:
-        return f"`rsmp build-dataset --protocol P --out {root}` (P a protocol of experiments/datasets.py)"
-    return f"`rsmp build-dataset --protocol {protocol} --out {root} --workers 2`"
-
-
 def check_protocol(protocol, where: str) -> None:
     """UserError naming the first missing key or bad value of a protocol: maps per split (ints >= 0),
     sampling, episodes per scene / shard (>= 1), and the sim and mapping sections (which must build

@@ -38,11 +38,8 @@ from rsmp_jax.train.step import init_train_state, make_train_step
 def open_checked_split(config: dict, split_name: str):
     """The dataset split named in the config, its map shape checked against the config."""
     from rsmp_jax.data.dataset import open_split
-    from rsmp_jax.data.plan import build_command
 
     root = config["data"]["root"]
-    if not (Path(root) / "manifest.json").is_file():
-        raise UserError(f"{root}: no finished dataset; make it with {build_command(root)}")
     split = open_split(root, split_name)
     check_map_shape(split, config, f"{root}/{split_name}")
     return split
