@@ -61,6 +61,7 @@ ablation: setup
 tables: setup
 	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
 	$(RSMP) summary --runs $(RECORDS) --readme README.md
+	$(RSMP) relation-audit table --records $(RECORDS) --docs docs/models.md
 
 # Figs. 8-9 need the run directories with checkpoints (RUNS), then the tables link them.
 figures: setup

@@ -8,6 +8,7 @@ The stages, in the order data flows through them (each command's --help says mor
   eval, predict, ship          scores on a split (mIoU, mF1, mAcc); predictions for maps or a recording (by
                                default with the shipped model); installing a run as the shipped model
   knockout                     a trained model scored with its relationship modules switched off
+  relation-audit               the floor of the relationship loss L_A on a dataset, beside the runs' final L_A
   ablation, tables             every run of the paper's Tables 1-3, and the tables
   nav                          the navigation system: collect images, train heads, run closed loop
 

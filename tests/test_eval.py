@@ -215,7 +215,7 @@ def test_summary_puts_protocols_side_by_side_and_refreshes_the_readme_block(tmp_
     fresh = replace_block(readme, text)
     assert read_block(fresh) == text and fresh.startswith("intro\n") and fresh.endswith(f"{README_END}\nafter\n")
     assert replace_block(fresh, text) == fresh
-    with pytest.raises(UserError, match="no results summary block"):
+    with pytest.raises(UserError, match="no block to replace"):
         replace_block("a README without the markers", text)
 
 

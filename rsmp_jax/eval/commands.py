@@ -42,6 +42,24 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="Markdown path (the JSON beside it); default: print only")
     p.set_defaults(run=run_knockout)
 
+    p = subparsers.add_parser("relation-audit", help="the floor of the relationship loss L_A on a dataset (closed "
+                                                     "form), and its table beside the committed runs' final L_A")
+    audit = p.add_subparsers(dest="audit_command", required=True, metavar="STEP")
+    q = audit.add_parser("run", help="the floors for one dataset split, block and pooling mode -> JSON")
+    q.add_argument("--data", default="data/maps/cpu", help="a map dataset folder (rsmp build-dataset)")
+    q.add_argument("--split", default="train")
+    q.add_argument("--block", default="full", help="the network block whose resolution M_p is pooled to")
+    q.add_argument("--pooling", default="majority", help="majority or majority_uniform (the modes with hard rows)")
+    q.add_argument("--out", required=True, help="JSON path (e.g. experiments/results/relation/audit/NAME.json)")
+    q.set_defaults(run=run_relation_audit)
+    q = audit.add_parser("table", help="the Markdown table of every audit JSON in --audits, with the final L_A "
+                                       "of the run records in --records (also into --docs between its markers)")
+    q.add_argument("--audits", default="experiments/results/relation/audit")
+    q.add_argument("--records", default="experiments/results/runs")
+    q.add_argument("--out", default="experiments/results/relation/audit.md")
+    q.add_argument("--docs", default=None, help="a Markdown file whose audit block is rewritten (docs/models.md)")
+    q.set_defaults(run=run_relation_audit_table)
+
 
 def run_eval(args) -> None:
     from rsmp_jax.errors import UserError
@@ -92,3 +110,35 @@ def run_knockout(args) -> None:
         write_text(args.out, text)
         write_json(Path(args.out).with_suffix(".json"), result)
         print(f"wrote {args.out} and its .json")
+
+
+def run_relation_audit(args) -> None:
+    from rsmp_jax.eval.relation_audit import audit_split
+    from rsmp_jax.files import check_writable, write_json
+
+    check_writable(args.out, "--out", folder=False)
+    result = audit_split(args.data, args.split, args.block, args.pooling)
+    write_json(args.out, result)
+    print(f"{args.data} {args.split} {args.block} {args.pooling}: floor per map {result['floor_per_map']:.4f}, "
+          f"one table {result['floor_pooled']:.4f}, pairs A_obj moves {100 * result['dependent_pairs']:.1f} %; "
+          f"wrote {args.out}")
+
+
+def run_relation_audit_table(args) -> None:
+    import json
+    from pathlib import Path
+
+    from rsmp_jax.errors import UserError
+    from rsmp_jax.eval.relation_audit import AUDIT_BEGIN, AUDIT_END, audit_table
+    from rsmp_jax.eval.summary import replace_block
+    from rsmp_jax.files import write_text
+
+    files = sorted(Path(args.audits).glob("*.json"))
+    if not files:
+        raise UserError(f"{args.audits}: no audit JSON (make them with `rsmp relation-audit run`)")
+    text = audit_table([json.loads(f.read_text()) for f in files], args.records)
+    write_text(args.out, "# The L_A audit\n\nWritten by `make tables` (`rsmp relation-audit table`) from "
+               f"{args.audits}/*.json (`rsmp relation-audit run`) and the run records in {args.records}.\n\n" + text)
+    if args.docs is not None:
+        write_text(args.docs, replace_block(Path(args.docs).read_text(), text, AUDIT_BEGIN, AUDIT_END))
+    print(f"wrote {args.out}" + (f" and the audit block of {args.docs}" if args.docs else ""))

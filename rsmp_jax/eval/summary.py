@@ -109,13 +109,13 @@ def summary_markdown(tables: dict, runs_root, protocols=DEFAULT_PROTOCOLS, out_d
     return "\n".join(lines) + "\n"
 
 
-def replace_block(text: str, block: str) -> str:
-    """text with whatever lies between README_BEGIN and README_END replaced by block."""
-    start, end = text.find(README_BEGIN), text.find(README_END)
+def replace_block(text: str, block: str, begin: str = README_BEGIN, end_marker: str = README_END) -> str:
+    """text with whatever lies between the lines begin and end_marker replaced by block."""
+    start, end = text.find(begin), text.find(end_marker)
     if start < 0 or end < start:
-        raise UserError(f"no results summary block to replace: the file needs the two lines {README_BEGIN!r} "
-                        f"and {README_END!r}, in that order")
-    return text[:start + len(README_BEGIN)] + "\n" + block + text[end:]
+        raise UserError(f"no block to replace: the file needs the two lines {begin!r} "
+                        f"and {end_marker!r}, in that order")
+    return text[:start + len(begin)] + "\n" + block + text[end:]
 
 
 def read_block(text: str) -> str:

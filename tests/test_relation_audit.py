@@ -1,0 +1,69 @@
+"""The L_A audit's closed-form floors against brute force: every A_obj logit optimised numerically."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.scipy.optimize import minimize
+
+from rsmp_jax.eval.relation_audit import audit_table, final_relation_bce, floors, type_label_counts
+from rsmp_jax.graph.dense import relation_bce_dense
+from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels, pool_map
+
+B, H, W, C = 3, 8, 8, 5
+
+
+@pytest.fixture(scope="module")
+def small_maps():
+    """Partial maps over classes 0-3 of 5 (class 4 never observed, so the uniform rows' table is free)."""
+    rng = np.random.default_rng(0)
+    labels = rng.integers(0, 4, (B, H, W))
+    observed = rng.random((B, H, W)) < 0.4
+    seen = np.where(rng.random((B, H, W)) < 0.8, labels, rng.integers(0, 4, (B, H, W)))   # 20 % mislabelled
+    maps = np.full((B, H, W, C), 1.0 / C, np.float32)
+    maps[observed] = (np.eye(C)[seen] * 0.7 + 0.3 / C)[observed]
+    return maps, labels
+
+
+def _brute_force(m, labels, shared: bool) -> float:
+    """min over A_obj of the dense L_A: one (C, C) table per map, or one shared by all maps."""
+    shape = (1, C, C) if shared else (B, C, C)
+    loss = lambda a: relation_bce_dense(m, jnp.broadcast_to(a.reshape(shape), (B, C, C)), labels)
+    return float(minimize(loss, jnp.zeros(int(np.prod(shape))), method="BFGS", options={"maxiter": 2000}).fun)
+
+
+@pytest.mark.parametrize("pooling,out_hw", [("majority", (8, 8)), ("majority", (4, 4)), ("majority_uniform", (4, 4))])
+def test_floors_match_brute_force(small_maps, pooling, out_hw):
+    maps, labels = small_maps
+    found = floors(type_label_counts(maps, labels, out_hw, pooling), HARD_ROWS[pooling])
+    m = pool_map(jnp.asarray(maps), out_hw, pooling)
+    pooled_labels = pool_labels(jnp.asarray(labels), out_hw, C)
+    for key, shared in (("floor_per_map", False), ("floor_pooled", True)):
+        reached = _brute_force(m, pooled_labels, shared)
+        # the closed form is the infimum: the optimiser ends at or just above it (logits -> +-inf converge slowly)
+        assert -1e-4 < reached - found[key] < 5e-3, (key, reached, found[key])
+    assert found["floor_per_map"] <= found["floor_pooled"] + 1e-6
+    assert found["maps_not_exact"] == 0
+
+
+def test_dependent_pairs_and_observed_share(small_maps):
+    maps, labels = small_maps
+    counts = type_label_counts(maps, labels, (8, 8), "majority")
+    observed = (pool_map(jnp.asarray(maps), (8, 8), "majority").sum(-1) > 0).reshape(B, -1).sum(1)
+    found = floors(counts, "zero")
+    assert found["observed_nodes"] == pytest.approx(observed.sum() / (B * H * W))
+    assert found["dependent_pairs"] == pytest.approx(np.mean((observed / (H * W)) ** 2))
+    assert floors(type_label_counts(maps, labels, (8, 8), "majority_uniform"), "uniform")["dependent_pairs"] == 1.0
+
+
+def test_final_relation_bce_and_table(tmp_path):
+    run = tmp_path / "records" / "cpu-m5-s0"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text('{"data": {"root": "data/maps/x"}, "model": {"name": "m5"}}')
+    lines = [f'{{"step": {s}, "relation_bce": {0.7 if s <= 200 else 0.6}}}' for s in range(10, 510, 10)]
+    (run / "log.jsonl").write_text("\n".join(lines) + "\n")
+    assert final_relation_bce(run) == pytest.approx(0.6)          # steps 210-500: the last 300
+    audit = {"data": "data/maps/x", "split": "train", "block": "full", "resolution": [64, 64], "pooling": "majority",
+             "num_maps": 10, "observed_nodes": 0.2, "dependent_pairs": 0.04, "floor_per_map": 0.61,
+             "floor_pooled": 0.62}
+    text = audit_table([audit], tmp_path / "records")
+    assert "| 0.6100 | 0.6200 | 0.6000-0.6000 (1 runs: cpu-m5 x1) |" in text
