@@ -3,7 +3,9 @@
 A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[variant] (which model).
 Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `m5_<pooling>`
 (M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet),
-`m5_released` (M5 with the released code's relationship-layer body, a row of Table 1), `sscnav`,
+`m5_released` (M5 with the released code's relationship-layer body, a row of Table 1), `m5_belief_hard`,
+`m5_belief_soft`, `m5_belief_soft_stop` (M_p from the network's class belief, beyond the paper) and
+their control `m0_heads` (issue 31, docs/models.md), `sscnav`,
 `sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation)
 and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
@@ -75,6 +77,12 @@ VARIANTS = {
     "m5_released": {"name": "m5", "lambda": 0.3, "body": "released"},
     # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
     "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
+    # beyond the paper (issue 31, docs/models.md): M_p from the network's own class belief where a node is
+    # unobserved (rsmp_jax.graph.belief), each block's class head trained by its cross-entropy; and the
+    # control, M0 with the same heads and loss but no propagation
+    **{f"m5_{m_p}": {"name": "m5", "lambda": 0.3, "pooling": "majority", "m_p": m_p}
+       for m_p in ("belief_hard", "belief_soft", "belief_soft_stop")},
+    "m0_heads": {"name": "m0_heads"},
 }
 
 

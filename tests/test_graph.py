@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rsmp_jax.eval.knockout import knocked_out, knockout_settings
+from rsmp_jax.graph.belief import class_head
 from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
 from rsmp_jax.graph.pooling import MODES, pool_labels, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
@@ -179,6 +180,45 @@ def test_relationship_layer_equals_dense_formula(aggregation, pooling):
     np.testing.assert_allclose(y, dense_layer(params, x, m, aggregation), atol=1e-4)
     assert new_state == {} and aux["a_obj"].shape == (2, C, C)
     np.testing.assert_array_equal(aux["m"], m)
+
+
+def belief_reference(maps, logits, out_hw, m_p):
+    """M_p of a belief source by loops: each coarse cell keeps its majority-pooled row if one fine cell under
+    it was observed, else takes one_hot(argmax logits) or softmax(logits) of its node."""
+    m_in = np.asarray(pool_map(maps, out_hw, "majority"))
+    out = m_in.copy()
+    logits = np.asarray(logits, np.float64)
+    for b, i, j in np.ndindex(*m_in.shape[:3]):
+        if m_in[b, i, j].sum() == 0:
+            z = logits[b, i, j]
+            out[b, i, j] = np.eye(len(z))[np.argmax(z)] if m_p == "belief_hard" else np.exp(z - z.max()) / np.exp(z - z.max()).sum()
+    return out
+
+
+@pytest.mark.parametrize("m_p", ["belief_hard", "belief_soft", "belief_soft_stop"])
+def test_belief_layer_equals_dense_formula_and_its_gradients(m_p):
+    """The belief M_p (observed rows from the input, the class head's rows elsewhere) through the fast
+    paths (class-pooled for hard rows, dense for soft) equals the N x N layer on the reference M_p; the head
+    gets gradient from the propagation only with soft rows and no stop_gradient."""
+    h, w = 4, 6
+    rng = np.random.default_rng(2)
+    maps = rng.dirichlet(np.ones(C), size=(2, 2 * h, 2 * w)).astype(np.float32)
+    maps[rng.uniform(size=maps.shape[:3]) < 0.7] = 1.0 / C
+    maps[0, :4, :4] = 1.0 / C
+    maps = jnp.asarray(maps)
+    x = jnp.asarray(rng.normal(size=(2, h, w, D)).astype(np.float32))
+    layer = relationship_layer(True, True, "parallel", "majority", m_p=m_p)
+    params, state = layer.init(jax.random.key(0), (h, w, D), maps.shape[1:])
+    y, _, aux = jax.jit(lambda p, x, m: layer.apply(p, state, x, m, train=True))(params, x, maps)
+    logits = class_head(params["semantic"]["belief"], x)
+    m = belief_reference(maps, logits, (h, w), m_p)
+    assert (np.asarray(pool_map(maps, (h, w), "majority")).sum(-1) == 0).sum() >= 4   # some nodes take the belief
+    np.testing.assert_allclose(aux["m"], m, atol=1e-6)
+    np.testing.assert_allclose(aux["belief"], logits, atol=1e-6)
+    np.testing.assert_allclose(y, dense_layer(params, x, jnp.asarray(m, jnp.float32), "parallel"), atol=1e-4)
+    head_grad = jax.grad(lambda p: jnp.sum(layer.apply(p, state, x, maps, train=True)[0] ** 2))(params)
+    norm = float(jnp.linalg.norm(head_grad["semantic"]["belief"]["w"]))
+    assert (norm > 0) == (m_p == "belief_soft"), norm
 
 
 @pytest.mark.parametrize("aggregation", ["parallel", "sequential"])

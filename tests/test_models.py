@@ -8,6 +8,7 @@ import pytest
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.dense import relation_bce_dense
 from rsmp_jax.classes import VOID
+from rsmp_jax.graph.pooling import pool_labels
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
 from rsmp_jax.models.losses import pixel_cross_entropy
@@ -30,7 +31,7 @@ def make_batch(seed=0):
 
 
 def test_registry_names_and_defaults():
-    assert set(VARIANTS) == {"no_prediction", "sscnav", "l2m_unet", "m0", "m1", "m2", "m3", "m4", "m5"}
+    assert set(VARIANTS) == {"no_prediction", "sscnav", "l2m_unet", "m0", "m0_heads", "m1", "m2", "m3", "m4", "m5"}
     model = build_model({"name": "m5"})
     assert model.name == "m5" and model.trainable
     assert model.config == {"name": "m5", **DEFAULTS} and model.config["lambda"] == 0.3
@@ -49,6 +50,10 @@ def test_registry_names_and_defaults():
     ({"name": "sscnav", "residual_bn_init": "half"}, "one of one, zero"),
     ({"name": "m0", "body": "released"}, "applies only to m1, m2, m3, m4, m5, not m0"),
     ({"name": "m5", "body": "theirs"}, "one of paper, released"),
+    ({"name": "m5", "m_p": "belief"}, "one of input, belief_hard"),
+    ({"name": "m2", "m_p": "belief_hard"}, "applies only to m1, m3, m4, m5, not m2"),
+    ({"name": "m5", "m_p": "belief_soft", "pooling": "soft_max"}, "needs pooling='majority'"),
+    ({"name": "m0", "head_weight": 0.5}, "applies only to m0_heads"),
 ])
 def test_bad_config_is_a_one_line_user_error(config, message):
     with pytest.raises(UserError, match=message) as err:
@@ -81,12 +86,13 @@ def test_every_variant_shapes(name):
     assert loss.shape == () and jax.tree.structure(new_state) == jax.tree.structure(state)
     options = VARIANTS[name].options
     hooks = params.get("hooks", {})
-    expected = {k for k in ("semantic", "spatial") if options.get(k)}
+    expected = {k for k in ("semantic", "spatial") if options.get(k)} or ({"belief"} if options.get("class_heads") else set())
     blocks = ("layer0", "layer1", "layer2", "layer3", "layer4", "up3", "up2", "up1", "up0", "full")
     assert set(hooks) == (set(blocks) if expected else set())
     assert all(set(p) == expected for p in hooks.values())
-    assert set(aux) == (set(blocks) if options.get("semantic") else set())
-    assert set(metrics) == ({"ce", "loss", "relation_bce"} if options.get("semantic_loss") else {"ce", "loss"})
+    assert set(aux) == (set(blocks) if options.get("semantic") or options.get("class_heads") else set())
+    optional = {"relation_bce": options.get("semantic_loss"), "head_ce": options.get("class_heads")}
+    assert set(metrics) == {"ce", "loss"} | {k for k, used in optional.items() if used}
     assert ("lat0" in params.get("decoder", {})) == (VARIANTS[name].build is encoder_decoder.build)
 
 
@@ -190,6 +196,31 @@ def test_m5_training_updates_every_batch_norm_statistic(m5_step):
     moved = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), state, new_state)
     assert all(jax.tree.leaves(moved))
     assert logits.shape == (B, H, W, C) and np.isfinite(np.asarray(logits)).all()
+
+
+@pytest.mark.parametrize("name,m_p", [("m5", "belief_soft"), ("m0_heads", "input")])
+def test_class_head_loss_joins_the_cross_entropy(name, m_p):
+    """loss = lambda (CE + w head_ce) + (1 - lambda) L_A (M0 + heads: CE + w head_ce), head_ce the mean over
+    the ten blocks of each head's cross-entropy against the block's majority labels; traced, not compiled
+    (eval_shape) for the structure, then one small eager evaluation of the formula."""
+    config = {"name": name, "width": WIDTH, "head_weight": 0.5, **({"m_p": m_p} if name == "m5" else {})}
+    model = build_model(config)
+    batch = make_batch(3)
+    # eagerly, init compiles ~200 small ops (~45 s here); as one program with LLVM's slow passes off, ~10 s
+    params, state = jax.jit(lambda k: model.init(k, (H, W, C))).lower(KEY).compile(compiler_options=FAST_COMPILE)(KEY)
+    run = lambda p, b: (model.loss(p, state, b, train=False), model.apply(p, state, b["map"], train=False)[2])
+    (loss, (_, metrics)), aux = jax.jit(run).lower(params, batch).compile(compiler_options=FAST_COMPILE)(params, batch)
+    head_ce = np.mean([pixel_cross_entropy(a["belief"], pool_labels(batch["labels"], a["belief"].shape[1:3], C))
+                       for a in aux.values()])
+    np.testing.assert_allclose(metrics["head_ce"], head_ce, rtol=1e-5)
+    inner = metrics["ce"] + 0.5 * metrics["head_ce"]
+    expected = inner if name == "m0_heads" else 0.3 * inner + 0.7 * metrics["relation_bce"]
+    np.testing.assert_allclose(loss, expected, rtol=1e-5)
+    if name == "m5":  # unobserved nodes take the belief's row: every row of M_p at full resolution is non-zero
+        m = np.asarray(aux["full"]["m"])
+        assert np.allclose(m.sum(-1), 1.0, atol=1e-5)
+        np.testing.assert_allclose(
+            metrics["relation_bce"], relation_bce_dense(aux["full"]["m"], aux["full"]["a_obj"], batch["labels"]), rtol=1e-4)
 
 
 def sscnav_torch_parameters(num_classes):

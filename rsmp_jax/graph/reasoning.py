@@ -20,8 +20,15 @@ normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
   left out (our hooks take no random key; docs/models.md). Extra params {"trans", "back"} (conv
   {"w"}), {"trans_bn", "back_bn"} (BN {"scale", "bias"}); state: the two BNs' running statistics.
 
+- M_p (`m_p`, beyond the paper, `rsmp_jax.graph.belief`): "input" (the paper's: the pooled input map)
+  or the network's own class belief where a node is unobserved ("belief_hard", "belief_soft",
+  "belief_soft_stop"; `majority` pooling only); the class head is params["semantic"]["belief"].
+
 `relationship_layer(...)` returns a `rsmp_jax.nn.layers.BlockHook`; its aux holds, when SeGRM is
-present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationship loss needs.
+present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationship loss needs, and
+with a belief M_p "belief": the class head's logits (B, h, w, C). `class_head_hook()` is the class
+head alone (x unchanged, aux {"belief": logits}): the control that has the heads and their loss
+without any propagation.
 The "paper" body keeps no state ({}). M_p of a pooling mode with hard rows (HARD_ROWS: "majority",
 "majority_uniform") selects the exact class-pooled propagation; the others the dense / blocked one.
 """
@@ -30,6 +37,7 @@ import math
 
 import jax
 
+from rsmp_jax.graph.belief import SOURCES, belief_map, class_head, class_head_init, graph_rows
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.nn import init as initializers
@@ -83,21 +91,28 @@ def _pointwise(d):
 
 def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation: str = "parallel",
                        pooling: str = "majority", temperature: float = 1.0, block=None,
-                       body: str = "paper") -> BlockHook:
+                       body: str = "paper", m_p: str = "input") -> BlockHook:
     if not (semantic or spatial):
         raise ValueError("relationship_layer: needs SeGRM, SpGRM or both")
     if aggregation not in AGGREGATIONS:
         raise ValueError(f"relationship_layer: aggregation {aggregation!r}, expected one of {AGGREGATIONS}")
     if body not in BODIES:
         raise ValueError(f"relationship_layer: body {body!r}, expected one of {BODIES}")
-    hard = HARD_ROWS[pooling]
+    if m_p not in SOURCES:
+        raise ValueError(f"relationship_layer: m_p {m_p!r}, expected one of {tuple(SOURCES)}")
+    belief = SOURCES[m_p] is not None
+    if belief and not (semantic and pooling == "majority"):
+        raise ValueError(f"relationship_layer: m_p {m_p!r} needs SeGRM and majority pooling")
+    hard = graph_rows(m_p) if belief else HARD_ROWS[pooling]
     bn = batch_norm()
 
     def init(key, feature_shape, input_shape):
-        k_se, k_sp, k_trans, k_back = jax.random.split(key, 4)
+        k_se, k_sp, k_trans, k_back, k_head = jax.random.split(key, 5)
         params, state = {}, {}
         if semantic:
             params["semantic"] = segrm_init(k_se, feature_shape, input_shape[-1])
+            if belief:
+                params["semantic"]["belief"] = class_head_init(k_head, feature_shape[-1], input_shape[-1])
         if spatial:
             params["spatial"] = spgrm_init(k_sp, feature_shape)
         if body == "released":
@@ -117,8 +132,12 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         aux, y = {}, x
         if semantic:
             m = pool_map(inputs, x.shape[1:3], pooling)
+            if belief:
+                logits = class_head(params["semantic"]["belief"], x)
+                m = belief_map(m, logits, m_p)
+                aux["belief"] = logits
             z_se, a_obj = segrm(params["semantic"], x, m, block=block, hard=hard)
-            aux = {"m": m, "a_obj": a_obj}
+            aux.update(m=m, a_obj=a_obj)
             y = y + z_se
         if spatial:
             source = y if aggregation == "sequential" else x
@@ -135,5 +154,17 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
             y = y + t            # theirs: (Z_se(T) + T) + (Z_sp(T) + T)
         out, back_stats = conv_bn_relu(params, state, "back", y + t, train)
         return out, {"trans_bn": trans_stats, "back_bn": back_stats}, aux
+
+    return BlockHook(init, apply)
+
+
+def class_head_hook() -> BlockHook:
+    """The belief variants' class head alone, with no propagation (the control row `m0_heads`)."""
+
+    def init(key, feature_shape, input_shape):
+        return {"belief": class_head_init(key, feature_shape[-1], input_shape[-1])}, {}
+
+    def apply(params, state, x, inputs, *, train: bool):
+        return x, state, {"belief": class_head(params["belief"], x)}
 
     return BlockHook(init, apply)

@@ -26,12 +26,18 @@ Config keys (all but "name" optional; `DEFAULTS` holds the defaults):
     block        key/row block of the blocked graph paths (None = automatic)
     body         the relationship layers' body: "paper" (X + Z_se + Z_sp, default) or "released" (the
                  authors' AE: 1x1 conv-BN-ReLU before and after the modules); m1..m5 only
+    m_p          where SeGRM's M_p comes from: "input" (default, the paper's), or the network's own class
+                 belief at unobserved nodes: "belief_hard", "belief_soft", "belief_soft_stop"
+                 (rsmp_jax.graph.belief; `majority` pooling only); m1, m3, m4, m5
+    head_weight  weight of the class heads' mean cross-entropy beside the pixel CE (1.0); belief M_p, m0_heads
 
 Variants (Table 1 and Table 3 of the paper):
     no_prediction  logits = log of the input map (its argmax is the prediction); no params, trainable False
     sscnav         SSCNav's completion network as its released code builds it: bottleneck blocks,
                    H/8 bottleneck, transposed-convolution decoder, CE ignoring void (models/sscnav.py)
     l2m_unet, m0   L2M's ResNetUNet (ResNet-18 encoder, lateral 1x1 convs, skips, full-res branch)
+    m0_heads       m0 with a class head (and its CE) on every block, no propagation: the control of the
+                   belief variants (beyond the paper)
     m1             m0 + SeGRM after every encoder and decoder block
     m2             m0 + SpGRM after every encoder and decoder block
     m3             m1 + semantic relationship loss (on the last SeGRM, at full resolution)

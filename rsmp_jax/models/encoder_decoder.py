@@ -6,11 +6,19 @@ The network is `rsmp_jax.nn.unet.resnet_unet`; with SeGRM or SpGRM, a relationsh
 every encoder and decoder block (layer0..layer4, up3..up0, full). The semantic loss L_A uses the
 last one ("full", at the map's resolution, so M_p is the hard input map and the labels are the
 ground truth itself): loss = lambda CE + (1 - lambda) relation_bce.
+
+Class heads (beyond the paper, issue 31): with a belief M_p (config `m_p`, rsmp_jax.graph.belief),
+or as the control `class_heads=True` (the heads on every block of M0, no propagation), each block
+has a class head whose cross-entropy against the block's pooled labels, averaged over the blocks
+(head_ce), joins the pixel cross-entropy: CE + head_weight * head_ce in place of CE above.
 """
 
 
+import jax.numpy as jnp
+
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels
-from rsmp_jax.graph.reasoning import relationship_layer
+from rsmp_jax.graph.belief import SOURCES, graph_rows
+from rsmp_jax.graph.reasoning import class_head_hook, relationship_layer
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models.losses import pixel_cross_entropy, relationship_enhanced
 from rsmp_jax.models.model import Model, check_input_shape, check_maps
@@ -20,17 +28,21 @@ LOSS_BLOCK = DECODER_BLOCKS[-1]
 
 
 def build(config: dict, *, semantic: bool = False, spatial: bool = False,
-          aggregation: str = "parallel", semantic_loss: bool = False) -> Model:
+          aggregation: str = "parallel", semantic_loss: bool = False, class_heads: bool = False) -> Model:
     name, classes = config["name"], config["num_classes"]
     if semantic_loss and not semantic:
         raise ValueError(f"variant {name}: the semantic loss needs SeGRM")
     hooks = None
     if semantic or spatial:
         layer = relationship_layer(semantic, spatial, aggregation, config["pooling"],
-                                   config["temperature"], config["block"], config["body"])
+                                   config["temperature"], config["block"], config["body"], config["m_p"])
         hooks = lambda block: layer
+    elif class_heads:
+        head = class_head_hook()
+        hooks = lambda block: head
     net = resnet_unet(classes, config["width"], hooks=hooks)
-    hard = HARD_ROWS[config["pooling"]]
+    hard = graph_rows(config["m_p"]) if SOURCES[config["m_p"]] else HARD_ROWS[config["pooling"]]
+    heads = class_heads or SOURCES[config["m_p"]] is not None
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
@@ -47,11 +59,17 @@ def build(config: dict, *, semantic: bool = False, spatial: bool = False,
         ce = pixel_cross_entropy(logits, batch["labels"])
         metrics = {"ce": ce}
         total = ce
+        if heads:
+            head_ce = jnp.mean(jnp.stack([
+                pixel_cross_entropy(out["belief"], pool_labels(batch["labels"], out["belief"].shape[1:3], classes))
+                for out in aux.values() if "belief" in out]))
+            metrics["head_ce"] = head_ce
+            total = ce + config["head_weight"] * head_ce
         if semantic_loss:
             last = aux[LOSS_BLOCK]
             labels = pool_labels(batch["labels"], last["m"].shape[1:3], classes)
             l_a = relation_bce(last["m"], last["a_obj"], labels, config["block"], hard)
-            total = relationship_enhanced(ce, l_a, config["lambda"])
+            total = relationship_enhanced(total, l_a, config["lambda"])
             metrics["relation_bce"] = l_a
         metrics["loss"] = total
         return total, (new_state, metrics)

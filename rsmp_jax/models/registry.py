@@ -8,6 +8,7 @@ from typing import Callable, NamedTuple
 
 from rsmp_jax.classes import NUM_CLASSES, VOID
 from rsmp_jax.errors import UserError
+from rsmp_jax.graph.belief import SOURCES
 from rsmp_jax.graph.pooling import MODES
 from rsmp_jax.graph.reasoning import BODIES
 from rsmp_jax.models import encoder_decoder, no_prediction, sscnav
@@ -25,6 +26,8 @@ VARIANTS = {
     "sscnav": Variant(sscnav.build, {"ignore_label": VOID}),
     "l2m_unet": Variant(encoder_decoder.build, {}),
     "m0": Variant(encoder_decoder.build, {}),
+    # the control of the belief variants (issue 31): M0 with a class head and its loss on every block, no propagation
+    "m0_heads": Variant(encoder_decoder.build, {"class_heads": True}),
     "m1": Variant(encoder_decoder.build, {"semantic": True}),
     "m2": Variant(encoder_decoder.build, {"spatial": True}),
     "m3": Variant(encoder_decoder.build, {"semantic": True, "semantic_loss": True}),
@@ -35,10 +38,12 @@ VARIANTS = {
 }
 
 DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
-            "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one"}
+            "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one", "m_p": "input",
+            "head_weight": 1.0}
 
 # keys that only some variants read: any other variant must leave them at their default
-ONLY_FOR = {"residual_bn_init": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5")}
+ONLY_FOR = {"residual_bn_init": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5"), "m_p": ("m1", "m3", "m4", "m5"),
+            "head_weight": ("m0_heads", "m1", "m3", "m4", "m5")}
 
 # key -> (predicate on the value, what a valid value is)
 _CHECKS = {
@@ -50,6 +55,8 @@ _CHECKS = {
     "block": (lambda v: v is None or (isinstance(v, int) and v >= 1), "None or an integer >= 1"),
     "body": (lambda v: v in BODIES, f"one of {', '.join(BODIES)}"),
     "residual_bn_init": (lambda v: v in sscnav.RESIDUAL_BN_INITS, f"one of {', '.join(sscnav.RESIDUAL_BN_INITS)}"),
+    "m_p": (lambda v: v in SOURCES, f"one of {', '.join(SOURCES)}"),
+    "head_weight": (lambda v: isinstance(v, (int, float)) and v >= 0, "a number >= 0"),
 }
 
 
@@ -70,5 +77,7 @@ def build_model(config: dict) -> Model:
     for key, names in ONLY_FOR.items():
         if name not in names and full[key] != DEFAULTS[key]:
             raise UserError(f"model config: {key}={full[key]!r} applies only to {', '.join(names)}, not {name}")
+    if SOURCES[full["m_p"]] is not None and full["pooling"] != "majority":
+        raise UserError(f"model config: m_p={full['m_p']!r} needs pooling='majority', not {full['pooling']!r}")
     variant = VARIANTS[name]
     return variant.build(full, **variant.options)
