@@ -5,7 +5,8 @@ Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2)
 (M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet),
 `m5_released` (M5 with the released code's relationship-layer body, a row of Table 1), `m5_belief_hard`,
 `m5_belief_soft`, `m5_belief_soft_stop` (M_p from the network's class belief, beyond the paper) and
-their control `m0_heads` (issue 31, docs/models.md), `sscnav`,
+their control `m0_heads`, `m5_affinity` (SeGRM over a feature affinity, Context Prior's form) and its
+control `m0_affinity` (issue 31, docs/models.md), `sscnav`,
 `sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation)
 and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
@@ -83,6 +84,10 @@ VARIANTS = {
     **{f"m5_{m_p}": {"name": "m5", "lambda": 0.3, "pooling": "majority", "m_p": m_p}
        for m_p in ("belief_hard", "belief_soft", "belief_soft_stop")},
     "m0_heads": {"name": "m0_heads"},
+    # beyond the paper (issue 31): SeGRM over a feature affinity in Context Prior's form, its affinity loss as
+    # L_A; and its control, M0 with the same codes and loss at the last block but no propagation
+    "m5_affinity": {"name": "m5", "lambda": 0.3, "relation": "affinity"},
+    "m0_affinity": {"name": "m0_affinity", "lambda": 0.3},
 }
 
 

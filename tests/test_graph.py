@@ -7,7 +7,8 @@ import pytest
 
 from rsmp_jax.eval.knockout import knocked_out, knockout_settings
 from rsmp_jax.graph.belief import class_head
-from rsmp_jax.graph.dense import relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
+from rsmp_jax.graph.affinity import affinity_loss
+from rsmp_jax.graph.dense import affinity_loss_dense, relation_bce_dense, semantic_propagate_dense, spatial_propagate_dense
 from rsmp_jax.graph.pooling import MODES, pool_labels, pool_map
 from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
 from rsmp_jax.graph.reasoning import relationship_layer
@@ -219,6 +220,39 @@ def test_belief_layer_equals_dense_formula_and_its_gradients(m_p):
     head_grad = jax.grad(lambda p: jnp.sum(layer.apply(p, state, x, maps, train=True)[0] ** 2))(params)
     norm = float(jnp.linalg.norm(head_grad["semantic"]["belief"]["w"]))
     assert (norm > 0) == (m_p == "belief_soft"), norm
+
+
+@pytest.mark.parametrize("block,one_label", [(16, False), (7, False), (16, True)])
+def test_affinity_loss_equals_dense_with_gradients(block, one_label):
+    """Context Prior's loss over query blocks (7 does not divide N = 24) equals the N x N formula, values and
+    gradients; one label over the whole map (no negative pairs) keeps it finite."""
+    rng = np.random.default_rng(3)
+    q, k = (jnp.asarray(rng.normal(size=(2, 24, 5)).astype(np.float32)) for _ in range(2))
+    labels = jnp.zeros((2, 4, 6), jnp.int32) if one_label else jnp.asarray(rng.integers(0, 4, (2, 4, 6)))
+    fast = jax.value_and_grad(lambda q, k: affinity_loss(q, k, labels, 4, block), (0, 1))(q, k)
+    dense = jax.value_and_grad(lambda q, k: affinity_loss_dense(q, k, labels, 4), (0, 1))(q, k)
+    assert np.isfinite(float(fast[0]))
+    np.testing.assert_allclose(fast[0], dense[0], rtol=1e-5)
+    for g_fast, g_dense in zip(fast[1], dense[1]):
+        np.testing.assert_allclose(g_fast, g_dense, rtol=1e-4, atol=1e-6)
+
+
+def test_affinity_layer_equals_dense_formula():
+    """SeGRM over the feature affinity: X + ReLU(softmax(q k^T) LN(X) Theta) + Z_sp, written out N x N."""
+    h, w = 4, 6
+    rng = np.random.default_rng(4)
+    maps = jnp.asarray(rng.dirichlet(np.ones(C), size=(2, h, w)).astype(np.float32))
+    x = jnp.asarray(rng.normal(size=(2, h, w, D)).astype(np.float32))
+    layer = relationship_layer(True, True, "parallel", "majority", relation="affinity")
+    params, state = layer.init(jax.random.key(0), (h, w, D), maps.shape[1:])
+    y, _, aux = jax.jit(lambda p, x, m: layer.apply(p, state, x, m, train=True))(params, x, maps)
+    p = params["semantic"]
+    normed = layer_norm_apply(p["ln"], x).reshape(2, h * w, D)
+    q, k = normed @ p["affinity"]["wq"], normed @ p["affinity"]["wk"]
+    z_se = jax.nn.relu(jax.nn.softmax(q @ jnp.swapaxes(k, 1, 2), -1) @ (normed @ p["theta"])).reshape(x.shape)
+    np.testing.assert_allclose(y, x + z_se + dense_z_sp(params["spatial"], x), atol=1e-4)
+    np.testing.assert_allclose(aux["q"], q, atol=1e-5)
+    assert aux["q"].shape == (2, h * w, C)
 
 
 @pytest.mark.parametrize("aggregation", ["parallel", "sequential"])

@@ -31,7 +31,7 @@ def make_batch(seed=0):
 
 
 def test_registry_names_and_defaults():
-    assert set(VARIANTS) == {"no_prediction", "sscnav", "l2m_unet", "m0", "m0_heads", "m1", "m2", "m3", "m4", "m5"}
+    assert set(VARIANTS) == {"no_prediction", "sscnav", "l2m_unet", "m0", "m0_heads", "m0_affinity", "m1", "m2", "m3", "m4", "m5"}
     model = build_model({"name": "m5"})
     assert model.name == "m5" and model.trainable
     assert model.config == {"name": "m5", **DEFAULTS} and model.config["lambda"] == 0.3
@@ -54,6 +54,8 @@ def test_registry_names_and_defaults():
     ({"name": "m2", "m_p": "belief_hard"}, "applies only to m1, m3, m4, m5, not m2"),
     ({"name": "m5", "m_p": "belief_soft", "pooling": "soft_max"}, "needs pooling='majority'"),
     ({"name": "m0", "head_weight": 0.5}, "applies only to m0_heads"),
+    ({"name": "m5", "relation": "pairs"}, "one of class, affinity"),
+    ({"name": "m5", "relation": "affinity", "m_p": "belief_hard"}, "needs relation='class'"),
 ])
 def test_bad_config_is_a_one_line_user_error(config, message):
     with pytest.raises(UserError, match=message) as err:
@@ -86,12 +88,16 @@ def test_every_variant_shapes(name):
     assert loss.shape == () and jax.tree.structure(new_state) == jax.tree.structure(state)
     options = VARIANTS[name].options
     hooks = params.get("hooks", {})
-    expected = {k for k in ("semantic", "spatial") if options.get(k)} or ({"belief"} if options.get("class_heads") else set())
+    expected = ({k for k in ("semantic", "spatial") if options.get(k)} or ({"belief"} if options.get("class_heads") else set())
+                or ({"ln", "affinity"} if options.get("affinity_head") else set()))
     blocks = ("layer0", "layer1", "layer2", "layer3", "layer4", "up3", "up2", "up1", "up0", "full")
+    blocks = ("full",) if options.get("affinity_head") else blocks
     assert set(hooks) == (set(blocks) if expected else set())
     assert all(set(p) == expected for p in hooks.values())
-    assert set(aux) == (set(blocks) if options.get("semantic") or options.get("class_heads") else set())
-    optional = {"relation_bce": options.get("semantic_loss"), "head_ce": options.get("class_heads")}
+    hooked = options.get("semantic") or options.get("class_heads") or options.get("affinity_head")
+    assert set(aux) == (set(blocks) if hooked else set())
+    optional = {"relation_bce": options.get("semantic_loss"), "head_ce": options.get("class_heads"),
+                "affinity_loss": options.get("affinity_head")}
     assert set(metrics) == {"ce", "loss"} | {k for k, used in optional.items() if used}
     assert ("lat0" in params.get("decoder", {})) == (VARIANTS[name].build is encoder_decoder.build)
 

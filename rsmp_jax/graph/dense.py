@@ -39,3 +39,18 @@ def relation_bce_dense(m, a_obj, labels):
     flat = labels.reshape(labels.shape[0], -1)
     same = (flat[:, :, None] == flat[:, None, :]).astype(logits.dtype)
     return jnp.mean(jax.nn.softplus(logits) - same * logits)
+
+
+def affinity_loss_dense(q, k, labels, num_classes: int):
+    """Context Prior's affinity loss with the (B, N, N) affinity a = sigmoid(q k^T) formed: mean BCE over
+    all pairs, plus per row the mean of -log(TP / sum a), -log(TP / sum y), -log(TN / sum (1 - y))."""
+    flat = labels.reshape(labels.shape[0], -1)
+    logits = q @ jnp.swapaxes(k, 1, 2)
+    y = (flat[:, :, None] == flat[:, None, :]).astype(q.dtype)
+    a = jax.nn.sigmoid(logits)
+    bce = -(y * jnp.log(a) + (1 - y) * jnp.log(1 - a))
+    tp, tn = jnp.sum(a * y, -1), jnp.sum((1 - a) * (1 - y), -1)
+    negatives = jnp.sum(1 - y, -1)
+    spec = jnp.log(jnp.where(negatives > 0, tn / jnp.maximum(negatives, 1.0), 1.0))   # no negatives: 0
+    glob = -jnp.mean(jnp.log(tp / a.sum(-1)) + jnp.log(tp / y.sum(-1)) + spec, -1)
+    return jnp.mean(jnp.mean(bce, (1, 2)) + glob)

@@ -169,9 +169,14 @@ def semantic_propagate(m, a_obj, v, block: int | None = None, hard: str | None =
     values = v.reshape(b, h * w, v.shape[-1])
     if hard is not None:
         out = jax.vmap(lambda k, a, x: _class_pooled(k, a, x, hard))(keys, a_obj, values)
-    elif block is None and h * w <= DENSE_MAX_NODES:
-        out = _dense_attention(keys @ a_obj, keys, values)
     else:
-        blocked = lambda q, k, x: _flash_attention(q, k, x, block or DEFAULT_BLOCK)
-        out = jax.vmap(blocked)(keys @ a_obj, keys, values)
+        out = attention(keys @ a_obj, keys, values, block)
     return out.reshape(v.shape)
+
+
+def attention(q, k, v, block: int | None = None):
+    """Exact softmax(q k^T) v, scale 1, without the N x N logits unless N <= DENSE_MAX_NODES and block is
+    None; q, k (B, N, r), v (B, N, D) -> (B, N, D). SeGRM's soft rows and the feature affinity use it."""
+    if block is None and q.shape[1] <= DENSE_MAX_NODES:
+        return _dense_attention(q, k, v)
+    return jax.vmap(lambda qi, ki, vi: _flash_attention(qi, ki, vi, block or DEFAULT_BLOCK))(q, k, v)

@@ -20,6 +20,10 @@ normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
   left out (our hooks take no random key; docs/models.md). Extra params {"trans", "back"} (conv
   {"w"}), {"trans_bn", "back_bn"} (BN {"scale", "bias"}); state: the two BNs' running statistics.
 
+- SeGRM's adjacency (`relation`, beyond the paper): "class" (the paper's M_p A_obj M_p^T) or
+  "affinity" (Context Prior's form, `rsmp_jax.graph.affinity`: softmax_rows(q k^T) with q, k =
+  LN(X) W_q, LN(X) W_k of rank C; params["semantic"] {"ln", "theta", "affinity": {"wq", "wk"}}; aux
+  {"q", "k"} (B, N, C) for its loss). `affinity_head_hook()` is its codes alone (no propagation).
 - M_p (`m_p`, beyond the paper, `rsmp_jax.graph.belief`): "input" (the paper's: the pooled input map)
   or the network's own class belief where a node is unobserved ("belief_hard", "belief_soft",
   "belief_soft_stop"; `majority` pooling only); the class head is params["semantic"]["belief"].
@@ -37,14 +41,16 @@ import math
 
 import jax
 
+from rsmp_jax.graph.affinity import affinity_codes, affinity_init
 from rsmp_jax.graph.belief import SOURCES, belief_map, class_head, class_head_init, graph_rows
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_map
-from rsmp_jax.graph.propagate import semantic_propagate, spatial_propagate
+from rsmp_jax.graph.propagate import attention, semantic_propagate, spatial_propagate
 from rsmp_jax.nn import init as initializers
 from rsmp_jax.nn.layers import BlockHook, conv2d, matmul_last
 from rsmp_jax.nn.norm import batch_norm, layer_norm, layer_norm_apply
 
 AGGREGATIONS = ("parallel", "sequential")
+RELATIONS = ("class", "affinity")
 BODIES = ("paper", "released")
 _theta_init = initializers.glorot_uniform()
 
@@ -75,6 +81,20 @@ def segrm(params, x, m, *, block=None, hard=None):
     return jax.nn.relu(z), a_obj
 
 
+def affinity_segrm_init(key, feature_shape, num_classes: int):
+    k_gcn, k_codes = jax.random.split(key)
+    return {**_gcn_init(k_gcn, feature_shape[-1]), "affinity": affinity_init(k_codes, feature_shape[-1], num_classes)}
+
+
+def affinity_segrm(params, x, *, block=None):
+    """x (B, h, w, D) -> (Z (B, h, w, D), {"q", "k"} (B, N, C)): softmax_rows(q k^T) . LN(X) Theta."""
+    normed = layer_norm_apply(params["ln"], x)
+    q, k = affinity_codes(params["affinity"], normed)
+    values = matmul_last(normed, params["theta"])
+    z = attention(q, k, values.reshape(x.shape[0], -1, x.shape[-1]), block).reshape(x.shape)
+    return jax.nn.relu(z), {"q": q, "k": k}
+
+
 def spgrm_init(key, feature_shape):
     return _gcn_init(key, feature_shape[-1])
 
@@ -91,7 +111,7 @@ def _pointwise(d):
 
 def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation: str = "parallel",
                        pooling: str = "majority", temperature: float = 1.0, block=None,
-                       body: str = "paper", m_p: str = "input") -> BlockHook:
+                       body: str = "paper", m_p: str = "input", relation: str = "class") -> BlockHook:
     if not (semantic or spatial):
         raise ValueError("relationship_layer: needs SeGRM, SpGRM or both")
     if aggregation not in AGGREGATIONS:
@@ -100,7 +120,11 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
         raise ValueError(f"relationship_layer: body {body!r}, expected one of {BODIES}")
     if m_p not in SOURCES:
         raise ValueError(f"relationship_layer: m_p {m_p!r}, expected one of {tuple(SOURCES)}")
+    if relation not in RELATIONS:
+        raise ValueError(f"relationship_layer: relation {relation!r}, expected one of {RELATIONS}")
     belief = SOURCES[m_p] is not None
+    if belief and relation != "class":
+        raise ValueError("relationship_layer: a belief M_p needs relation 'class'")
     if belief and not (semantic and pooling == "majority"):
         raise ValueError(f"relationship_layer: m_p {m_p!r} needs SeGRM and majority pooling")
     hard = graph_rows(m_p) if belief else HARD_ROWS[pooling]
@@ -109,7 +133,9 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
     def init(key, feature_shape, input_shape):
         k_se, k_sp, k_trans, k_back, k_head = jax.random.split(key, 5)
         params, state = {}, {}
-        if semantic:
+        if semantic and relation == "affinity":
+            params["semantic"] = affinity_segrm_init(k_se, feature_shape, input_shape[-1])
+        elif semantic:
             params["semantic"] = segrm_init(k_se, feature_shape, input_shape[-1])
             if belief:
                 params["semantic"]["belief"] = class_head_init(k_head, feature_shape[-1], input_shape[-1])
@@ -130,7 +156,10 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
     def modules(params, x, inputs):
         """The paper's layer on x -> (y, aux)."""
         aux, y = {}, x
-        if semantic:
+        if semantic and relation == "affinity":
+            z_se, aux = affinity_segrm(params["semantic"], x, block=block)
+            y = y + z_se
+        elif semantic:
             m = pool_map(inputs, x.shape[1:3], pooling)
             if belief:
                 logits = class_head(params["semantic"]["belief"], x)
@@ -166,5 +195,20 @@ def class_head_hook() -> BlockHook:
 
     def apply(params, state, x, inputs, *, train: bool):
         return x, state, {"belief": class_head(params["belief"], x)}
+
+    return BlockHook(init, apply)
+
+
+def affinity_head_hook() -> BlockHook:
+    """The feature affinity's codes alone, with no propagation (the control row `m0_affinity`): aux
+    {"q", "k"} from LN(X) of the block it hooks."""
+
+    def init(key, feature_shape, input_shape):
+        _, ln = layer_norm().init(None, feature_shape[-1:])
+        return {"ln": ln, "affinity": affinity_init(key, feature_shape[-1], input_shape[-1])}, {}
+
+    def apply(params, state, x, inputs, *, train: bool):
+        q, k = affinity_codes(params["affinity"], layer_norm_apply(params["ln"], x))
+        return x, state, {"q": q, "k": k}
 
     return BlockHook(init, apply)

@@ -11,14 +11,20 @@ Class heads (beyond the paper, issue 31): with a belief M_p (config `m_p`, rsmp_
 or as the control `class_heads=True` (the heads on every block of M0, no propagation), each block
 has a class head whose cross-entropy against the block's pooled labels, averaged over the blocks
 (head_ce), joins the pixel cross-entropy: CE + head_weight * head_ce in place of CE above.
+
+Feature affinity (beyond the paper, issue 31): with relation "affinity" SeGRM propagates over
+softmax(q k^T) of codes from the features (rsmp_jax.graph.affinity) and L_A is Context Prior's
+affinity loss on the `full` block's codes; the control `affinity_head=True` is M0 with those codes at
+`full` and the same loss, lambda CE + (1 - lambda) L_A, but no propagation.
 """
 
 
 import jax.numpy as jnp
 
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels
+from rsmp_jax.graph.affinity import affinity_loss
 from rsmp_jax.graph.belief import SOURCES, graph_rows
-from rsmp_jax.graph.reasoning import class_head_hook, relationship_layer
+from rsmp_jax.graph.reasoning import affinity_head_hook, class_head_hook, relationship_layer
 from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models.losses import pixel_cross_entropy, relationship_enhanced
 from rsmp_jax.models.model import Model, check_input_shape, check_maps
@@ -28,21 +34,27 @@ LOSS_BLOCK = DECODER_BLOCKS[-1]
 
 
 def build(config: dict, *, semantic: bool = False, spatial: bool = False,
-          aggregation: str = "parallel", semantic_loss: bool = False, class_heads: bool = False) -> Model:
+          aggregation: str = "parallel", semantic_loss: bool = False, class_heads: bool = False,
+          affinity_head: bool = False) -> Model:
     name, classes = config["name"], config["num_classes"]
     if semantic_loss and not semantic:
         raise ValueError(f"variant {name}: the semantic loss needs SeGRM")
     hooks = None
     if semantic or spatial:
         layer = relationship_layer(semantic, spatial, aggregation, config["pooling"],
-                                   config["temperature"], config["block"], config["body"], config["m_p"])
+                                   config["temperature"], config["block"], config["body"], config["m_p"],
+                                   config["relation"])
         hooks = lambda block: layer
     elif class_heads:
         head = class_head_hook()
         hooks = lambda block: head
+    elif affinity_head:
+        codes = affinity_head_hook()
+        hooks = lambda block: codes if block == LOSS_BLOCK else None
     net = resnet_unet(classes, config["width"], hooks=hooks)
     hard = graph_rows(config["m_p"]) if SOURCES[config["m_p"]] else HARD_ROWS[config["pooling"]]
     heads = class_heads or SOURCES[config["m_p"]] is not None
+    affinity = affinity_head or (semantic and config["relation"] == "affinity")
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
@@ -65,12 +77,15 @@ def build(config: dict, *, semantic: bool = False, spatial: bool = False,
                 for out in aux.values() if "belief" in out]))
             metrics["head_ce"] = head_ce
             total = ce + config["head_weight"] * head_ce
-        if semantic_loss:
+        if semantic_loss or affinity_head:
             last = aux[LOSS_BLOCK]
-            labels = pool_labels(batch["labels"], last["m"].shape[1:3], classes)
-            l_a = relation_bce(last["m"], last["a_obj"], labels, config["block"], hard)
+            if affinity:
+                l_a = metrics["affinity_loss"] = affinity_loss(last["q"], last["k"], batch["labels"], classes,
+                                                               config["block"])
+            else:
+                labels = pool_labels(batch["labels"], last["m"].shape[1:3], classes)
+                l_a = metrics["relation_bce"] = relation_bce(last["m"], last["a_obj"], labels, config["block"], hard)
             total = relationship_enhanced(total, l_a, config["lambda"])
-            metrics["relation_bce"] = l_a
         metrics["loss"] = total
         return total, (new_state, metrics)
 

@@ -18,4 +18,5 @@ def pixel_cross_entropy(logits, labels):
 
 
 def relationship_enhanced(ce, relation_bce, lam: float):
+    """lam * ce + (1 - lam) * relation_bce; any relationship loss in the second place (the affinity's too)."""
     return lam * ce + (1.0 - lam) * relation_bce

@@ -10,7 +10,7 @@ from rsmp_jax.classes import NUM_CLASSES, VOID
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.belief import SOURCES
 from rsmp_jax.graph.pooling import MODES
-from rsmp_jax.graph.reasoning import BODIES
+from rsmp_jax.graph.reasoning import BODIES, RELATIONS
 from rsmp_jax.models import encoder_decoder, no_prediction, sscnav
 from rsmp_jax.models.model import Model
 
@@ -28,6 +28,8 @@ VARIANTS = {
     "m0": Variant(encoder_decoder.build, {}),
     # the control of the belief variants (issue 31): M0 with a class head and its loss on every block, no propagation
     "m0_heads": Variant(encoder_decoder.build, {"class_heads": True}),
+    # the control of the feature affinity (issue 31): M0 with the affinity codes and loss at `full`, no propagation
+    "m0_affinity": Variant(encoder_decoder.build, {"affinity_head": True}),
     "m1": Variant(encoder_decoder.build, {"semantic": True}),
     "m2": Variant(encoder_decoder.build, {"spatial": True}),
     "m3": Variant(encoder_decoder.build, {"semantic": True, "semantic_loss": True}),
@@ -39,10 +41,11 @@ VARIANTS = {
 
 DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
             "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one", "m_p": "input",
-            "head_weight": 1.0}
+            "head_weight": 1.0, "relation": "class"}
 
 # keys that only some variants read: any other variant must leave them at their default
 ONLY_FOR = {"residual_bn_init": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5"), "m_p": ("m1", "m3", "m4", "m5"),
+            "relation": ("m1", "m3", "m4", "m5"),
             "head_weight": ("m0_heads", "m1", "m3", "m4", "m5")}
 
 # key -> (predicate on the value, what a valid value is)
@@ -56,6 +59,7 @@ _CHECKS = {
     "body": (lambda v: v in BODIES, f"one of {', '.join(BODIES)}"),
     "residual_bn_init": (lambda v: v in sscnav.RESIDUAL_BN_INITS, f"one of {', '.join(sscnav.RESIDUAL_BN_INITS)}"),
     "m_p": (lambda v: v in SOURCES, f"one of {', '.join(SOURCES)}"),
+    "relation": (lambda v: v in RELATIONS, f"one of {', '.join(RELATIONS)}"),
     "head_weight": (lambda v: isinstance(v, (int, float)) and v >= 0, "a number >= 0"),
 }
 
@@ -79,5 +83,7 @@ def build_model(config: dict) -> Model:
             raise UserError(f"model config: {key}={full[key]!r} applies only to {', '.join(names)}, not {name}")
     if SOURCES[full["m_p"]] is not None and full["pooling"] != "majority":
         raise UserError(f"model config: m_p={full['m_p']!r} needs pooling='majority', not {full['pooling']!r}")
+    if SOURCES[full["m_p"]] is not None and full["relation"] != "class":
+        raise UserError(f"model config: m_p={full['m_p']!r} needs relation='class', not {full['relation']!r}")
     variant = VARIANTS[name]
     return variant.build(full, **variant.options)
