@@ -91,7 +91,7 @@ def test_every_variant_shapes(name):
     expected = ({k for k in ("semantic", "spatial") if options.get(k)} or ({"belief"} if options.get("class_heads") else set())
                 or ({"ln", "affinity"} if options.get("affinity_head") else set()))
     blocks = ("layer0", "layer1", "layer2", "layer3", "layer4", "up3", "up2", "up1", "up0", "full")
-    blocks = ("full",) if options.get("affinity_head") else blocks
+    blocks = ("up0",) if options.get("affinity_head") else blocks
     assert set(hooks) == (set(blocks) if expected else set())
     assert all(set(p) == expected for p in hooks.values())
     hooked = options.get("semantic") or options.get("class_heads") or options.get("affinity_head")
@@ -100,6 +100,15 @@ def test_every_variant_shapes(name):
                 "affinity_loss": options.get("affinity_head")}
     assert set(metrics) == {"ce", "loss"} | {k for k, used in optional.items() if used}
     assert ("lat0" in params.get("decoder", {})) == (VARIANTS[name].build is encoder_decoder.build)
+
+
+def test_affinity_m5_keeps_spgrm_alone_at_full_and_its_loss_at_up0():
+    model = build_model({"name": "m5", "width": WIDTH, "relation": "affinity"})
+    params, _, ((_, _, aux), (_, (_, metrics))) = abstract_loss(model, make_batch())
+    assert set(params["hooks"]["full"]) == {"spatial"} and set(params["hooks"]["up0"]) == {"semantic", "spatial"}
+    assert set(params["hooks"]["up0"]["semantic"]["affinity"]) == {"wq", "wk"}
+    assert aux["up0"]["q"].shape == (B, (H // 2) * (W // 2), C) and "full" not in aux
+    assert set(metrics) == {"ce", "loss", "affinity_loss"}
 
 
 def test_released_body_adds_the_authors_two_pointwise_conv_bn_per_layer():

@@ -13,9 +13,11 @@ has a class head whose cross-entropy against the block's pooled labels, averaged
 (head_ce), joins the pixel cross-entropy: CE + head_weight * head_ce in place of CE above.
 
 Feature affinity (beyond the paper, issue 31): with relation "affinity" SeGRM propagates over
-softmax(q k^T) of codes from the features (rsmp_jax.graph.affinity) and L_A is Context Prior's
-affinity loss on the `full` block's codes; the control `affinity_head=True` is M0 with those codes at
-`full` and the same loss, lambda CE + (1 - lambda) L_A, but no propagation.
+softmax(q k^T) of codes from the features (rsmp_jax.graph.affinity) at every block but `full`
+(there the layer keeps SpGRM only) and L_A is Context Prior's affinity loss on the codes of `up0`
+(H/2: its N^2 pairs are 1/16 of full resolution's; at `full` the loss alone cost 5.8x an M0 step at
+width 0.5, benchmarks/bench_relation_variants.py); the control `affinity_head=True` is M0 with
+those codes at `up0` and the same loss, lambda CE + (1 - lambda) L_A, but no propagation.
 """
 
 
@@ -31,6 +33,7 @@ from rsmp_jax.models.model import Model, check_input_shape, check_maps
 from rsmp_jax.nn.unet import DECODER_BLOCKS, DOWNSAMPLING, resnet_unet
 
 LOSS_BLOCK = DECODER_BLOCKS[-1]
+AFFINITY_LOSS_BLOCK = DECODER_BLOCKS[-2]   # up0, at H/2
 
 
 def build(config: dict, *, semantic: bool = False, spatial: bool = False,
@@ -45,12 +48,16 @@ def build(config: dict, *, semantic: bool = False, spatial: bool = False,
                                    config["temperature"], config["block"], config["body"], config["m_p"],
                                    config["relation"])
         hooks = lambda block: layer
+        if config["relation"] == "affinity":   # no affinity at full resolution: SpGRM alone there, if any
+            last = relationship_layer(False, spatial, aggregation, temperature=config["temperature"],
+                                      body=config["body"]) if spatial else None
+            hooks = lambda block: last if block == LOSS_BLOCK else layer
     elif class_heads:
         head = class_head_hook()
         hooks = lambda block: head
     elif affinity_head:
         codes = affinity_head_hook()
-        hooks = lambda block: codes if block == LOSS_BLOCK else None
+        hooks = lambda block: codes if block == AFFINITY_LOSS_BLOCK else None
     net = resnet_unet(classes, config["width"], hooks=hooks)
     hard = graph_rows(config["m_p"]) if SOURCES[config["m_p"]] else HARD_ROWS[config["pooling"]]
     heads = class_heads or SOURCES[config["m_p"]] is not None
@@ -78,10 +85,11 @@ def build(config: dict, *, semantic: bool = False, spatial: bool = False,
             metrics["head_ce"] = head_ce
             total = ce + config["head_weight"] * head_ce
         if semantic_loss or affinity_head:
-            last = aux[LOSS_BLOCK]
+            last = aux[AFFINITY_LOSS_BLOCK if affinity else LOSS_BLOCK]
             if affinity:
-                l_a = metrics["affinity_loss"] = affinity_loss(last["q"], last["k"], batch["labels"], classes,
-                                                               config["block"])
+                labels = pool_labels(batch["labels"], (batch["labels"].shape[1] // 2, batch["labels"].shape[2] // 2),
+                                     classes)
+                l_a = metrics["affinity_loss"] = affinity_loss(last["q"], last["k"], labels, classes, config["block"])
             else:
                 labels = pool_labels(batch["labels"], last["m"].shape[1:3], classes)
                 l_a = metrics["relation_bce"] = relation_bce(last["m"], last["a_obj"], labels, config["block"], hard)
