@@ -11,6 +11,16 @@ authors' loader feeds the last 4), "step" = every step, so an episode of T steps
 last episode of a split is cut to hit the count), `mapping`
 (MapConfig fields, rsmp_jax/mapping/config.py), and `episodes_per_shard` (what a kill can lose).
 The paper's counts are its section 4.1: 39,256 / 5,100 / 5,404 accumulated maps.
+
+CONTROL holds the relational control benchmark's protocols (issue 31, docs/control.md): maps made by
+rsmp_jax.data.control instead of the simulator, built by the same command
+(`rsmp build-dataset --protocol control --out data/maps/control`, seconds). Their keys: `maps` per
+split, `maps_per_shard`, `seed`, `table` (key class -> hidden class, one to one), `distractors`
+(classes of the other objects of the key room), `min_distance` (cells between the nearest key and
+hidden cells, more than), `hidden_size` (side of the hidden square, placement "centre"), `placement`
+("centre": the hidden room's centre; "mirror": the key's point mirror across the map centre),
+`blur` (probability that a frame sees a neighbour's label) and `mapping` (MapConfig fields: map size
+and epsilon).
 """
 
 BASE = {
@@ -38,9 +48,29 @@ PROTOCOLS = {
 }
 
 
+# Six key classes, each deciding one of six hidden classes: without the key, the hidden object is any of six.
+CONTROL_BASE = {
+    "generator": "control", "maps_per_shard": 100, "seed": 0, "mapping": {}, "blur": 0.2,
+    "table": {"bed": "chest_of_drawers", "toilet": "bathtub", "sofa": "tv_monitor", "counter": "appliances",
+              "fireplace": "seating", "gym_equipment": "shower"},
+    "distractors": ["chair", "table", "cushion", "plant", "cabinet", "stool", "other", "clothes"],
+    "min_distance": 20, "hidden_size": 6, "placement": "centre",
+}
+
+CONTROL = {
+    # the benchmark (experiments/control.py): sized so that an M0 run at width 0.25 takes minutes on one core
+    "control": {"maps": {"train": 1600, "val": 200, "test": 200}},
+    # the harder rule: the hidden object sits at the key's point mirror, so where it is also comes from far away
+    "control_mirror": {"maps": {"train": 1600, "val": 200, "test": 200}, "placement": "mirror"},
+    "control_smoke": {"maps": {"train": 16, "val": 8, "test": 8}, "maps_per_shard": 8},
+}
+
+
 def get_config(name):
+    if name in CONTROL:
+        return {**CONTROL_BASE, **CONTROL[name], "name": name}
     if name not in PROTOCOLS:
-        raise KeyError(f"unknown dataset protocol {name!r} (known: {', '.join(PROTOCOLS)})")
+        raise KeyError(f"unknown dataset protocol {name!r} (known: {', '.join([*PROTOCOLS, *CONTROL])})")
     protocol = {**BASE, **PROTOCOLS[name], "name": name}
     protocol["sim"] = {**BASE["sim"], **PROTOCOLS[name].get("sim", {})}
     protocol["mapping"] = {**BASE["mapping"], **PROTOCOLS[name].get("mapping", {})}

@@ -4,7 +4,9 @@
 experiments/datasets.py; source "sim" simulates the episodes, or names a folder of MCAP episodes
 (`<dir>/<split>/*.mcap`, `<dir>/<split>_*.mcap` as `rsmp simulate` names them, or any `*.mcap`
 split by the scene seed it records) whose ground truth comes from regenerating each episode's
-scene. Returns the manifest.
+scene. A control protocol (rsmp_jax.data.control, the relational control benchmark) generates its
+maps instead: source "control" in the records, the rule in the manifest ("rule"), its own code
+fingerprint (CONTROL_CODE). Returns the manifest.
 
 Layout of `out`:
   build.json                 the protocol, source and code fingerprint this folder is being built with
@@ -33,6 +35,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from rsmp_jax import locks
+from rsmp_jax.data.control import control_plan, control_rule, control_shard, is_control
 from rsmp_jax.data.manifest import FORMAT, make_manifest, shard_record
 from rsmp_jax.data.plan import SPLITS, mcap_plan, sim_plan
 from rsmp_jax.data.samples import Sources, shard_samples
@@ -42,10 +45,16 @@ from rsmp_jax.files import write_json
 from rsmp_jax.workers import worker_pool
 
 
+def _shard_arrays(protocol: dict, task) -> dict:
+    if is_control(protocol):
+        return control_shard(protocol, task)
+    return shard_samples(protocol, task, Sources(protocol))
+
+
 def _build_shard(job) -> dict:
     protocol, split_dir, index, task = job
     path = Path(split_dir) / f"shard-{index:05d}.npz"
-    arrays = shard_samples(protocol, task, Sources(protocol))
+    arrays = _shard_arrays(protocol, task)
     write_shard(path, arrays)
     record = {**shard_record(path, arrays), "task": task}
     write_json(path.with_suffix(".json"), record)
@@ -93,15 +102,17 @@ SAMPLE_CODE = ("classes.py", "frames.py",
                "mapping/config.py", "mapping/projection.py", "mapping/pooling.py", "mapping/registration.py",
                "mapping/bayes.py", "mapping/accumulator.py", "mapping/ground_truth.py", "mapping/episodes.py",
                "data/mcap_io.py", "data/plan.py", "data/samples.py", "data/shards.py")
+# the same for the control benchmark's maps (rsmp_jax.data.control)
+CONTROL_CODE = ("classes.py", "mapping/config.py", "data/control.py", "data/shards.py")
 
 
-def code_fingerprint(root=None) -> str:
-    """A digest of the code of SAMPLE_CODE: a resumed build never mixes shards made by two versions
-    of the code that produces them. It digests the syntax tree without docstrings, so comments,
-    docstrings and formatting do not count."""
+def code_fingerprint(root=None, names=SAMPLE_CODE) -> str:
+    """A digest of the code of `names` (SAMPLE_CODE, or CONTROL_CODE for a control protocol): a resumed
+    build never mixes shards made by two versions of the code that produces them. It digests the
+    syntax tree without docstrings, so comments, docstrings and formatting do not count."""
     root = Path(root) if root else Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
-    for name in SAMPLE_CODE:
+    for name in names:
         tree = ast.parse((root / name).read_text())
         for node in ast.walk(tree):
             body = getattr(node, "body", None)
@@ -121,7 +132,13 @@ def build_dataset(protocol: dict, out, source: str = "sim", workers: int = 1) ->
 
 
 def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
-    identity = {"format": FORMAT, "protocol": protocol, "source": source, "code": code_fingerprint()}
+    control = is_control(protocol)
+    if control and source != "sim":
+        raise UserError(f"--source {source}: protocol {protocol['name']} generates its maps (a control protocol); "
+                        "leave out --source")
+    source = "control" if control else source
+    identity = {"format": FORMAT, "protocol": protocol, "source": source,
+                "code": code_fingerprint(names=CONTROL_CODE if control else SAMPLE_CODE)}
     started = out / "build.json"
     if (out / "config.json").is_file() and not started.is_file():
         raise UserError(f"--out {out}: is a run directory (it holds config.json); choose a dataset folder")
@@ -130,8 +147,12 @@ def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
         raise UserError(f"{out}: already holds a dataset built with another protocol, source or version of "
                         f"the sample code ({started}); choose a fresh --out")
     write_json(started, identity)
-    plan = ({split: sim_plan(protocol, split) for split in SPLITS} if source == "sim"
-            else mcap_plan(protocol, Path(source)))
+    if control:
+        plan = control_plan(protocol)
+    elif source == "sim":
+        plan = {split: sim_plan(protocol, split) for split in SPLITS}
+    else:
+        plan = mcap_plan(protocol, Path(source))
     records, jobs = {split: {} for split in SPLITS}, []
     for split, tasks in plan.items():
         (out / split).mkdir(exist_ok=True)
@@ -155,6 +176,8 @@ def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
                 bar.update()
     manifest = make_manifest(protocol, source, {s: [records[s][i] for i in range(len(plan[s]))] for s in SPLITS})
     manifest["code"] = identity["code"]
+    if control:
+        manifest["rule"] = control_rule(protocol)
     from rsmp_jax.data.stats import write_reports
 
     write_reports(out, manifest)

@@ -2,6 +2,7 @@
 
     rsmp build-dataset --protocol cpu --out data/maps/cpu --workers 2
     rsmp build-dataset --for experiments/cpu_wide.py --workers 2   # the dataset a training config reads
+    rsmp build-dataset --protocol control --out data/maps/control  # the relational control benchmark
     rsmp accumulate RECORDING.mcap --out DIR [--protocol cpu] [--mpcat40] [--depth-topic ...]
 """
 
@@ -13,7 +14,8 @@ from rsmp_jax.data.recording_options import add_recording_arguments
 def register(subparsers) -> None:
     p = subparsers.add_parser("build-dataset", help="episodes -> accumulated maps + ground truth, sharded per split")
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--protocol", help="a protocol of --protocols: smoke, cpu or paper (with --out)")
+    which.add_argument("--protocol", help="a protocol of --protocols: smoke, cpu or paper (with --out), or a control "
+                                          "protocol (control: the relational control benchmark, docs/control.md)")
     which.add_argument("--for", dest="for_config", metavar="CONFIG",
                        help="build the dataset the training config CONFIG (e.g. experiments/cpu_wide.py) reads: "
                             "--out is its data root data/maps/<protocol>; nothing to do once that holds a finished dataset")
@@ -35,6 +37,7 @@ def run_build_dataset(args) -> None:
     import time
 
     from rsmp_jax.data.build import build_dataset
+    from rsmp_jax.data.control import find_control_protocol
     from rsmp_jax.data.plan import load_protocol
     from rsmp_jax.errors import UserError
     from rsmp_jax.files import check_writable
@@ -52,7 +55,8 @@ def run_build_dataset(args) -> None:
         raise UserError("--protocol: say where the dataset goes with --out")
     check_writable(args.out, "--out", folder=True)
     start = time.perf_counter()
-    manifest = build_dataset(load_protocol(args.protocol, args.protocols), args.out, args.source, args.workers)
+    protocol = find_control_protocol(args.protocol, args.protocols) or load_protocol(args.protocol, args.protocols)
+    manifest = build_dataset(protocol, args.out, args.source, args.workers)
     splits = manifest["splits"]
     size = sum(s["bytes"] for split in splits.values() for s in split["shards"])
     print(f"{args.out}: " + ", ".join(f"{n} {s['num_maps']}" for n, s in splits.items())
@@ -61,13 +65,13 @@ def run_build_dataset(args) -> None:
 
 def _dataset_of_config(spec: str, protocols) -> tuple:
     """(dataset protocol, folder) of the training config `spec`: its data root, data/maps/<protocol>."""
+    from rsmp_jax.data.control import folder_protocol
     from rsmp_jax.data.dataset import build_command
-    from rsmp_jax.data.plan import protocol_of_folder
     from rsmp_jax.errors import UserError
     from rsmp_jax.train.config import load_config
 
     root = load_config(spec)["data"]["root"]
-    protocol = protocol_of_folder(root, protocols)
+    protocol = folder_protocol(root, protocols)
     if protocol is None:
         raise UserError(f"--for {spec}: its data root {root} does not name a dataset protocol "
                         f"(data/maps/<protocol>); build it with {build_command(root, protocols)}")

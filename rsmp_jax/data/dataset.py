@@ -36,10 +36,10 @@ from rsmp_jax.errors import UserError
 
 def build_command(root, path=None) -> str:
     """The `rsmp build-dataset` command that makes the dataset at `root`: with its protocol where the
-    folder's name is one of the protocol file `path` (`protocol_of_folder`), else with a placeholder P."""
-    from rsmp_jax.data.plan import protocol_of_folder
+    folder's name is one of the protocol file `path` (`control.folder_protocol`), else with a placeholder P."""
+    from rsmp_jax.data.control import folder_protocol
 
-    protocol = protocol_of_folder(root, path)
+    protocol = folder_protocol(root, path)
     protocols = "" if path is None else f" --protocols {path}"
     if protocol is None:
         return (f"`rsmp build-dataset --protocol P{protocols} --out {root}` "
