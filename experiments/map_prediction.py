@@ -16,6 +16,10 @@ Protocols:
 - cpu:   the ablation on a 2-core CPU, run in parts: the "cpu" dataset of experiments/datasets.py
          (400 / 60 / 100 houses), channel widths x 0.25, 6 epochs (3,600 steps), lr 2e-3.
 - cpu_wide: the cpu protocol at widths x 0.5 (the width at which M0 clears 1.4x No Prediction on val).
+- control: the relational control benchmark (issue 31, docs/control.md): the "control" dataset of
+         experiments/datasets.py (maps whose hidden object's class a far observed key decides), widths
+         x 0.25, 5 epochs (1,000 steps); the val split scored 20 times along a run ("curve_points") for
+         the steps-to-threshold of the rule-cell accuracy (experiments/results/control/README.md).
 - smoke: seconds, for tests and for trying the commands.
 - demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
@@ -43,6 +47,8 @@ PROTOCOLS = {
     # (cpu_budget-m0-e1-pcpu_houses: 19.69) got width 0.25 to 1.4x. About 3x a cpu run's cost.
     "cpu_wide": {"width": 0.5, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
                  "checkpoint_every": 100, "log_every": 10},
+    "control": {"width": 0.25, "data": "data/maps/control", "epochs": 5, "batch_size": 8, "learning_rate": 2e-3,
+                "checkpoint_every": 50, "log_every": 10, "curve_points": 20},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},
     # `make demo`: the smoke dataset (built in data/demo/maps), trained long enough (240 steps, ~2 minutes) to learn something.

@@ -6,7 +6,8 @@
 Restartable at any point and runnable in parts: a finished run is skipped (its checkpoint is at the
 last step), an unfinished one resumes from its checkpoint, and a run is (re-)evaluated on the test
 split only when its metrics-test.json is missing or older than its checkpoint. Along each run the
-val split is scored about CURVE_POINTS times (curve-val.jsonl, the training curves). Each finished
+val split is scored about CURVE_POINTS times (a protocol's "curve_points" in
+map_prediction.PROTOCOLS, where it gives one) (curve-val.jsonl, the training curves). Each finished
 run's record (config.json, log.jsonl, curve-val.jsonl, metrics-test.json/.md; no checkpoint) is
 copied to `records`, where
 the committed tables link and from where `rsmp tables` rebuilds them. Variants without anything to
@@ -20,7 +21,7 @@ from pathlib import Path
 
 from rsmp_jax.configs import load_attribute
 from rsmp_jax.errors import UserError
-from rsmp_jax.eval.evaluator import Evaluator
+from rsmp_jax.eval.evaluator import RULE, SUBSETS, Evaluator
 from rsmp_jax.eval.run import evaluate_run, metrics_path
 from rsmp_jax.eval.tables import CURVE, SPLIT, read_curve, write_tables
 from rsmp_jax.files import write_text
@@ -52,7 +53,7 @@ def plan_runs(protocol: str, experiments, seeds, variants=None) -> list:
 def val_curve(config: dict, run_dir: Path, points: int = CURVE_POINTS):
     """An on_checkpoint callback that scores the val split about `points` times along the run (at
     checkpoints) and keeps run_dir/curve-val.jsonl: one {"step", "all_mIoU", ..., "unobserved_mAcc"}
-    a line. Steps already in the file (a resumed run) are not scored again."""
+    a line (`curve_point`: "rule_*" too on a control dataset). Steps already in the file (a resumed run) are not scored again."""
     evaluator = Evaluator(open_checked_split(config, "val"), build_model(config), config["train"]["eval_batch_size"])
     every_checkpoint = config["train"]["checkpoint_every"]
     path = Path(run_dir) / CURVE
@@ -63,11 +64,19 @@ def val_curve(config: dict, run_dir: Path, points: int = CURVE_POINTS):
         if (step % every and step != total) or any(point["step"] == step for point in curve):
             return
         result = evaluator.run(params, state)
-        curve.append({"step": step, **{f"{subset}_{key}": result[subset][key] for subset in ("all", "unobserved")
-                                       for key in ("mIoU", "mF1", "mAcc")}})
+        curve.append({"step": step, **curve_point(result)})
         write_text(path, "".join(json.dumps(point) + "\n" for point in curve))
 
     return record
+
+
+def curve_point(result: dict) -> dict:
+    """An eval result -> its curve entries: mIoU, mF1 and mAcc of the cells all and unobserved, and on a
+    control dataset (rsmp_jax.data.control) the same of the rule cells with their accuracy."""
+    point = {f"{subset}_{key}": result[subset][key] for subset in SUBSETS for key in ("mIoU", "mF1", "mAcc")}
+    if RULE in result:
+        point.update({f"{RULE}_{key}": result[RULE][key] for key in ("mIoU", "mF1", "mAcc", "pixel_acc")})
+    return point
 
 
 def copy_record(run_dir: Path, records: Path) -> None:
@@ -82,10 +91,12 @@ def run_ablation(protocol: str, runs_root, *, experiments="experiments", out_dir
                  records="experiments/results/runs", seeds=(0,), variants=None, progress: bool = True) -> list:
     """-> the table files written (from all records of `protocol`, not only this call's runs)."""
     runs = plan_runs(protocol, experiments, seeds, variants)
+    points = load_attribute(f"{experiments}/map_prediction.py", "PROTOCOLS").get(protocol, {}).get("curve_points",
+                                                                                                  CURVE_POINTS)
     for number, (variant, seed, config) in enumerate(runs, start=1):
         run_dir = Path(runs_root) / f"{protocol}-{variant}-s{seed}"
         print(f"[{number}/{len(runs)}] {config['name']} seed {seed} -> {run_dir}", flush=True)
-        on_checkpoint = val_curve(config, run_dir) if build_model(config).trainable else None
+        on_checkpoint = val_curve(config, run_dir, points) if build_model(config).trainable else None
         summary = train(config, run_dir, progress=progress, on_checkpoint=on_checkpoint)
         metrics = metrics_path(run_dir, SPLIT)
         if not metrics.is_file() or json.loads(metrics.read_text())["step"] != summary["step"]:

@@ -272,3 +272,36 @@ def folder_protocol(root, path=None):
 
     name = Path(root).name
     return protocol_of_folder(root, path) or (name if find_control_protocol(name, path) is not None else None)
+
+
+def rule_violations(probs: np.ndarray, labels: np.ndarray, observed: np.ndarray, rule: dict) -> list:
+    """What breaks the rule in one map (probs (S, S, 27), labels (S, S), observed (S, S)): a list of
+    messages, [] if it holds. Brute force over the cells, apart from how control_map makes them: one
+    key class and one hidden class present, hidden == table[key], every key cell observed and the
+    input's argmax shows the key (its class wins the vote of the key classes over the observed
+    cells), every hidden cell unobserved, nearest key and hidden cells more than min_distance apart,
+    unobserved cells uniform."""
+    keys = [k for k in rule["key_classes"] if (labels == k).any()]
+    hidden = [h for h in rule["hidden_classes"] if (labels == h).any()]
+    if len(keys) != 1 or len(hidden) != 1:
+        return [f"{len(keys)} key classes and {len(hidden)} hidden classes in the ground truth, expected 1 and 1"]
+    key, found = keys[0], hidden[0]
+    decided = {k: h for k, h in rule["table"]}[key]
+    problems = []
+    if decided != found:
+        problems.append(f"hidden class {found}, the table says {decided} for key {key}")
+    if not observed[labels == key].all():
+        problems.append("the key is not wholly observed")
+    seen = probs.argmax(-1)[observed]
+    votes = [(seen == k).sum() for k in rule["key_classes"]]
+    if rule["key_classes"][int(np.argmax(votes))] != key:
+        problems.append(f"the input's argmax shows key class {rule['key_classes'][int(np.argmax(votes))]}, not {key}")
+    if observed[labels == found].any():
+        problems.append("part of the hidden object is observed")
+    key_cells, hidden_cells = np.argwhere(labels == key), np.argwhere(labels == found)
+    nearest = np.sqrt(((key_cells[:, None, :] - hidden_cells[None, :, :]) ** 2).sum(-1)).min()
+    if nearest <= rule["min_distance"]:
+        problems.append(f"key and hidden object {nearest:.1f} cells apart, not more than {rule['min_distance']}")
+    if not np.allclose(probs[~observed], 1 / probs.shape[-1], atol=1e-3):
+        problems.append("unobserved cells are not uniform")
+    return problems

@@ -5,7 +5,7 @@ fraction with four.
 """
 
 from rsmp_jax.classes import NAMES
-from rsmp_jax.eval.evaluator import SUBSETS
+from rsmp_jax.eval.evaluator import RULE, SUBSETS
 
 
 def fmt(value, kind: str) -> str:
@@ -16,15 +16,18 @@ def fmt(value, kind: str) -> str:
 
 def per_class_table(result: dict, title: str) -> str:
     """A run's eval result (Evaluator.run plus "step") -> Markdown: summary, then one row per class."""
+    subsets = SUBSETS + ((RULE,) if RULE in result else ())
+    rule = ("; 'rule' only the cells that the control benchmark's rule decides (docs/control.md; pixel acc "
+            "= rule-cell accuracy)") if RULE in result else ""
     lines = [f"# {title}", "",
              f"{result['maps']} maps, step {result['step']}. IoU and Acc in %, F1 as a fraction; means over "
              "the classes present in the split's ground truth; 'unobserved' counts only cells unobserved "
-             "in the input map. Beyond the paper (docs/training.md): objects through walls = % of the "
+             f"in the input map{rule}. Beyond the paper (docs/training.md): objects through walls = % of the "
              "cells predicted as an object that are structure or void in the truth; ECE = expected "
              "calibration error of the top-1 probability (15 bins), in %.", "",
              "| cells | mIoU | mF1 | mAcc | pixel acc | objects through walls | ECE | counted cells |",
              "|---|---|---|---|---|---|---|---|"]
-    for subset in SUBSETS:
+    for subset in subsets:
         s = result[subset]
         lines.append(f"| {subset} | {fmt(s['mIoU'], 'mIoU')} | {fmt(s['mF1'], 'mF1')} | {fmt(s['mAcc'], 'mAcc')} "
                      f"| {fmt(s['pixel_acc'], 'acc')} | {fmt(s.get('objects_through_walls'), '%')} "

@@ -1,0 +1,81 @@
+"""The relational control benchmark's reference predictors and its steps-to-threshold (docs/control.md).
+
+    logits = rule_logits(rule, num_classes)               # fn(params, state, batch) -> (B, H, W, C): the oracle
+    logits = rule_logits(rule, num_classes, guess=c)      # the same without the key: "local-only"
+    results = references(root, split)                     # {"oracle", "local_only", "no_prediction"}: eval results
+    step = steps_to_threshold(curve, ceiling)             # first curve step whose rule-cell accuracy >= 0.9 ceiling
+
+The oracle applies the rule: each rule cell (true class a hidden class; rsmp_jax.data.control) gets
+table[key], the key read from the input map as the key class that is the argmax of the most observed
+cells; every other observed cell gets the input's argmax, every other unobserved cell its true class
+(the generator puts only walls, floor, door and void there besides the hidden object). It is told where
+the hidden object lies and reads nothing but the key from far away, so its rule-cell scores are the
+ceiling of what the rule decides (1.0 when the key is read right in every map). "Local-only" is the
+oracle with the key hidden: every rule cell gets one class `guess` (by default the hidden class with
+most cells in the train split), the best any predictor can do in expectation without the key (1 /
+number of hidden classes, as the key is uniform). No Prediction is the input's argmax everywhere
+(rsmp_jax.models.no_prediction). All three are scored by the Evaluator, on the same cell sets as a run.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rsmp_jax.data.dataset import open_split
+from rsmp_jax.errors import UserError
+from rsmp_jax.eval.evaluator import RULE, Evaluator, rule_classes
+from rsmp_jax.models import build_model
+
+REFERENCES = ("oracle", "local_only", "no_prediction")
+THRESHOLD = 0.9  # steps-to-threshold: the first step at which rule-cell accuracy >= THRESHOLD x the oracle's
+CONFIDENT = 30.0  # the references' logits: CONFIDENT on the predicted class, 0 elsewhere
+
+
+def rule_logits(rule: dict, num_classes: int, guess=None):
+    """The oracle (guess None) or the local-only reference (every rule cell predicted `guess`) as a
+    logits function of the Evaluator: (params, state, batch) -> (B, H, W, C) float32."""
+    hidden = jnp.asarray(rule_classes({"rule": rule}, num_classes))
+    is_key = np.zeros(num_classes, bool)
+    is_key[rule["key_classes"]] = True
+    decided = np.zeros(num_classes, np.int32)
+    for key, hidden_class in rule["table"]:
+        decided[key] = hidden_class
+
+    def logits(params, state, batch):
+        del params, state
+        seen = jnp.argmax(batch["map"], -1)                                                     # (B, H, W)
+        votes = jnp.sum(jax.nn.one_hot(seen, num_classes) * batch["observed"][..., None], axis=(1, 2))
+        key = jnp.argmax(jnp.where(jnp.asarray(is_key), votes, -1.0), -1)                       # (B,)
+        answer = jnp.asarray(decided)[key] if guess is None else jnp.full_like(key, guess)
+        pred = jnp.where(batch["observed"], seen, batch["labels"])
+        pred = jnp.where(hidden[batch["labels"]], answer[:, None, None], pred)
+        return CONFIDENT * jax.nn.one_hot(pred, num_classes)
+
+    return logits
+
+
+def references(root, split: str, *, batch_size: int = 32) -> dict:
+    """-> {"oracle", "local_only", "no_prediction"}: Evaluator results ("all", "unobserved", "rule")
+    on the control dataset at `root`, plus "guess", the local-only reference's class."""
+    data = open_split(root, split)
+    rule = data.manifest.get("rule")
+    if rule is None:
+        raise UserError(f"{root}: not a control dataset (its manifest states no rule); build one with "
+                        "`rsmp build-dataset --protocol control --out data/maps/control`")
+    num_classes = data.map_shape[-1]
+    train_cells = np.asarray(data.manifest["splits"]["train"]["stats"]["class_cells"])
+    guess = int(rule["hidden_classes"][int(np.argmax(train_cells[rule["hidden_classes"]]))])
+    no_prediction = build_model({"name": "no_prediction", "num_classes": num_classes})
+    evaluators = {"oracle": Evaluator(data, None, batch_size, logits=rule_logits(rule, num_classes)),
+                  "local_only": Evaluator(data, None, batch_size, logits=rule_logits(rule, num_classes, guess)),
+                  "no_prediction": Evaluator(data, no_prediction, batch_size)}
+    return {"split": split, "guess": guess, **{name: e.run({}, {}) for name, e in evaluators.items()}}
+
+
+def steps_to_threshold(curve: list, ceiling: float, fraction: float = THRESHOLD, key: str = f"{RULE}_pixel_acc"):
+    """The first step of a val curve ([{"step", key, ...}], rsmp_jax.campaign.ablation.curve_point) at
+    which `key` reaches fraction x ceiling, or None if it never does."""
+    for point in sorted(curve, key=lambda p: p["step"]):
+        if point[key] >= fraction * ceiling:
+            return point["step"]
+    return None
