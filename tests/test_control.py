@@ -88,20 +88,46 @@ def test_bad_control_protocols_are_refused_in_one_line():
     assert find_control_protocol("cpu") is None and find_control_protocol("no_such") is None
 
 
-def test_the_evaluator_scores_rule_cells_and_the_oracle_reaches_its_ceiling(smoke):
-    from rsmp_jax.eval.control import references, steps_to_threshold
+@pytest.fixture(scope="module")
+def references(smoke):
+    from rsmp_jax.eval.control import reference_record
 
+    record = reference_record(smoke[0], splits=("val",))  # one split: three compilations, not six
+    return {**record, "test": record["val"]}
+
+
+def test_the_evaluator_scores_rule_cells_and_the_oracle_reaches_its_ceiling(smoke, references):
     out, protocol, manifest = smoke
-    result = references(out, "val")
     rule = manifest["rule"]
     labels = np.concatenate([read_shard(out / "val" / s["file"], (64, 64, 27))["labels"]
                              for s in manifest["splits"]["val"]["shards"]])
     rule_cells = np.isin(labels, rule["hidden_classes"])
+    result = references["val"]
     for name in ("oracle", "local_only", "no_prediction"):
         assert result[name]["rule"]["cells"] == rule_cells.sum()
     assert result["oracle"]["rule"]["pixel_acc"] == 1.0 and result["oracle"]["unobserved"]["pixel_acc"] == 1.0
     assert result["local_only"]["rule"]["pixel_acc"] == pytest.approx((labels[rule_cells] == result["guess"]).mean())
     assert result["no_prediction"]["rule"]["pixel_acc"] == 0.0  # uniform cells' argmax is void
     assert result["oracle"]["all"]["mIoU"] > result["local_only"]["all"]["mIoU"] > result["no_prediction"]["all"]["mIoU"]
-    curve = [{"step": 50, "rule_pixel_acc": 0.2}, {"step": 150, "rule_pixel_acc": 0.95}, {"step": 100, "rule_pixel_acc": 0.9}]
+
+
+def test_steps_to_threshold_and_the_control_table(references, tmp_path):
+    import json
+
+    from rsmp_jax.eval.control import control_table, steps_to_threshold
+
+    curve = [{"step": 50, "rule_pixel_acc": 0.2}, {"step": 150, "rule_pixel_acc": 0.95},
+             {"step": 100, "rule_pixel_acc": 0.9}]
     assert steps_to_threshold(curve, 1.0) == 100 and steps_to_threshold(curve, 1.0, fraction=0.99) is None
+    for seed, last in ((0, 0.95), (1, 0.5)):
+        run = tmp_path / f"control-m0-s{seed}"
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"protocol": "control", "variant": "m0", "train": {"seed": seed}}))
+        (run / "metrics-test.json").write_text(json.dumps(references["test"]["oracle"]))
+        (run / "curve-val.jsonl").write_text("".join(json.dumps({**p, "rule_pixel_acc": min(p["rule_pixel_acc"], last)})
+                                                     + "\n" for p in curve))
+    table = control_table(references, tmp_path)
+    assert "| Oracle (the rule: the ceiling) | - | " in table
+    row = next(line for line in table.splitlines() if line.startswith("| m0 | 2 | "))
+    assert row.endswith(f" ± 0.00 | 100.00 ± 0.00 | 100, never | 95.00, 50.00 |")  # rule-cell acc, steps, last val
+    assert f"| {100 * references['test']['oracle']['all']['mIoU']:.2f} ± 0.00 |" in row

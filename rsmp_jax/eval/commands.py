@@ -1,4 +1,5 @@
-"""`rsmp eval`, `rsmp predict` and `rsmp ship` (see docs/training.md): parse the arguments, call rsmp_jax.eval."""
+"""`rsmp eval`, `rsmp predict`, `rsmp ship`, `rsmp knockout` (see docs/training.md) and `rsmp control`
+(docs/control.md): parse the arguments, call rsmp_jax.eval."""
 
 import sys
 
@@ -41,6 +42,24 @@ def register(subparsers) -> None:
     p.add_argument("--split", default="val")
     p.add_argument("--out", default=None, help="Markdown path (the JSON beside it); default: print only")
     p.set_defaults(run=run_knockout)
+
+    p = subparsers.add_parser("control", help="the relational control benchmark (docs/control.md): check its rule in "
+                                              "every map, score its references, tabulate its runs")
+    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    check = actions.add_parser("check", help="check that the rule holds in every map of a control dataset")
+    check.add_argument("--data", default="data/maps/control")
+    check.set_defaults(run=run_control_check)
+    scored = actions.add_parser("references", help="score the oracle (the ceiling), local-only and No Prediction on "
+                                                   "val and test -> JSON + Markdown")
+    scored.add_argument("--data", default="data/maps/control")
+    scored.add_argument("--out", default="experiments/results/control/references.json")
+    scored.set_defaults(run=run_control_references)
+    table = actions.add_parser("table", help="the control table: references and every control run's test scores and "
+                                             "steps-to-threshold (from the committed records)")
+    table.add_argument("--runs", default="experiments/results/runs", help="folder of run directories or their records")
+    table.add_argument("--references", default="experiments/results/control/references.json")
+    table.add_argument("--out", default="experiments/results/control/control.md")
+    table.set_defaults(run=run_control_table)
 
 
 def run_eval(args) -> None:
@@ -92,3 +111,71 @@ def run_knockout(args) -> None:
         write_text(args.out, text)
         write_json(Path(args.out).with_suffix(".json"), result)
         print(f"wrote {args.out} and its .json")
+
+
+def run_control_check(args) -> None:
+    import json
+    from pathlib import Path
+
+    from rsmp_jax.data.control import rule_violations
+    from rsmp_jax.data.dataset import open_split
+    from rsmp_jax.data.shards import read_shard
+    from rsmp_jax.errors import UserError
+
+    manifest = open_split(args.data, "train").manifest
+    if "rule" not in manifest:
+        raise UserError(f"{args.data}: not a control dataset (its manifest states no rule)")
+    count = 0
+    for split, entry in manifest["splits"].items():
+        open_split(args.data, split)  # checksums
+        for shard in entry["shards"]:
+            path = Path(args.data) / split / shard["file"]
+            arrays = read_shard(path, tuple(manifest["map_shape"]))
+            for i in range(len(arrays["map"])):
+                problems = rule_violations(arrays["map"][i].astype("float32"), arrays["labels"][i],
+                                           arrays["observed"][i], manifest["rule"])
+                if problems:
+                    raise UserError(f"{path}: map {i} breaks the rule: {'; '.join(problems)}")
+                count += 1
+    print(f"{args.data}: the rule holds in all {count} maps ({json.dumps(manifest['rule'])})")
+
+
+def run_control_references(args) -> None:
+    from pathlib import Path
+
+    from rsmp_jax.eval.control import reference_record
+    from rsmp_jax.files import check_writable, write_json
+
+    check_writable(args.out, "--out", folder=False)
+    record = reference_record(args.data)
+    write_json(args.out, record)
+    for split in ("val", "test"):
+        print(split, ", ".join(f"{name}: rule-cell acc {100 * scores['rule']['pixel_acc']:.2f}, mIoU all "
+                               f"{100 * scores['all']['mIoU']:.2f}" for name, scores in record[split].items()
+                               if name != "guess"))
+    print(f"wrote {Path(args.out)}")
+
+
+def run_control_table(args) -> None:
+    import json
+    from pathlib import Path
+
+    from rsmp_jax.errors import UserError
+    from rsmp_jax.eval.control import control_table
+    from rsmp_jax.files import check_writable, write_text
+
+    path = Path(args.references)
+    if not path.is_file():
+        raise UserError(f"--references {path}: no such file; make it with `rsmp control references`")
+    check_writable(args.out, "--out", folder=False)
+    text = ("# Relational control benchmark: test scores (docs/control.md)\n\n" + CONTROL_NOTE
+            + control_table(json.loads(path.read_text()), args.runs))
+    write_text(args.out, text)
+    sys.stdout.write(text)
+    print(f"wrote {args.out}")
+
+
+CONTROL_NOTE = ("mIoU and accuracy in %, mean ± std over seeds; 'rule cells' are the hidden object's cells, whose "
+                "class the far key decides; steps-to-threshold: the first val-curve step at which the run's rule-cell "
+                "accuracy reached 0.9 x the oracle's (never: not within the run). Made by `rsmp control table` from "
+                "references.json (`rsmp control references`) and the runs' records.\n\n")

@@ -4,6 +4,7 @@
     logits = rule_logits(rule, num_classes, guess=c)      # the same without the key: "local-only"
     results = references(root, split)                     # {"oracle", "local_only", "no_prediction"}: eval results
     step = steps_to_threshold(curve, ceiling)             # first curve step whose rule-cell accuracy >= 0.9 ceiling
+    text = control_table(references_record, runs_root)    # Markdown: the references and every control run
 
 The oracle applies the rule: each rule cell (true class a hidden class; rsmp_jax.data.control) gets
 table[key], the key read from the input map as the key class that is the argmax of the most observed
@@ -23,10 +24,15 @@ import numpy as np
 
 from rsmp_jax.data.dataset import open_split
 from rsmp_jax.errors import UserError
-from rsmp_jax.eval.evaluator import RULE, Evaluator, rule_classes
+from rsmp_jax.eval.evaluator import RULE, SUBSETS, Evaluator, rule_classes
+from rsmp_jax.eval.report import fmt
+from rsmp_jax.eval.tables import collect_runs, mean_std, read_curve
 from rsmp_jax.models import build_model
 
-REFERENCES = ("oracle", "local_only", "no_prediction")
+REFERENCES = {"oracle": "Oracle (the rule: the ceiling)", "local_only": "Local-only (the oracle without the key)",
+              "no_prediction": "No Prediction (the input's argmax)"}
+COLUMNS = (("all", "mIoU"), ("unobserved", "mIoU"), (RULE, "mIoU"), (RULE, "pixel_acc"))  # control_table's
+PROTOCOL = "control"
 THRESHOLD = 0.9  # steps-to-threshold: the first step at which rule-cell accuracy >= THRESHOLD x the oracle's
 CONFIDENT = 30.0  # the references' logits: CONFIDENT on the predicted class, 0 elsewhere
 
@@ -79,3 +85,40 @@ def steps_to_threshold(curve: list, ceiling: float, fraction: float = THRESHOLD,
         if point[key] >= fraction * ceiling:
             return point["step"]
     return None
+
+
+def reference_record(root, splits=("val", "test"), *, batch_size: int = 32) -> dict:
+    """{split: {reference: {subset: {"mIoU", "mF1", "mAcc", "pixel_acc", "cells"}}, "guess"}, "data"}: the
+    references' scores to commit (experiments/results/control/references.json)."""
+    record = {"data": str(root)}
+    for split in splits:
+        result = references(root, split, batch_size=batch_size)
+        record[split] = {"guess": result["guess"],
+                         **{name: {subset: {k: result[name][subset][k] for k in ("mIoU", "mF1", "mAcc", "pixel_acc",
+                                                                                  "cells")}
+                                   for subset in (*SUBSETS, RULE)} for name in REFERENCES}}
+    return record
+
+
+def control_table(record: dict, runs_root, protocol: str = PROTOCOL) -> str:
+    """Markdown: test scores of the references (`reference_record`) and of every evaluated run of
+    `protocol` under runs_root (mean ± std over seeds, n), with each run's steps-to-threshold on its
+    val curve against the oracle's val rule-cell accuracy."""
+    ceiling = record["val"]["oracle"][RULE]["pixel_acc"]
+    lines = ["| row | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | "
+             f"steps to {THRESHOLD:g} x oracle (val, per seed) | rule-cell acc val, last |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, label in REFERENCES.items():
+        scores = record["test"][name]
+        lines.append(f"| {label} | - | " + " | ".join(fmt(scores[subset][key], key) for subset, key in COLUMNS)
+                     + f" | - | {fmt(record['val'][name][RULE]['pixel_acc'], 'acc')} |")
+    for variant, runs in collect_runs(runs_root, protocol).items():
+        curves = [read_curve(run_dir) for run_dir, _, _ in runs]
+        reached = [steps_to_threshold(curve, ceiling) if curve and f"{RULE}_pixel_acc" in curve[-1] else "-"
+                   for curve in curves]
+        last = [curve[-1][f"{RULE}_pixel_acc"] for curve in curves if curve and f"{RULE}_pixel_acc" in curve[-1]]
+        cells = [mean_std(runs, subset, key) if all(subset in r for _, r, _ in runs) else "-" for subset, key in COLUMNS]
+        lines.append(f"| {variant} | {len(runs)} | " + " | ".join(cells) + " | "
+                     + ", ".join("never" if r is None else str(r) for r in reached)
+                     + f" | {', '.join(fmt(v, 'acc') for v in last) or '-'} |")
+    return "\n".join(lines) + "\n"
