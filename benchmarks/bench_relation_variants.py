@@ -29,7 +29,7 @@ from rsmp_jax.models import build_model  # noqa: E402
 from rsmp_jax.train.optim import adam  # noqa: E402
 from rsmp_jax.train.step import init_train_state, make_train_step  # noqa: E402
 
-ROWS = ("m0", "m0_heads", "m5", "m5_belief_hard", "m5_belief_soft", "m5_belief_soft_stop")
+ROWS = ("m0", "m0_heads", "m5", "m5_belief_hard", "m5_belief_soft", "m5_belief_soft_stop", "m0_affinity", "m5_affinity")
 GOAL = 1.5
 
 

@@ -34,9 +34,10 @@ CURVE_POINTS = 6  # val evaluations along a run, for the training curves
 
 
 def plan_runs(protocol: str, experiments, seeds, variants=None) -> list:
-    """[(variant, seed, config)] in order: each variant over its seeds, the lambda sweep last."""
-    known = load_attribute(f"{experiments}/map_prediction.py", "ABLATION")
-    chosen = tuple(variants) if variants else known
+    """[(variant, seed, config)] in order: each variant over its seeds (by default the tables' rows, the
+    lambda sweep last; any variant of map_prediction.VARIANTS when named)."""
+    known = tuple(load_attribute(f"{experiments}/map_prediction.py", "VARIANTS"))
+    chosen = tuple(variants) if variants else load_attribute(f"{experiments}/map_prediction.py", "ABLATION")
     unknown = [v for v in chosen if v not in known]
     if unknown:
         raise UserError(f"--variants: unknown {', '.join(unknown)} (known: {', '.join(known)})")
