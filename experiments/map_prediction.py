@@ -170,6 +170,22 @@ TABLES = {
                        [("m5", "m0"), ("m0", "sscnav_zero_init"), ("sscnav_zero_init", "no_prediction")])],
         "deterministic": ("no_prediction",),
     },
+    # beyond the paper (issue 31, docs/models.md): relationship reasoning whose rows reach the unobserved
+    # cells, each beside the control that has its extra heads and losses without the propagation
+    "relation": {
+        "title": "Relationships that reach the unobserved cells (beyond the paper, issue 31)",
+        "rows": [
+            ("M0", "m0", "UNet-ResNet18 (L2M)", (24.87, 0.3845, 33.18)),
+            ("M5", "m5", "RSMPNet: M_p from the input map", (26.33, 0.4048, 35.21)),
+            ("M0 + class heads", "m0_heads", "control: a class head and its CE on every block, no propagation", None),
+            ("M5, belief M_p", "m5_belief_hard", "unobserved nodes take the argmax of their block's class head", None),
+            ("M0 + affinity loss", "m0_affinity", "control: Context Prior's codes and loss at up0, no propagation", None),
+            ("M5, feature affinity", "m5_affinity", "SeGRM over softmax(q k^T) of feature codes (Context Prior)", None),
+        ],
+        "orderings": [("belief M_p > M0 and > its control", [("m5_belief_hard", "m0"), ("m5_belief_hard", "m0_heads")]),
+                      ("feature affinity > M0 and > its control", [("m5_affinity", "m0"), ("m5_affinity", "m0_affinity")])],
+        "class_gaps": [("m5_belief_hard", "m0"), ("m5_affinity", "m0")],
+    },
 }
 
 # Every variant the tables need, in the order `rsmp ablation` runs them (the lambda sweep last).
