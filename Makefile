@@ -62,6 +62,7 @@ tables: setup
 	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
 	$(RSMP) summary --runs $(RECORDS) --readme README.md
 	$(RSMP) relation-audit table --records $(RECORDS) --docs docs/models.md
+	$(RSMP) budget --runs $(RECORDS)
 
 # Figs. 8-9 need the run directories with checkpoints (RUNS), then the tables link them.
 figures: setup

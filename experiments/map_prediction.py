@@ -19,6 +19,8 @@ Protocols:
 - cpu:   the ablation on a 2-core CPU, run in parts: the "cpu" dataset of experiments/datasets.py
          (400 / 60 / 100 houses), channel widths x 0.25, 6 epochs (3,600 steps), lr 2e-3.
 - cpu_wide: the cpu protocol at widths x 0.5 (the width at which M0 clears 1.4x No Prediction on val).
+- cpu_2x, cpu_4x: the cpu protocol at 2x and 4x its steps (12 and 24 epochs), for the budget table of
+         issue 31 (does the budget change the sign of M5 - M0? rsmp_jax/eval/budget.py).
 - control: the relational control benchmark (issue 31, docs/control.md): the "control" dataset of
          experiments/datasets.py (maps whose hidden object's class a far observed key decides), widths
          x 0.25, 5 epochs (1,000 steps); the val split scored 20 times along a run ("curve_points") for
@@ -50,6 +52,9 @@ PROTOCOLS = {
     # (cpu_budget-m0-e1-pcpu_houses: 19.69) got width 0.25 to 1.4x. About 3x a cpu run's cost.
     "cpu_wide": {"width": 0.5, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
                  "checkpoint_every": 100, "log_every": 10},
+    # issue 31 item 4: the cpu protocol at 2x and 4x its steps (M0 and M5, rsmp_jax/eval/budget.py)
+    **{f"cpu_{k}x": {"width": 0.25, "data": "data/maps/cpu", "epochs": 6 * k, "batch_size": 8, "learning_rate": 2e-3,
+                    "checkpoint_every": 100, "log_every": 10} for k in (2, 4)},
     "control": {"width": 0.25, "data": "data/maps/control", "epochs": 5, "batch_size": 8, "learning_rate": 2e-3,
                 "checkpoint_every": 50, "log_every": 10, "curve_points": 20},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,

@@ -10,6 +10,7 @@ The stages, in the order data flows through them (each command's --help says mor
   knockout                     a trained model scored with its relationship modules switched off
   relation-audit               the floor of the relationship loss L_A on a dataset, beside the runs' final L_A
   ablation, tables             every run of the paper's Tables 1-3, and the tables
+  budget                       M5 - M0 at 1x, 2x and 4x the cpu protocol's steps (issue 31)
   nav                          the navigation system: collect images, train heads, run closed loop
 
 Bad input is reported in one line, exit code 2; a full disk in one line, exit code 1.

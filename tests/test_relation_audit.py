@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from jax.scipy.optimize import minimize
 
+from rsmp_jax.eval.budget import gap_cell
 from rsmp_jax.eval.relation_audit import audit_table, final_relation_bce, floors, type_label_counts
 from rsmp_jax.graph.dense import relation_bce_dense
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels, pool_map
@@ -67,3 +68,10 @@ def test_final_relation_bce_and_table(tmp_path):
              "floor_pooled": 0.62}
     text = audit_table([audit], tmp_path / "records")
     assert "| 0.6100 | 0.6200 | 0.6000-0.6000 (1 runs: cpu-m5 x1) |" in text
+
+
+def test_budget_gap_cell_verdicts():
+    assert gap_cell([0.22, 0.23, 0.24], [0.20, 0.21, 0.20]) == "+2.67 (2 SE 1.33): holds"
+    assert gap_cell([0.20, 0.21], [0.22, 0.23]).endswith("reversed")
+    assert gap_cell([0.20, 0.24], [0.22, 0.21]).endswith("not resolved")
+    assert gap_cell([0.2], [0.1]) == "+10.00 (n < 2)" and gap_cell([], [0.1]) == "-"

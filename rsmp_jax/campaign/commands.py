@@ -22,6 +22,12 @@ def register(subparsers) -> None:
     p.add_argument("--readme", help="also rewrite this file's results summary block (make tables: README.md)")
     p.set_defaults(run=run_summary)
 
+    p = subparsers.add_parser("budget", help="M5 - M0 at 1x, 2x and 4x the cpu protocol's steps (issue 31): the "
+                                             "table and val curves from the run records")
+    p.add_argument("--runs", default="experiments/results/runs", help="folder of run directories or their records")
+    p.add_argument("--out", default="experiments/results/relation/budget.md")
+    p.set_defaults(run=run_budget)
+
     p = subparsers.add_parser("ablation", help="train and evaluate every variant of the tables, then write them")
     p.add_argument("--protocol", default="cpu")
     p.add_argument("--runs", default="runs")
@@ -117,3 +123,18 @@ def run_figures(args) -> None:
                  episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)):
         print(f"wrote {path}")
     print("the tables link them: run `rsmp tables` (make tables) to add the links")
+
+
+def run_budget(args) -> None:
+    from pathlib import Path
+
+    from rsmp_jax.eval.budget import budget_table
+    from rsmp_jax.files import check_writable, write_text
+
+    out = Path(args.out)
+    check_writable(out, "--out", folder=False)
+    text, _ = budget_table(args.runs, out.parent)
+    write_text(out, "# Does the budget change the sign of M5 - M0? (issue 31)\n\nWritten by `make tables` (`rsmp "
+               f"budget --runs {args.runs}`) from the run records of the protocols cpu, cpu_2x and cpu_4x "
+               "(`make ablation PROTOCOL=cpu_2x SEEDS=0,1,2 VARIANTS=m0,m5`, the same with cpu_4x).\n\n" + text)
+    print(f"wrote {out}")
