@@ -57,10 +57,12 @@ ablation: setup
 	$(RSMP) build-dataset --for experiments/$(PROTOCOL).py --workers 2
 	$(RSMP) ablation --protocol $(PROTOCOL) --runs $(RUNS) --records $(RECORDS) --seeds $(SEEDS) --variants "$(VARIANTS)"
 
-# then the cross-protocol summary: experiments/results/summary.md and README.md's copy of it
+# then the cross-protocol summary: experiments/results/summary.md and README.md's copy of it, and the
+# control benchmark's table (experiments/results/control/control.md, docs/control.md)
 tables: setup
 	$(RSMP) tables --protocol $(PROTOCOL) --runs $(RECORDS)
 	$(RSMP) summary --runs $(RECORDS) --readme README.md
+	$(RSMP) control table --runs $(RECORDS)
 
 # Figs. 8-9 need the run directories with checkpoints (RUNS), then the tables link them.
 figures: setup

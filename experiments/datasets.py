@@ -54,7 +54,7 @@ CONTROL_BASE = {
     "table": {"bed": "chest_of_drawers", "toilet": "bathtub", "sofa": "tv_monitor", "counter": "appliances",
               "fireplace": "seating", "gym_equipment": "shower"},
     "distractors": ["chair", "table", "cushion", "plant", "cabinet", "stool", "other", "clothes"],
-    "min_distance": 20, "hidden_size": 6, "placement": "centre",
+    "min_distance": 20, "hidden_size": 12, "placement": "centre",
 }
 
 CONTROL = {

@@ -18,8 +18,9 @@ Protocols:
 - cpu_wide: the cpu protocol at widths x 0.5 (the width at which M0 clears 1.4x No Prediction on val).
 - control: the relational control benchmark (issue 31, docs/control.md): the "control" dataset of
          experiments/datasets.py (maps whose hidden object's class a far observed key decides), widths
-         x 0.25, 5 epochs (1,000 steps); the val split scored 20 times along a run ("curve_points") for
-         the steps-to-threshold of the rule-cell accuracy (experiments/results/control/README.md).
+         x 0.25, 7 epochs (1,400 steps); the val split scored 20 times along a run ("curve_points") for
+         the steps-to-threshold of the rule-cell accuracy. Sized on val (experiments/results/control/
+         README.md): with a 6 x 6 hidden object M0 had not learned even where it lies after 1,000 steps.
 - smoke: seconds, for tests and for trying the commands.
 - demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
@@ -47,7 +48,7 @@ PROTOCOLS = {
     # (cpu_budget-m0-e1-pcpu_houses: 19.69) got width 0.25 to 1.4x. About 3x a cpu run's cost.
     "cpu_wide": {"width": 0.5, "data": "data/maps/cpu", "epochs": 6, "batch_size": 8, "learning_rate": 2e-3,
                  "checkpoint_every": 100, "log_every": 10},
-    "control": {"width": 0.25, "data": "data/maps/control", "epochs": 5, "batch_size": 8, "learning_rate": 2e-3,
+    "control": {"width": 0.25, "data": "data/maps/control", "epochs": 7, "batch_size": 8, "learning_rate": 2e-3,
                 "checkpoint_every": 50, "log_every": 10, "curve_points": 20},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},

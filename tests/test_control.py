@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rsmp_jax.data.build import build_dataset
-from rsmp_jax.data.control import (SPLIT_SEEDS, check_control_protocol, control_map, control_rule,
-                                   find_control_protocol, rule_violations)
+from rsmp_jax.data.control import SPLIT_SEEDS, control_map, control_rule
+from rsmp_jax.data.control_protocols import check_control_protocol, find_control_protocol, rule_violations
 from rsmp_jax.data.dataset import open_split
 from rsmp_jax.data.shards import read_shard
 from rsmp_jax.errors import UserError

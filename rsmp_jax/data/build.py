@@ -35,7 +35,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from rsmp_jax import locks
-from rsmp_jax.data.control import control_plan, control_rule, control_shard, is_control
+from rsmp_jax.data.control import control_plan, control_rule, control_shard
+from rsmp_jax.data.control_protocols import is_control
 from rsmp_jax.data.manifest import FORMAT, make_manifest, shard_record
 from rsmp_jax.data.plan import SPLITS, mcap_plan, sim_plan
 from rsmp_jax.data.samples import Sources, shard_samples
@@ -125,6 +126,9 @@ def code_fingerprint(root=None, names=SAMPLE_CODE) -> str:
 
 def build_dataset(protocol: dict, out, source: str = "sim", workers: int = 1) -> dict:
     """Build (or resume building) the dataset in `out`, holding its lock (rsmp_jax.locks) throughout."""
+    if is_control(protocol) and source != "sim":
+        raise UserError(f"--source {source}: protocol {protocol['name']} generates its maps (a control protocol); "
+                        "leave out --source")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with locks.hold(out, "dataset folder"):
@@ -133,9 +137,6 @@ def build_dataset(protocol: dict, out, source: str = "sim", workers: int = 1) ->
 
 def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
     control = is_control(protocol)
-    if control and source != "sim":
-        raise UserError(f"--source {source}: protocol {protocol['name']} generates its maps (a control protocol); "
-                        "leave out --source")
     source = "control" if control else source
     identity = {"format": FORMAT, "protocol": protocol, "source": source,
                 "code": code_fingerprint(names=CONTROL_CODE if control else SAMPLE_CODE)}

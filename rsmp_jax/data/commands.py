@@ -37,7 +37,7 @@ def run_build_dataset(args) -> None:
     import time
 
     from rsmp_jax.data.build import build_dataset
-    from rsmp_jax.data.control import find_control_protocol
+    from rsmp_jax.data.control_protocols import find_control_protocol
     from rsmp_jax.data.plan import load_protocol
     from rsmp_jax.errors import UserError
     from rsmp_jax.files import check_writable
@@ -65,7 +65,7 @@ def run_build_dataset(args) -> None:
 
 def _dataset_of_config(spec: str, protocols) -> tuple:
     """(dataset protocol, folder) of the training config `spec`: its data root, data/maps/<protocol>."""
-    from rsmp_jax.data.control import folder_protocol
+    from rsmp_jax.data.control_protocols import folder_protocol
     from rsmp_jax.data.dataset import build_command
     from rsmp_jax.errors import UserError
     from rsmp_jax.train.config import load_config

@@ -36,8 +36,8 @@ from rsmp_jax.errors import UserError
 
 def build_command(root, path=None) -> str:
     """The `rsmp build-dataset` command that makes the dataset at `root`: with its protocol where the
-    folder's name is one of the protocol file `path` (`control.folder_protocol`), else with a placeholder P."""
-    from rsmp_jax.data.control import folder_protocol
+    folder's name is one of the protocol file `path` (`control_protocols.folder_protocol`), else with a placeholder P."""
+    from rsmp_jax.data.control_protocols import folder_protocol
 
     protocol = folder_protocol(root, path)
     protocols = "" if path is None else f" --protocols {path}"

@@ -117,7 +117,7 @@ def run_control_check(args) -> None:
     import json
     from pathlib import Path
 
-    from rsmp_jax.data.control import rule_violations
+    from rsmp_jax.data.control_protocols import rule_violations
     from rsmp_jax.data.dataset import open_split
     from rsmp_jax.data.shards import read_shard
     from rsmp_jax.errors import UserError
