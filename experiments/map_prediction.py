@@ -23,8 +23,9 @@ Protocols:
          issue 31 (does the budget change the sign of M5 - M0? rsmp_jax/eval/budget.py).
 - control: the relational control benchmark (issue 31, docs/control.md): the "control" dataset of
          experiments/datasets.py (maps whose hidden object's class a far observed key decides), widths
-         x 0.25, 5 epochs (1,000 steps); the val split scored 20 times along a run ("curve_points") for
-         the steps-to-threshold of the rule-cell accuracy (experiments/results/control/README.md).
+         x 0.25, 7 epochs (1,400 steps); the val split scored 20 times along a run ("curve_points") for
+         the steps-to-threshold of the rule-cell accuracy. Sized on val (experiments/results/control/
+         README.md): with a 6 x 6 hidden object M0 had not learned even where it lies after 1,000 steps.
 - smoke: seconds, for tests and for trying the commands.
 - demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
@@ -55,7 +56,7 @@ PROTOCOLS = {
     # issue 31 item 4: the cpu protocol at 2x and 4x its steps (M0 and M5, rsmp_jax/eval/budget.py)
     **{f"cpu_{k}x": {"width": 0.25, "data": "data/maps/cpu", "epochs": 6 * k, "batch_size": 8, "learning_rate": 2e-3,
                     "checkpoint_every": 100, "log_every": 10} for k in (2, 4)},
-    "control": {"width": 0.25, "data": "data/maps/control", "epochs": 5, "batch_size": 8, "learning_rate": 2e-3,
+    "control": {"width": 0.25, "data": "data/maps/control", "epochs": 7, "batch_size": 8, "learning_rate": 2e-3,
                 "checkpoint_every": 50, "log_every": 10, "curve_points": 20},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},
