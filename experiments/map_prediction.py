@@ -4,8 +4,9 @@ A config = PROTOCOLS[protocol] (dataset, widths, optimisation) + VARIANTS[varian
 Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2), `m5_<pooling>`
 (M5 with M_p pooled as `majority_uniform` or `soft_max`, docs/models.md; in no table yet),
 `m5_released` (M5 with the released code's relationship-layer body, a row of Table 1), `sscnav`,
-`sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation)
-and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
+`sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation),
+`sscnav_recipe` (SSCNav with its released code's input encoding, optimiser and batch size:
+VARIANT_OPTIMISERS) and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
 Protocols:
@@ -75,7 +76,19 @@ VARIANTS = {
     "m5_released": {"name": "m5", "lambda": 0.3, "body": "released"},
     # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
     "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
+    # SSCNav trained as its released code trains it (docs/models.md, differences row 13): its input
+    # encoding here, its optimiser in VARIANT_OPTIMISERS
+    "sscnav_recipe": {"name": "sscnav", "input_encoding": "one_hot_unknown"},
 }
+
+# SSCNav's optimiser (real-stanford/SSCNav train_cmplt.py and configs/config.json): Adam lr 1e-3 with
+# PyTorch's weight decay 1e-6, the rate decayed as (1 - step / total) ** 0.9 over the run, batch 4.
+# It replaces the protocol's batch size, rate and optional keys; the protocol's epochs are kept, so
+# the run sees as many training maps as every other row (docs/models.md says why not the same wall time).
+SSCNAV_OPTIMISER = {"batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}
+
+# variant -> its own optimiser settings (the others take the protocol's)
+VARIANT_OPTIMISERS = {"sscnav_recipe": SSCNAV_OPTIMISER}
 
 
 def make_config(protocol: str, variant: str) -> dict:
@@ -84,6 +97,8 @@ def make_config(protocol: str, variant: str) -> dict:
     if variant not in VARIANTS:
         raise KeyError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)})")
     p = PROTOCOLS[protocol]
+    optimiser = VARIANT_OPTIMISERS.get(variant) or {k: p[k] for k in ("batch_size", "learning_rate", *OPTIONAL_TRAIN_KEYS)
+                                                    if k in p}
     model = {**VARIANTS[variant], "num_classes": 27}
     if model["name"] != "no_prediction":
         model["width"] = p["width"]
@@ -93,9 +108,8 @@ def make_config(protocol: str, variant: str) -> dict:
         "name": f"{protocol}.py:{variant}", "protocol": protocol, "variant": variant,
         "model": model,
         "data": {"root": p["data"], "map_shape": [64, 64, 27], "train_split": "train", "eval_split": "test"},
-        "train": {"batch_size": p["batch_size"], "epochs": p["epochs"], "learning_rate": p["learning_rate"], "seed": 0,
-                  "checkpoint_every": p["checkpoint_every"], "log_every": p["log_every"],
-                  "eval_batch_size": 32, **{k: p[k] for k in OPTIONAL_TRAIN_KEYS if k in p}},
+        "train": {"epochs": p["epochs"], "seed": 0, "checkpoint_every": p["checkpoint_every"], "log_every": p["log_every"],
+                  "eval_batch_size": 32, **optimiser},
     }
 
 
@@ -142,13 +156,17 @@ TABLES = {
             ("SSCNav", "sscnav", "SSCNav's completion net, H/8 bottleneck", (23.35, 0.3621, 31.37)),
             # our deviation, no paper figures: SSCNav's init freezes its encoder within the cpu budget
             ("SSCNav, zero-init", "sscnav_zero_init", "the same, each block's last BN starting at 0 (ours)", None),
+            # no paper figures: SSCNav with its own input encoding, optimiser and batch (its train_cmplt.py)
+            ("SSCNav, its recipe", "sscnav_recipe", "the same net, SSCNav's one-hot input, Adam 1e-3 + wd, poly, batch 4", None),
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],
         "orderings": [("RSMPNet > L2M > SSCNav > No Prediction",
                        [("m5", "m0"), ("m0", "sscnav"), ("sscnav", "no_prediction")]),
                       ("the same with SSCNav zero-init",
-                       [("m5", "m0"), ("m0", "sscnav_zero_init"), ("sscnav_zero_init", "no_prediction")])],
+                       [("m5", "m0"), ("m0", "sscnav_zero_init"), ("sscnav_zero_init", "no_prediction")]),
+                      ("the same with SSCNav's recipe",
+                       [("m5", "m0"), ("m0", "sscnav_recipe"), ("sscnav_recipe", "no_prediction")])],
         "deterministic": ("no_prediction",),
     },
 }

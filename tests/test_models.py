@@ -12,7 +12,7 @@ from rsmp_jax.graph.relation import relation_bce
 from rsmp_jax.models import DEFAULTS, VARIANTS, build_model, encoder_decoder
 from rsmp_jax.models.losses import pixel_cross_entropy
 from rsmp_jax.models.sscnav import (DOWN, UP, _plain, conv_transpose2d, dilated_conv_transpose, ignore_label_cross_entropy,
-                                   polyphase_conv_transpose, repeated, sscnav_network)
+                                   one_hot_unknown, polyphase_conv_transpose, repeated, sscnav_network)
 
 KEY = jax.random.key(0)
 B, H, W, C = 2, 32, 32, 27
@@ -47,6 +47,8 @@ def test_registry_names_and_defaults():
     ({"name": "m0", "num_classes": True}, "num_classes=True"),
     ({"name": "m0", "residual_bn_init": "zero"}, "applies only to sscnav, not m0"),
     ({"name": "sscnav", "residual_bn_init": "half"}, "one of one, zero"),
+    ({"name": "m0", "input_encoding": "one_hot_unknown"}, "applies only to sscnav, not m0"),
+    ({"name": "sscnav", "input_encoding": "one_hot"}, "one of probabilities, one_hot_unknown"),
     ({"name": "m0", "body": "released"}, "applies only to m1, m2, m3, m4, m5, not m0"),
     ({"name": "m5", "body": "theirs"}, "one of paper, released"),
 ])
@@ -289,3 +291,21 @@ def test_sscnav_loss_is_cross_entropy_ignoring_void():
     np.testing.assert_allclose(ignore_label_cross_entropy(logits, labels, VOID), -picked[labels != VOID].mean(),
                                rtol=1e-5)
     assert float(ignore_label_cross_entropy(logits, np.full_like(labels, VOID), VOID)) == 0.0
+
+
+def test_one_hot_unknown_is_sscnavs_input_encoding_cell_by_cell():
+    """Observed cells (a row that is not exactly uniform) -> one-hot of their argmax; never observed
+    (the accumulator's exact 1/C row) -> the unknown channel (void); checked against a loop over cells,
+    on float16-stored maps as the dataset holds them."""
+    rng = np.random.default_rng(7)
+    maps = rng.dirichlet(np.ones(C), size=(2, 5, 6)).astype(np.float16).astype(np.float32)
+    observed = rng.random((2, 5, 6)) < 0.6
+    maps[~observed] = np.float32(np.float16(1.0 / C))
+    maps[0, 0, 0] = np.eye(C)[VOID]  # an observed void cell stays void
+    got = np.asarray(one_hot_unknown(jnp.asarray(maps), VOID))
+    want = np.zeros_like(maps)
+    for index in np.ndindex(*maps.shape[:3]):
+        row = maps[index]
+        want[index][int(np.argmax(row)) if row.max() > row.min() else VOID] = 1.0
+    np.testing.assert_array_equal(got, want)
+    assert got[~observed][:, VOID].all() and got.sum(-1).min() == 1.0

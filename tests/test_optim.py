@@ -5,7 +5,7 @@ import pytest
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.train.config import check_config, load_config
-from rsmp_jax.train.optim import adam, apply_updates, epoch_decay, from_train_config
+from rsmp_jax.train.optim import adam, apply_updates, epoch_decay, from_train_config, poly_decay
 
 
 def numpy_adam(params, grads_seq, lr, b1=0.9, b2=0.999, eps=1e-8):
@@ -81,6 +81,8 @@ def test_train_config_without_the_optional_keys_is_todays_adam():
     ({"beta1": 1.0}, r"'train.beta1' must be a number in \[0, 1\)"),
     ({"lr_decay_per_epoch": 0}, r"'train.lr_decay_per_epoch' must be a number in \(0, 1\]"),
     ({"lr_decay": 0.99}, "unknown config key 'train.lr_decay'"),
+    ({"weight_decay": -1e-6}, r"'train.weight_decay' must be a number in \[0, 1\)"),
+    ({"poly_power": "0.9"}, r"'train.poly_power' must be a number in \[0, 10\]"),
 ])
 def test_optional_train_keys_are_checked(train, message):
     config = load_config("experiments/cpu.py:m0")
@@ -93,6 +95,45 @@ def test_paper_protocol_has_the_released_optimiser_and_the_others_do_not():
     paper, cpu, smoke = (load_config(f"experiments/{p}.py:m5")["train"] for p in ("paper", "cpu", "smoke"))
     assert paper["beta1"] == 0.5 and paper["lr_decay_per_epoch"] == 0.99
     assert not {"beta1", "lr_decay_per_epoch"} & (set(cpu) | set(smoke))
+    assert not {"weight_decay", "poly_power"} & (set(cpu) | set(smoke) | set(paper))
+
+
+@pytest.mark.parametrize("protocol", ["cpu", "paper"])
+def test_sscnav_recipe_has_sscnavs_optimiser_and_the_protocols_epochs(protocol):
+    """SSCNav's train_cmplt.py / config.json: Adam lr 1e-3, weight decay 1e-6, poly 0.9, batch 4; none
+    of the protocol's own optimiser keys (the paper protocol's beta1 0.5 and per-epoch decay)."""
+    recipe = load_config(f"experiments/{protocol}.py:sscnav_recipe")
+    base = load_config(f"experiments/{protocol}.py:sscnav")
+    assert {k: recipe["train"][k] for k in ("batch_size", "learning_rate", "weight_decay", "poly_power")} == {
+        "batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}
+    assert not {"beta1", "lr_decay_per_epoch"} & set(recipe["train"])
+    assert recipe["train"]["epochs"] == base["train"]["epochs"]
+    assert recipe["model"] == {**base["model"], "input_encoding": "one_hot_unknown"}
+
+
+def test_poly_decay_and_pytorch_weight_decay_match_numpy_reference():
+    """SSCNav's optimiser as a config (Adam lr 1e-2, weight_decay 0.1 as PyTorch applies it: g + wd p
+    before the moments; rate lr (1 - t / T) ** 0.9 with T = epochs * steps_per_epoch = 6), 6 steps."""
+    rng = np.random.default_rng(3)
+    w0 = rng.normal(size=(5,)).astype(np.float32)
+    grads = [rng.normal(size=(5,)).astype(np.float32) for _ in range(6)]
+    train = {"learning_rate": 1e-2, "weight_decay": 0.1, "poly_power": 0.9, "epochs": 2}
+    opt = from_train_config(train, steps_per_epoch=3)
+    np.testing.assert_allclose([float(poly_decay(1e-2, 6, 0.9)(jnp.int32(t))) for t in range(8)],
+                               [1e-2 * max(0.0, 1 - t / 6) ** 0.9 for t in range(8)], rtol=1e-6, atol=1e-12)
+    params, state = jnp.asarray(w0), opt.init(jnp.asarray(w0))
+    update = jax.jit(opt.update)
+    for g in grads:
+        updates, state = update(jnp.asarray(g), state, params)
+        params = apply_updates(params, updates)
+    m, v, p = np.zeros(5), np.zeros(5), w0.astype(np.float64)
+    for t, g in enumerate(grads, start=1):
+        g = g + 0.1 * p
+        m, v = 0.9 * m + 0.1 * g, 0.999 * v + 0.001 * g * g
+        p = p - 1e-2 * (1 - (t - 1) / 6) ** 0.9 * (m / (1 - 0.9 ** t)) / (np.sqrt(v / (1 - 0.999 ** t)) + 1e-8)
+    np.testing.assert_allclose(np.asarray(params), p, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="needs params"):
+        opt.update(jnp.asarray(grads[0]), state)
 
 
 def test_paper_protocol_pools_as_the_authors_and_the_cpu_protocol_as_before():

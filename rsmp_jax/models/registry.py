@@ -35,10 +35,11 @@ VARIANTS = {
 }
 
 DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
-            "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one"}
+            "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one",
+            "input_encoding": "probabilities"}
 
 # keys that only some variants read: any other variant must leave them at their default
-ONLY_FOR = {"residual_bn_init": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5")}
+ONLY_FOR = {"residual_bn_init": ("sscnav",), "input_encoding": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5")}
 
 # key -> (predicate on the value, what a valid value is)
 _CHECKS = {
@@ -50,6 +51,7 @@ _CHECKS = {
     "block": (lambda v: v is None or (isinstance(v, int) and v >= 1), "None or an integer >= 1"),
     "body": (lambda v: v in BODIES, f"one of {', '.join(BODIES)}"),
     "residual_bn_init": (lambda v: v in sscnav.RESIDUAL_BN_INITS, f"one of {', '.join(sscnav.RESIDUAL_BN_INITS)}"),
+    "input_encoding": (lambda v: v in sscnav.INPUT_ENCODINGS, f"one of {', '.join(sscnav.INPUT_ENCODINGS)}"),
 }
 
 

@@ -37,6 +37,13 @@ PyTorch's init the gradient norm is ~5e7 at the stem against ~3 at the head, wit
 The repeated 1x1 blocks of a stage share one shape, so their parameters are stacked along a
 leading axis and run by `jax.lax.scan`: one compiled body per stage, not 133 blocks.
 
+`input_encoding` "one_hot_unknown" (variant `sscnav_recipe`) feeds the network SSCNav's input instead
+of our probability map: its dataloader gives a one-hot of the observed class with one channel,
+"unknown", for every cell that is not one of its classes (never seen, or seen and unlabelled; the
+same index its loss ignores). Ours is void's channel (id 0, the label the loss ignores): a cell whose
+row is exactly uniform (never observed: the accumulator writes 1/C there) or whose argmax is void gets
+void's one-hot, any other cell the one-hot of its argmax. "probabilities" (default) feeds the map.
+
 The loss is SSCNav's: per-cell cross-entropy over the cells whose truth is not `ignore_label`
 (train_cmplt.py: CrossEntropyLoss(ignore_index=num_channels - 1), its "unknown" channel; ours is
 void, id 0). params/state: {"stem", "down1".."down4", "up1".."up5", "top", "head"}, each stage
@@ -65,6 +72,7 @@ TOP = (3, 2, 1, 1)                        # kernel, stride, padding, output padd
 DOWNSAMPLING = 8
 LEAKY_SLOPE = 0.01
 RESIDUAL_BN_INITS = {"one": 1.0, "zero": 0.0}  # residual_bn_init -> each block's last BN starting scale
+INPUT_ENCODINGS = ("probabilities", "one_hot_unknown")
 
 
 def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int = 0, output_padding: int = 0) -> Layer:
@@ -240,6 +248,14 @@ def sscnav_network(num_classes: int, width: float = 1.0, last_scale: float = 1.0
     return stages
 
 
+def one_hot_unknown(maps, unknown: int):
+    """(B, H, W, C) probabilities -> (B, H, W, C) one-hot of each cell's argmax, channel `unknown` where
+    the row is exactly uniform (a cell never observed), SSCNav's input encoding."""
+    observed = jnp.max(maps, -1) > jnp.min(maps, -1)
+    label = jnp.where(observed, jnp.argmax(maps, -1), unknown)
+    return jax.nn.one_hot(label, maps.shape[-1], dtype=maps.dtype)
+
+
 def ignore_label_cross_entropy(logits, labels, ignore: int):
     """Mean over the cells whose label is not `ignore` of -log softmax(logits)[label] (0 if none)."""
     log_probs = jax.nn.log_softmax(logits.astype(jnp.float32), -1)
@@ -251,6 +267,8 @@ def ignore_label_cross_entropy(logits, labels, ignore: int):
 def build(config: dict, *, ignore_label: int) -> Model:
     name, classes = config["name"], config["num_classes"]
     stages = sscnav_network(classes, config["width"], RESIDUAL_BN_INITS[config["residual_bn_init"]])
+    encode = (lambda maps: one_hot_unknown(maps, ignore_label)) if config["input_encoding"] == "one_hot_unknown" \
+        else (lambda maps: maps)
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
@@ -263,7 +281,7 @@ def build(config: dict, *, ignore_label: int) -> Model:
 
     def apply(params, state, maps, *, train: bool):
         check_maps(name, maps, classes)
-        new_state, y = {}, maps
+        new_state, y = {}, encode(maps)
         for stage, parts in stages:
             new_state[stage] = {}
             for part, module in parts:

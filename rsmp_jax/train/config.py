@@ -11,8 +11,9 @@ A config file in experiments/ defines `get_config(arg)` returning plain data, lo
      "train": {"batch_size": 8, "epochs": 4, "learning_rate": 2e-4, "seed": 0,
                "checkpoint_every": 100, "log_every": 10, "eval_batch_size": 32}}
 
-The train section may also hold the optional keys of OPTIONAL ("beta1", "lr_decay_per_epoch";
-rsmp_jax.train.optim: absent means Adam's b1 = 0.9 and a constant rate, as before they existed, so a
+The train section may also hold the optional keys of OPTIONAL ("beta1", "lr_decay_per_epoch",
+"weight_decay", "poly_power"; rsmp_jax.train.optim: absent means Adam's b1 = 0.9, no weight decay and a
+constant rate, as before they existed, so a
 config without them, and its run directory, is unchanged). Unknown sections or keys (outside
 "model", whose keys the model registry checks) raise UserError, and so do values out of range:
 optional ones, and those of `LIMITS` (learning rate finite and > 0, counts >= 1, seed >= 0,
@@ -35,7 +36,9 @@ SCHEMA = {
 # section -> key -> (predicate on the value, what a valid value is); absent keys take optim.TRAIN_DEFAULTS
 OPTIONAL = {
     "train": {"beta1": (lambda v: 0 <= v < 1, "a number in [0, 1)"),
-              "lr_decay_per_epoch": (lambda v: 0 < v <= 1, "a number in (0, 1]")},
+              "lr_decay_per_epoch": (lambda v: 0 < v <= 1, "a number in (0, 1]"),
+              "weight_decay": (lambda v: 0 <= v < 1, "a number in [0, 1)"),
+              "poly_power": (lambda v: 0 <= v <= 10, "a number in [0, 10] (0: no poly decay)")},
 }
 
 LIMITS = {  # key -> (test, what it must be)

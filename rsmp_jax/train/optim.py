@@ -10,7 +10,10 @@
 A config's train section may set "beta1" (Adam's b1, default 0.9) and "lr_decay_per_epoch" (the
 rate is multiplied by it after every epoch, PyTorch's ExponentialLR stepped once per epoch; default
 1.0, a constant rate). The paper protocol uses the released code's values, 0.5 and 0.99
-(jws39/semantic-map-prediction: train_options.py, pytorch_utils/base_trainer.py).
+(jws39/semantic-map-prediction: train_options.py, pytorch_utils/base_trainer.py). SSCNav's recipe
+(real-stanford/SSCNav train_cmplt.py, variant `sscnav_recipe`) adds "weight_decay" (PyTorch Adam's:
+wd * param added to the gradient before the moments, every parameter; default 0) and "poly_power"
+(the rate times (1 - count / total_steps) ** power over the whole run; default 0, no poly decay).
 
 Each rule is written for one array and lifted to pytrees with `jax.tree.map`; a gradient tree whose
 structure differs from the state's is an error, never a silent broadcast.
@@ -39,7 +42,7 @@ def _check_same_structure(grads, reference, what: str) -> None:
         raise ValueError(f"gradient tree does not match the {what}: got {got}, expected {want}")
 
 
-TRAIN_DEFAULTS = {"beta1": 0.9, "lr_decay_per_epoch": 1.0}
+TRAIN_DEFAULTS = {"beta1": 0.9, "lr_decay_per_epoch": 1.0, "weight_decay": 0.0, "poly_power": 0.0}
 
 
 def epoch_decay(learning_rate: float, decay: float, steps_per_epoch: int) -> Callable:
@@ -52,10 +55,23 @@ def epoch_decay(learning_rate: float, decay: float, steps_per_epoch: int) -> Cal
     return schedule
 
 
+def poly_decay(learning_rate: float, total_steps: int, power: float) -> Callable:
+    """count (updates taken before this one) -> learning_rate * (1 - count / total_steps) ** power,
+    0 from total_steps on. SSCNav sets its rate after each update from the index of the batch just
+    done, so there every rate comes one update later (its first two updates both use learning_rate)."""
+
+    def schedule(count):
+        left = jnp.clip(1.0 - count.astype(jnp.float32) / total_steps, 0.0, 1.0)
+        return learning_rate * jnp.power(left, jnp.float32(power))
+
+    return schedule
+
+
 def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.999,
-         eps: float = 1e-8) -> GradientTransformation:
+         eps: float = 1e-8, weight_decay: float = 0.0) -> GradientTransformation:
     """Adam (Kingma & Ba 2015, Algorithm 1) with bias correction; updates are to be added to params.
-    learning_rate: a number, or a function of the number of updates taken before this one."""
+    learning_rate: a number, or a function of the number of updates taken before this one;
+    weight_decay: PyTorch Adam's L2 term, g + weight_decay * param in place of g (needs params)."""
     rate = learning_rate if callable(learning_rate) else (lambda count: learning_rate)
 
     def init(params) -> AdamState:
@@ -63,8 +79,12 @@ def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.9
         return AdamState(jnp.zeros((), jnp.int32), jax.tree.map(zeros, params), jax.tree.map(zeros, params))
 
     def update(grads, state: AdamState, params=None):
-        del params
         _check_same_structure(grads, state.mu, "optimizer state")
+        if weight_decay:
+            if params is None:
+                raise ValueError("adam with weight_decay needs params in update")
+            _check_same_structure(params, state.mu, "optimizer state")
+            grads = jax.tree.map(lambda g, p: g + weight_decay * p, grads, params)
         count = state.count + 1
         mu = jax.tree.map(lambda m, g: b1 * m + (1 - b1) * g, state.mu, grads)
         nu = jax.tree.map(lambda v, g: b2 * v + (1 - b2) * jnp.square(g), state.nu, grads)
@@ -80,13 +100,30 @@ def adam(learning_rate: Union[float, Callable], b1: float = 0.9, b2: float = 0.9
     return GradientTransformation(init, update)
 
 
+def product(*schedules: Callable) -> Callable:
+    """count -> the product of the schedules' rates (each written for a base rate of 1)."""
+
+    def schedule(count):
+        rate = jnp.float32(1.0)
+        for factor in schedules:
+            rate = rate * factor(count)
+        return rate
+
+    return schedule
+
+
 def from_train_config(train: dict, steps_per_epoch: int) -> GradientTransformation:
-    """Adam of a config's train section: "learning_rate", optional "beta1" and "lr_decay_per_epoch"."""
+    """Adam of a config's train section: "learning_rate", optional "beta1", "lr_decay_per_epoch",
+    "weight_decay" and "poly_power" (its total is train["epochs"] * steps_per_epoch); the decays multiply."""
     options = {**TRAIN_DEFAULTS, **{k: train[k] for k in TRAIN_DEFAULTS if k in train}}
-    rate = train["learning_rate"]
+    decays = []
     if options["lr_decay_per_epoch"] != 1.0:
-        rate = epoch_decay(rate, options["lr_decay_per_epoch"], steps_per_epoch)
-    return adam(rate, b1=options["beta1"])
+        decays.append(epoch_decay(1.0, options["lr_decay_per_epoch"], steps_per_epoch))
+    if options["poly_power"]:
+        decays.append(poly_decay(1.0, train["epochs"] * steps_per_epoch, options["poly_power"]))
+    base = train["learning_rate"]
+    rate = (lambda count: base * product(*decays)(count)) if decays else base
+    return adam(rate, b1=options["beta1"], weight_decay=options["weight_decay"])
 
 
 def apply_updates(params, updates):
