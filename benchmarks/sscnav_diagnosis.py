@@ -2,11 +2,11 @@
 weights move, the training loss and the class histogram of the predictions on val, for SSCNav as
 the cpu protocol trains it and for SSCNav's own recipe and its remedies (issue 32).
 
-    .venv/bin/python benchmarks/sscnav_diagnosis.py [--steps 100] [--data data/maps/cpu]
+    .venv/bin/python benchmarks/sscnav_diagnosis.py [--maps 1200] [--data data/maps/cpu]
         [--variants faithful,zero_init,recipe,...] [--out experiments/results/sscnav]
 
-Each setup starts from the same key and trains `--steps` steps on the cpu train split (its own
-batch size, the same batch order as `rsmp train` for seed 0), then is scored on the whole val
+Each setup starts from the same key and trains on the first `--maps` maps of the cpu train split
+(its own batch size, so --maps / batch size steps, in the batch order of `rsmp train` for seed 0), then is scored on the whole val
 split. All setups share one model (width 0.25, probability input) and one compiled gradient per
 batch size: the recipe's one-hot input is computed from the batch before the network
 (rsmp_jax.models.sscnav.one_hot_unknown, what `input_encoding: one_hot_unknown` does inside apply)
@@ -30,7 +30,7 @@ from rsmp_jax.data.dataset import open_split
 from rsmp_jax.eval.metrics import confusion_matrix, scores
 from rsmp_jax.files import write_text
 from rsmp_jax.models import build_model
-from rsmp_jax.models.sscnav import RESIDUAL_BN_INITS, one_hot_unknown
+from rsmp_jax.models.sscnav import RESIDUAL_BN_INITS, one_hot_unknown, sscnav_network
 from rsmp_jax.train.optim import adam, apply_updates, from_train_config, poly_decay, product
 from rsmp_jax.train.step import global_norm
 
@@ -91,9 +91,10 @@ def stage_norms(tree) -> dict:
     return {stage: global_norm(sub) for stage, sub in tree.items() if jax.tree.leaves(sub)}
 
 
-def run_setup(name, model, grad_fn, forward, train, val, steps, key):
+def run_setup(name, model, grad_fn, forward, train, val, maps, key):
     encoding, init_kind, settings, warmup = SETUPS[name]
     batch_size = settings["batch_size"]
+    steps = maps // batch_size
     encode = (lambda m: one_hot_unknown(jnp.asarray(m), VOID)) if encoding == "one_hot_unknown" else jnp.asarray
     params, state = model.init(key, (64, 64, 27))
     params = init_params(params, init_kind, jax.random.fold_in(key, 1))
@@ -130,13 +131,15 @@ def run_setup(name, model, grad_fn, forward, train, val, steps, key):
 
 
 def report(results: list, machine: str, command: str) -> str:
-    stages = list(results[0]["start_norm"])
+    stages = [stage for stage, _ in sscnav_network(27) if stage in results[0]["start_norm"]]  # input to output
     lines = ["# SSCNav: why it does not train within the cpu budget (issue 32)", "",
              f"Command: `{command}`", f"Machine: {machine}", "",
-             "## Gradient norm per stage (L2 over the stage's parameters), at step 1 and at the last step", "",
+             "## Gradient norm per stage (L2 over the stage's parameters) along the run", "",
              "| setup | step | " + " | ".join(stages) + " |", "|---|---:|" + "---:|" * len(stages)]
     for r in results:
-        for step in (min(r["grad_norm"], key=int), max(r["grad_norm"], key=int)):
+        for step in sorted(r["grad_norm"]):
+            if step not in (1, 10, 50) and step != max(r["grad_norm"]):
+                continue
             g = r["grad_norm"][step]
             lines.append(f"| {r['setup']} | {step} | " + " | ".join(f"{g[s]:.3g}" for s in stages) + " |")
     lines += ["", "## How far each stage moved: norm of (params - init) / norm of init, at the last step", "",
@@ -146,14 +149,16 @@ def report(results: list, machine: str, command: str) -> str:
         lines.append(f"| {r['setup']} | " + " | ".join(
             f"{m[last][s] / max(r['start_norm'][s], 1e-12):.3g}" for s in stages) + " |")
     lines += ["", "## Training loss (cross-entropy ignoring void; mean over windows of steps) and val", "",
-              "| setup | input | init | opt | maps | loss 1-10 | loss mid | loss last 10 | val mIoU all | val mIoU unobs. "
-              "| predicted free space | predicted void | train s |", "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| setup | input | init | opt | maps | loss, steps 1-10 | loss by quarter of the run | loss, last 10 steps "
+              "| val mIoU all | val mIoU unobs. | predicted free space | predicted void | train s |",
+              "|---|---|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
     for r in results:
-        loss, n = r["loss"], len(r["loss"])
+        loss = r["loss"]
         opt = f"lr {r['learning_rate']:g}, B {r['batch_size']}" + (", wd, poly" if "poly_power" in r else "") + \
             (f", warm-up {r['warmup']}" if r["warmup"] else "")
+        quarters = " / ".join(f"{np.mean(q):.3f}" for q in np.array_split(loss, 4))
         lines.append(f"| {r['setup']} | {r['input']} | {r['init']} | {opt} | {r['maps']} | {np.mean(loss[:10]):.3f} | "
-                     f"{np.mean(loss[n // 2 - 5:n // 2 + 5]):.3f} | {np.mean(loss[-10:]):.3f} | "
+                     f"{quarters} | {np.mean(loss[-10:]):.3f} | "
                      f"{100 * r['val_mIoU_all']:.2f} | {100 * r['val_mIoU_unobserved']:.2f} | "
                      f"{100 * r['predicted_fraction'][FREE_SPACE]:.1f} % | {100 * r['predicted_fraction'][VOID]:.1f} % | "
                      f"{r['train_s']:.0f} |")
@@ -169,7 +174,7 @@ def report(results: list, machine: str, command: str) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="data/maps/cpu")
-    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--maps", type=int, default=1200, help="training maps per setup")
     parser.add_argument("--variants", default=",".join(SETUPS))
     parser.add_argument("--out", default="experiments/results/sscnav")
     args = parser.parse_args()
@@ -189,7 +194,7 @@ def main() -> None:
     forward = jax.jit(lambda p, s, m: jnp.argmax(model.apply(p, s, m, train=False)[0], -1))
     results = []
     for name in names:
-        results.append(run_setup(name, model, grad_fn, forward, train, val, args.steps, jax.random.PRNGKey(0)))
+        results.append(run_setup(name, model, grad_fn, forward, train, val, args.maps, jax.random.PRNGKey(0)))
         r = results[-1]
         print(f"{name}: loss {np.mean(r['loss'][:10]):.3f} -> {np.mean(r['loss'][-10:]):.3f}, val mIoU "
               f"{100 * r['val_mIoU_all']:.2f} / {100 * r['val_mIoU_unobserved']:.2f}, {r['train_s']:.0f} s", flush=True)
@@ -197,7 +202,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average "
                f"{os.getloadavg()[0]:.1f} at the end, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    command = f"benchmarks/sscnav_diagnosis.py --steps {args.steps} --variants {','.join(names)}"
+    command = f"benchmarks/sscnav_diagnosis.py --maps {args.maps} --variants {','.join(names)}"
     write_text(out / "diagnosis.md", report(results, machine, command))
     write_text(out / "diagnosis.json", json.dumps({"command": command, "machine": machine, "results": results}, indent=1))
 

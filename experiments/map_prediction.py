@@ -6,7 +6,8 @@ Variants: the paper's rows m0..m5, `m5_lambda<l>` for the lambda sweep (Table 2)
 `m5_released` (M5 with the released code's relationship-layer body, a row of Table 1), `sscnav`,
 `sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation),
 `sscnav_recipe` (SSCNav with its released code's input encoding, optimiser and batch size:
-VARIANT_OPTIMISERS) and `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
+VARIANT_OPTIMISERS), `sscnav_recipe_zero_init` (the same, zero-initialised residual BNs) and
+`no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
 Protocols:
@@ -79,6 +80,8 @@ VARIANTS = {
     # SSCNav trained as its released code trains it (docs/models.md, differences row 13): its input
     # encoding here, its optimiser in VARIANT_OPTIMISERS
     "sscnav_recipe": {"name": "sscnav", "input_encoding": "one_hot_unknown"},
+    # the same with our zero-initialised residual BNs (the remedy docs/models.md measures)
+    "sscnav_recipe_zero_init": {"name": "sscnav", "input_encoding": "one_hot_unknown", "residual_bn_init": "zero"},
 }
 
 # SSCNav's optimiser (real-stanford/SSCNav train_cmplt.py and configs/config.json): Adam lr 1e-3 with
@@ -88,7 +91,7 @@ VARIANTS = {
 SSCNAV_OPTIMISER = {"batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}
 
 # variant -> its own optimiser settings (the others take the protocol's)
-VARIANT_OPTIMISERS = {"sscnav_recipe": SSCNAV_OPTIMISER}
+VARIANT_OPTIMISERS = {"sscnav_recipe": SSCNAV_OPTIMISER, "sscnav_recipe_zero_init": SSCNAV_OPTIMISER}
 
 
 def make_config(protocol: str, variant: str) -> dict:
@@ -158,6 +161,7 @@ TABLES = {
             ("SSCNav, zero-init", "sscnav_zero_init", "the same, each block's last BN starting at 0 (ours)", None),
             # no paper figures: SSCNav with its own input encoding, optimiser and batch (its train_cmplt.py)
             ("SSCNav, its recipe", "sscnav_recipe", "the same net, SSCNav's one-hot input, Adam 1e-3 + wd, poly, batch 4", None),
+            ("SSCNav, its recipe, zero-init", "sscnav_recipe_zero_init", "SSCNav's recipe, each block's last BN at 0 (ours)", None),
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],
@@ -166,7 +170,9 @@ TABLES = {
                       ("the same with SSCNav zero-init",
                        [("m5", "m0"), ("m0", "sscnav_zero_init"), ("sscnav_zero_init", "no_prediction")]),
                       ("the same with SSCNav's recipe",
-                       [("m5", "m0"), ("m0", "sscnav_recipe"), ("sscnav_recipe", "no_prediction")])],
+                       [("m5", "m0"), ("m0", "sscnav_recipe"), ("sscnav_recipe", "no_prediction")]),
+                      ("the same with SSCNav's recipe, zero-init",
+                       [("m5", "m0"), ("m0", "sscnav_recipe_zero_init"), ("sscnav_recipe_zero_init", "no_prediction")])],
         "deterministic": ("no_prediction",),
     },
 }

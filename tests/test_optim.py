@@ -98,12 +98,13 @@ def test_paper_protocol_has_the_released_optimiser_and_the_others_do_not():
     assert not {"weight_decay", "poly_power"} & (set(cpu) | set(smoke) | set(paper))
 
 
-@pytest.mark.parametrize("protocol", ["cpu", "paper"])
-def test_sscnav_recipe_has_sscnavs_optimiser_and_the_protocols_epochs(protocol):
+@pytest.mark.parametrize("protocol,variant,base", [("cpu", "sscnav_recipe", "sscnav"), ("paper", "sscnav_recipe", "sscnav"),
+                                                   ("cpu", "sscnav_recipe_zero_init", "sscnav_zero_init")])
+def test_sscnav_recipe_has_sscnavs_optimiser_and_the_protocols_epochs(protocol, variant, base):
     """SSCNav's train_cmplt.py / config.json: Adam lr 1e-3, weight decay 1e-6, poly 0.9, batch 4; none
     of the protocol's own optimiser keys (the paper protocol's beta1 0.5 and per-epoch decay)."""
-    recipe = load_config(f"experiments/{protocol}.py:sscnav_recipe")
-    base = load_config(f"experiments/{protocol}.py:sscnav")
+    recipe = load_config(f"experiments/{protocol}.py:{variant}")
+    base = load_config(f"experiments/{protocol}.py:{base}")
     assert {k: recipe["train"][k] for k in ("batch_size", "learning_rate", "weight_decay", "poly_power")} == {
         "batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}
     assert not {"beta1", "lr_decay_per_epoch"} & set(recipe["train"])
