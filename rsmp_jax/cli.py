@@ -10,6 +10,7 @@ The stages, in the order data flows through them (each command's --help says mor
   knockout                     a trained model scored with its relationship modules switched off
   ablation, tables             every run of the paper's Tables 1-3, and the tables
   nav                          the navigation system: collect images, train heads, run closed loop
+  objectnav                    object-goal navigation in the houses with predicted maps (episodes, run, report)
 
 Bad input is reported in one line, exit code 2; a full disk in one line, exit code 1.
 Docs: docs/*.md of the repository.
@@ -32,6 +33,7 @@ COMMAND_MODULES = (
     "rsmp_jax.eval.commands",
     "rsmp_jax.campaign.commands",
     "rsmp_jax.nav.commands",
+    "rsmp_jax.objectnav.commands",
 )
 
 

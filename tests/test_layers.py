@@ -4,10 +4,10 @@ Every import of every module under rsmp_jax/ is read from its source (function-l
 and resolved to the module it names. A module may import its own package, or a layer below its own.
 The order, lowest first (also in docs/conventions.md):
 
-    root < sim < mapping < data < nn < graph < models < train < eval | nav < campaign < commands < cli
+    root < sim < mapping < data < nn < graph < models < train < eval | nav < campaign | objectnav < commands < cli
 
 root: the modules at the package root beside cli.py (errors, files, configs, workers, classes,
-frames); eval | nav: beside each other, neither imports the other; commands: every
+frames); eval | nav and campaign | objectnav: beside each other, neither imports the other; commands: every
 */commands.py, which only cli.py imports. No module takes part in an import cycle.
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "rsmp_jax"
 LAYERS = (("root",), ("sim",), ("mapping",), ("data",), ("nn",), ("graph",), ("models",), ("train",),
-          ("eval", "nav"), ("campaign",), ("commands",), ("cli",))
+          ("eval", "nav"), ("campaign", "objectnav"), ("commands",), ("cli",))
 RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
 
 

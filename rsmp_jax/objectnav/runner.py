@@ -1,0 +1,126 @@
+"""An output folder of rows x episodes, resumable: nothing finished is lost on a kill.
+
+    run_folder(config, out, rows=None, progress=True)   # `rsmp objectnav run`; again = resume
+    resume_folder(out)                                   # `rsmp objectnav resume`: the folder's own settings
+
+OUT/run.json holds the config (with the rows) the folder was started with; a later run with other
+settings is refused (UserError naming the first difference). Each finished episode is one record,
+OUT/records/<row>/<episode id>.json, written atomically (rsmp_jax.files), so a kill loses at most the
+episodes in flight and a re-run skips the finished ones. Episodes go house by house (one scene
+generation a house), every row of an episode before the next episode, so a partial folder has the
+same episodes for every row. The folder's lock (rsmp_jax.locks) keeps a second writer out.
+Row specs (plain strings): "partial", "oracle", "shipped", "run:DIR", "ensemble:DIR,DIR,...".
+"""
+
+import json
+from pathlib import Path
+
+from tqdm import tqdm
+
+from rsmp_jax.configs import first_difference
+from rsmp_jax.errors import UserError
+from rsmp_jax.files import check_writable, make_folder, write_json
+from rsmp_jax.locks import hold
+
+SETTINGS = "run.json"
+
+
+def episode_list_path(config: dict, split: str) -> Path:
+    return Path(config["episode_lists"]["folder"]) / f"{split}.json"
+
+
+def parse_row(name: str, spec: str, agent: dict):
+    """A row spec -> rsmp_jax.objectnav.agent.Row (model rows load their predictor)."""
+    from rsmp_jax.mapping.config import MapConfig
+    from rsmp_jax.objectnav.agent import Row
+    from rsmp_jax.objectnav.predictors import load_predictor
+
+    kind, _, where = spec.partition(":")
+    if kind in ("partial", "oracle") and not where:
+        return Row(name, kind)
+    sources = {"shipped": [None], "run": [where], "ensemble": where.split(",")}.get(kind)
+    if sources is None or (kind != "shipped" and not all(sources)) or (kind == "shipped" and where):
+        raise UserError(f"row {name}={spec}: expected partial, oracle, shipped, run:DIR or ensemble:DIR,DIR,...")
+    map_shape = MapConfig().map_shape + (27,)
+    _, predict = load_predictor(sources, map_shape)
+    weight = agent["uncertainty_weight"] if kind == "ensemble" else 0.0
+    return Row(name, "model", predict, weight)
+
+
+def claim(out: Path, settings: dict) -> None:
+    path = out / SETTINGS
+    if path.is_file():
+        try:
+            recorded = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise UserError(f"{path}: not readable JSON ({err}); restore it or choose another --out") from None
+        if recorded != settings:
+            raise UserError(f"{out}: started with other settings ({first_difference(recorded, settings, ('there', 'now'))}); "
+                            "use the same, `rsmp objectnav resume`, or another --out")
+    else:
+        write_json(path, settings)
+
+
+def record_path(out: Path, row: str, episode_id: str) -> Path:
+    return out / "records" / row / f"{episode_id}.json"
+
+
+def run_folder(config: dict, out, progress: bool = True) -> int:
+    """Run every (episode, row) of `config` not yet in `out`; -> episodes run now."""
+    from rsmp_jax.mapping.config import MapConfig
+    from rsmp_jax.objectnav.agent import run_episode
+    from rsmp_jax.objectnav.episodes import read_episodes
+    from rsmp_jax.sim.generate import generate_scene
+    from rsmp_jax.sim.render import Camera
+
+    out = Path(out)
+    check_writable(out, "--out", folder=True)
+    episodes, _ = read_episodes(episode_list_path(config, config["split"]))
+    episodes = [e for e in episodes if e["split"] == config["split"]][:config["episodes"]]
+    map_config = MapConfig(**config["mapping"])
+    make_folder(out)
+    with hold(out, "objectnav output folder"):
+        claim(out, config)
+        todo = [(e, name) for e in episodes for name in config["rows"]
+                if not record_path(out, name, e["id"]).is_file()]
+        if not todo:
+            return 0
+        rows = {name: parse_row(name, spec, config["agent"]) for name, spec in config["rows"].items()}
+        scenes = {}
+        for episode, name in tqdm(todo, desc=f"objectnav {config['name']}", unit="episode", disable=not progress):
+            if episode["scene_seed"] not in scenes:
+                scenes = {episode["scene_seed"]: generate_scene(episode["scene_seed"])}
+            record = run_episode(scenes[episode["scene_seed"]], episode, rows[name], config["agent"], config["rules"],
+                                 map_config, Camera())
+            write_json(record_path(out, name, episode["id"]), record)
+    return len(todo)
+
+
+def resume_folder(out, progress: bool = True) -> int:
+    path = Path(out) / SETTINGS
+    if not path.is_file():
+        raise UserError(f"{out}: no {SETTINGS} (not an objectnav output folder); start it with `rsmp objectnav run`")
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise UserError(f"{path}: not readable JSON ({err})") from None
+    return run_folder(config, out, progress)
+
+
+def read_records(out) -> tuple:
+    """-> (config, {row: [records in the episode list's order]}) of an output folder."""
+    out = Path(out)
+    path = out / SETTINGS
+    if not path.is_file():
+        raise UserError(f"{out}: no {SETTINGS} (not an objectnav output folder)")
+    config = json.loads(path.read_text())
+    records = {}
+    for row in config["rows"]:
+        found = []
+        for file in sorted((out / "records" / row).glob("*.json")):
+            try:
+                found.append(json.loads(file.read_text()))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+                raise UserError(f"{file}: not readable JSON ({err}); delete it and resume to run it again") from None
+        records[row] = found
+    return config, records
