@@ -25,14 +25,16 @@ AGENT = dict(
     look_around=0,           # left turns at the start
     confirm_p=0.5,           # an observed cell is the target when its accumulated probability reaches this
     stop_m=0.8,              # stop when a seen target cell is this close (the rule's success_m is 1.0)
-    goal_p=0.3,              # a predicted (unobserved) cell is a goal candidate from this score
+    goal_p=0.2,              # a predicted (unobserved) cell is a goal candidate from this score
     distance_weight=0.05,    # score lost per metre of path to a candidate
     uncertainty_weight=1.0,  # ensemble rows: score = mean + this * std of the target's probability
     suppress_m=1.0,          # predicted candidates this close to where the agent stood unseen are dropped
     occupied_observed=0.5,   # occupancy 1 - p(free) from which an observed cell is an obstacle
     occupied_predicted=0.7,  # ... a predicted (unobserved) cell
     inflate_m=0.2,           # obstacles grown by this for planning (agent radius 0.18 m)
-    frontier_min_m=0.5,      # frontiers nearer than this are taken only when there is no other
+    frontier_min_m=1.0,      # frontiers nearer than this are taken only when there is no other
+    visited_m=1.0,           # cells this close to where the agent stood count as explored (the floor within
+                             # ~1.25 m of the camera is never in view)
     lookahead_m=0.5,         # the path point the agent steers towards
 )
 

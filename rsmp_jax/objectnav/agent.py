@@ -34,7 +34,7 @@ from rsmp_jax.frames import camera_to_body
 from rsmp_jax.objectnav import canvas
 from rsmp_jax.objectnav.episodes import scene_cell, target_distance
 from rsmp_jax.objectnav.geodesic import distance_field, path_from
-from rsmp_jax.objectnav.goals import choose_goal, free_space
+from rsmp_jax.objectnav.goals import Goal, choose_goal, free_space
 from rsmp_jax.objectnav.metrics import spl
 from rsmp_jax.sim.agent import navigable
 from rsmp_jax.sim.render import render
@@ -134,7 +134,7 @@ def run_episode(scene, episode: dict, row: Row, settings: dict, rules: dict, map
     pred = np.zeros(shape + (3,), np.float32)
     cover = np.zeros(shape, np.float32)
     oracle = canvas.true_map(scene, target, origin, map_config) if row.kind == "oracle" else None
-    bumps, suppressed, refused = np.zeros(shape, bool), np.zeros(shape, bool), {}
+    bumps, suppressed, refused, memory = np.zeros(shape, bool), np.zeros(shape, bool), {}, {}
     cam = {"intrinsics": camera.intrinsics().astype(np.float32),
            "cam_to_body": np.asarray(camera_to_body(camera.height_m, camera.pitch), np.float32)}
     pose = np.asarray(episode["start"], float)
@@ -157,8 +157,8 @@ def run_episode(scene, episode: dict, row: Row, settings: dict, rules: dict, map
         seconds["predict"] += time.perf_counter() - tic
         tic = time.perf_counter()
         belief = BELIEFS[row.kind](free, seen_target, observed, pred, cover, row, oracle)
-        action = decide(pose, t, belief, bumps, suppressed, refused.get(position_key(pose), frozenset()), origin,
-                        settings, rules, map_config, kinds)
+        action = decide(pose, t, belief, bumps, suppressed, refused.get(position_key(pose), frozenset()), memory,
+                        origin, settings, rules, map_config, kinds)
         seconds["plan"] += time.perf_counter() - tic
         if action == "stop":
             stopped = True
@@ -186,26 +186,32 @@ def run_episode(scene, episode: dict, row: Row, settings: dict, rules: dict, map
             "seconds": {k: round(v, 4) for k, v in seconds.items()}}
 
 
-def decide(pose, t, belief, bumps, suppressed, refused, origin, settings, rules, map_config, kinds) -> str:
-    """The next action from a row's belief; updates `suppressed` (predicted goals reached in vain) and
-    counts goal kinds."""
+def decide(pose, t, belief, bumps, suppressed, refused, memory, origin, settings, rules, map_config, kinds) -> str:
+    """The next action from a row's belief; updates `suppressed` (predicted goals reached in vain),
+    memory["goal"] (the goal of the last step), memory["visited"] (cells within visited_m of where the
+    agent has been, explored for the frontiers) and counts goal kinds."""
     if t < settings["look_around"]:
         return "left"
     cell_m = map_config.resolution
     agent = canvas.to_cell(origin, pose[:2], map_config)
     free_p, target_p, seen, known, score = belief
+    rr, cc = np.ogrid[:seen.shape[0], :seen.shape[1]]
+    around = np.hypot(rr - agent[0], cc - agent[1]) * cell_m
+    visited = memory.setdefault("visited", np.zeros(seen.shape, bool))
+    visited |= around <= settings["visited_m"]
     if score is not None:  # a predicted goal the agent stands by without seeing the target is dropped
-        rr, cc = np.ogrid[:score.shape[0], :score.shape[1]]
-        suppressed |= (np.hypot(rr - agent[0], cc - agent[1]) * cell_m <= settings["suppress_m"]) & ~seen
+        suppressed |= (around <= settings["suppress_m"]) & ~seen
     for inflate_m in (settings["inflate_m"], 0.0):  # boxed in by the inflated obstacles: try without
         free = free_space(free_p, seen, known, bumps, agent, {**settings, "inflate_m": inflate_m}, cell_m)
         source = np.zeros_like(free)
         source[agent] = True
         reach, predecessors = distance_field(free, source, cell_m, with_predecessors=True)
-        goal = choose_goal(target_p, seen, score, suppressed, free, reach, agent, settings, cell_m)
+        goal = choose_goal(target_p, seen, score, suppressed, free, reach, agent, settings, cell_m,
+                           memory.get("goal", Goal("none")), seen | visited)
         if goal.kind != "none":
             break
     kinds[goal.kind] = kinds.get(goal.kind, 0) + 1
+    memory["goal"] = goal
     if goal.kind == "stop":
         return "stop"
     if goal.kind == "none" or goal.cell == agent:

@@ -4,7 +4,9 @@ Inputs (canvas frame of rsmp_jax.objectnav.canvas, (S, S) cells of cell_m metres
   free_p, target_p (S, S) the believed probabilities of free space and of the target; observed (S, S) bool (seen by the camera, or everything for
   the oracle); known (S, S) bool (observed or covered by a prediction: where occupancy is read);
   score (S, S) float or None (the target's predicted probability, plus the ensemble's uncertainty
-  bonus, where a model row predicts); suppressed (S, S) bool (predicted goals visited in vain).
+  bonus, where a model row predicts); suppressed (S, S) bool (predicted goals visited in vain);
+  explored (S, S) bool (observed, or near where the agent has been: the camera never sees the floor
+  within ~1.25 m of itself, so that ring would stay a frontier for ever), which frontiers border.
 `free_space(...)` -> (S, S) bool cells the planner may cross: known cells whose occupancy
   1 - p(free_space) reaches the observed / predicted threshold are obstacles, like cells where the
   agent bumped; obstacles are inflated by `inflate_m`; the agent's own cell is always free.
@@ -12,7 +14,9 @@ Inputs (canvas frame of rsmp_jax.objectnav.canvas, (S, S) cells of cell_m metres
   target), "predicted" (go to where the prediction puts it), "frontier" (the nearest boundary
   between seen free space and the unseen, at least frontier_min_m away) or "none"; `cell` the
   cell to plan to (geodesic distances `reach` from the agent, rsmp_jax.objectnav.geodesic), and
-  `aim` the predicted target cell a "predicted" goal heads for.
+  `aim` the predicted target cell a "predicted" goal heads for. The `previous` goal is kept while it
+  holds (a frontier still a frontier and farther than lookahead_m, a predicted cell still a candidate),
+  so the agent does not dither between two goals as its map grows.
 """
 
 from dataclasses import dataclass
@@ -62,7 +66,8 @@ def nearest(reach: np.ndarray, mask: np.ndarray):
     return tuple(int(i) for i in best) if np.isfinite(cost[best]) else None
 
 
-def choose_goal(target_p, observed, score, suppressed, free, reach, agent_cell, settings: dict, cell_m: float) -> Goal:
+def choose_goal(target_p, observed, score, suppressed, free, reach, agent_cell, settings: dict, cell_m: float,
+                previous: Goal = Goal("none"), explored=None) -> Goal:
     stop_m = settings["stop_m"]
     seen_target = observed & (target_p >= settings["confirm_p"])
     if seen_target.any():
@@ -74,6 +79,9 @@ def choose_goal(target_p, observed, score, suppressed, free, reach, agent_cell, 
             return Goal("target", cell)
     if score is not None:
         candidates = (score >= settings["goal_p"]) & ~observed & ~suppressed
+        if previous.kind == "predicted" and candidates[previous.aim]:  # keep heading for it while it stands
+            candidates = np.zeros_like(candidates)
+            candidates[previous.aim] = True
         if candidates.any():
             # reach of a candidate: the nearest free cell within stop_m of it (a min filter of reach)
             near = cv2.erode(np.where(np.isfinite(reach), reach, 1e9).astype(np.float32), disc(stop_m / cell_m))
@@ -85,6 +93,8 @@ def choose_goal(target_p, observed, score, suppressed, free, reach, agent_cell, 
                 cell = nearest(reach, free & (distance_to(zone, cell_m) <= stop_m))
                 if cell is not None:
                     return Goal("predicted", cell, tuple(int(i) for i in aim))
-    edge = frontier(free, observed)
+    edge = frontier(free, observed if explored is None else explored)
+    if previous.kind == "frontier" and edge[previous.cell] and settings["lookahead_m"] <= reach[previous.cell] < np.inf:
+        return previous  # keep going to the frontier chosen before while it is one (no dithering between two)
     cell = nearest(reach, edge & (reach >= settings["frontier_min_m"])) or nearest(reach, edge)
     return Goal("frontier", cell) if cell is not None else Goal("none")
