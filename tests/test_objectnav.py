@@ -1,0 +1,118 @@
+"""Object-goal navigation (rsmp_jax.objectnav): SPL by hand, the planner against a slow Dijkstra, and
+one short episode end to end (camera -> accumulated map -> plan -> actions) in a hand-built room."""
+
+import heapq
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rsmp_jax.classes import ID
+from rsmp_jax.errors import UserError
+from rsmp_jax.mapping.config import MapConfig
+from rsmp_jax.objectnav.agent import Row, run_episode, steer
+from rsmp_jax.objectnav.episodes import read_episodes
+from rsmp_jax.objectnav.geodesic import distance_field, path_from
+from rsmp_jax.objectnav.metrics import spl, summarise
+from rsmp_jax.sim.materials import MATERIAL
+from rsmp_jax.sim.render import Camera
+from rsmp_jax.sim.scene import Scene
+
+RULES = dict(success_m=1.0, min_start_m=3.0, max_steps=40, agent_radius_m=0.18, forward_m=0.25, turn_deg=30)
+AGENT = dict(predict_every=10, look_around=0, confirm_p=0.5, stop_m=0.8, goal_p=0.2, distance_weight=0.05,
+             uncertainty_weight=1.0, suppress_m=1.0, occupied_observed=0.5, occupied_predicted=0.7, inflate_m=0.2,
+             frontier_min_m=1.0, visited_m=1.0, lookahead_m=0.5)
+
+
+def test_spl_by_hand():
+    assert spl(True, 2.2, 2.5) == pytest.approx(0.88)
+    assert spl(True, 2.2, 2.0) == 1.0       # never above 1
+    assert spl(False, 2.2, 2.5) == 0.0
+    s = summarise([{"success": True, "spl": 0.5, "final_m": 0.5, "steps": 10},
+                   {"success": False, "spl": 0.0, "final_m": 3.5, "steps": 30}])
+    assert s["success"]["mean"] == 0.5 and s["success"]["ci95"] == pytest.approx(1.96 * 0.5)
+
+
+def slow_dijkstra(free, source, cell_m):
+    h, w = free.shape
+    dist = np.full(free.shape, np.inf)
+    dist[source] = 0.0
+    heap = [(0.0, source)]
+    while heap:
+        d, (r, c) = heapq.heappop(heap)
+        if d > dist[r, c]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr or dc) and 0 <= rr < h and 0 <= cc < w and free[rr, cc]:
+                    if dr and dc and not (free[r + dr, c] and free[r, c + dc]):
+                        continue  # no corner cutting
+                    nd = d + cell_m * math.hypot(dr, dc)
+                    if nd < dist[rr, cc] - 1e-12:
+                        dist[rr, cc] = nd
+                        heapq.heappush(heap, (nd, (rr, cc)))
+    return dist
+
+
+def test_distance_field_matches_a_slow_dijkstra_and_paths_follow_it():
+    rng = np.random.default_rng(0)
+    free = rng.random((23, 31)) > 0.3
+    free[4, 5] = True
+    sources = np.zeros_like(free)
+    sources[4, 5] = True
+    field, predecessors = distance_field(free, sources, 0.1, with_predecessors=True)
+    np.testing.assert_allclose(field, slow_dijkstra(free, (4, 5), 0.1), atol=1e-9)
+    cell = np.unravel_index(np.argmax(np.where(np.isfinite(field), field, -1)), field.shape)
+    path = path_from(predecessors, cell)
+    assert path[0] == (4, 5) and path[-1] == tuple(cell)
+    steps = sum(0.1 * math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(path, path[1:]))
+    assert steps == pytest.approx(field[cell])
+
+
+def test_steer_turns_towards_the_waypoint_and_skips_refused_headings():
+    assert steer(np.array([0.0, 0.0, 0.0]), (1.0, 0.1), RULES) == "forward"
+    assert steer(np.array([0.0, 0.0, 0.0]), (0.0, 1.0), RULES) == "left"
+    assert steer(np.array([0.0, 0.0, 0.0]), (0.0, -1.0), RULES) == "right"
+    assert steer(np.array([0.0, 0.0, 0.0]), (1.0, 0.1), RULES, refused={0}) == "left"
+
+
+def room_with_a_chair():
+    """A 5 m x 2 m room (0.05 m cells, walls 0.1 m) with a 0.4 m chair whose near face is at x = 3.6 m."""
+    res, h, w = 0.05, 40, 100
+    labels = np.full((h, w), ID["free_space"], np.uint8)
+    heights = np.zeros((h, w), np.float32)
+    labels[:2], labels[-2:], labels[:, :2], labels[:, -2:] = (ID["structure"],) * 4
+    heights[labels == ID["structure"]] = 2.6
+    labels[16:24, 72:80], heights[16:24, 72:80] = ID["chair"], 0.9
+    material = np.full((h, w), MATERIAL["floor"], np.int32)
+    return Scene(labels=labels, heights=heights, material=material, resolution=res, seed=-1)
+
+
+@pytest.mark.parametrize("kind", ["partial", "oracle"])
+def test_one_short_episode_end_to_end(kind):
+    # Start at x = 0.41 m, 3.19 m before the chair, facing it: after 9 moves it is 0.94 m away (the agent stops
+    # from 0.8 m, +- a 0.1 m map cell), after 10 at 0.69 m: it stops there, so path 2.5 m, 10 forwards + stop =
+    # 11 actions, at x = 2.91 m, whose scene cell's centre 2.925 m is 0.70 m from the chair's first cells'
+    # centres (3.625 m): final 0.70 m, a success. Shortest (given): 2.2 m, so SPL = 2.2 / max(2.2, 2.5) = 0.88.
+    episode = {"id": "hand-0", "split": "val", "scene_seed": -1, "target": "chair", "start": [0.41, 1.0, 0.0],
+               "shortest_m": 2.2}
+    record = run_episode(room_with_a_chair(), episode, Row(kind, kind), AGENT, RULES, MapConfig(canvas_size=80),
+                         Camera(width=64, height=64))
+    assert record["stopped"] and record["success"]
+    assert record["steps"] == 11 and record["path_m"] == pytest.approx(2.5) and record["bumps"] == 0
+    assert record["final_m"] == pytest.approx(0.70)
+    assert record["spl"] == pytest.approx(0.88)
+    assert len(record["poses"]) == 11 and json.dumps(record)
+
+
+def test_a_bad_episode_list_is_one_user_error(tmp_path):
+    path = tmp_path / "episodes.json"
+    path.write_text(json.dumps({"episodes": [{"id": "x", "split": "train", "scene_seed": 1, "target": "chair",
+                                              "start": [0, 0, 0], "shortest_m": 1.0}]}))
+    with pytest.raises(UserError, match="episodes.json: episode 0"):
+        read_episodes(path)
+    path.write_text("{")
+    with pytest.raises(UserError, match="not a readable JSON"):
+        read_episodes(path)
