@@ -8,7 +8,7 @@ RUN    ?= runs/$(PROTOCOL)-$(word 2,$(subst :, ,$(CONFIG)))
 SPLIT  ?= test
 SHIPPED := rsmp_jax/pretrained
 
-.PHONY: setup demo test train eval nav bench clean-demo
+.PHONY: setup demo test train eval nav objectnav bench clean-demo
 
 setup: $(VENV)/.installed
 
@@ -73,6 +73,14 @@ ship: setup
 
 nav: setup
 	$(RSMP) nav all
+
+# Object-goal navigation with predicted maps (docs/objectnav.md) on a small default: 6 val episodes x
+# (no prediction, the shipped M5, the oracle), then its tables and figures in data/objectnav/small/report.
+# Resumes where a killed run stopped. OBJECTNAV=val or test for the full splits (minutes -> hours).
+OBJECTNAV ?= small
+objectnav: setup
+	$(RSMP) objectnav run --config experiments/objectnav.py:$(OBJECTNAV) --out data/objectnav/$(OBJECTNAV)
+	$(RSMP) objectnav report --out data/objectnav/$(OBJECTNAV)
 
 bench: setup
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
