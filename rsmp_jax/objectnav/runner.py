@@ -78,14 +78,13 @@ def run_folder(config: dict, out, progress: bool = True) -> int:
     episodes, _ = read_episodes(episode_list_path(config, config["split"]))
     episodes = [e for e in episodes if e["split"] == config["split"]][:config["episodes"]]
     map_config = MapConfig(**config["mapping"])
-    make_folder(out)
+    todo = [(e, name) for e in episodes for name in config["rows"] if not record_path(out, name, e["id"]).is_file()]
+    rows = {name: parse_row(name, spec, config["agent"]) for name, spec in config["rows"].items()} if todo else {}
+    make_folder(out)  # only once the episode list and every row's model have loaded
     with hold(out, "objectnav output folder"):
         claim(out, config)
-        todo = [(e, name) for e in episodes for name in config["rows"]
-                if not record_path(out, name, e["id"]).is_file()]
         if not todo:
             return 0
-        rows = {name: parse_row(name, spec, config["agent"]) for name, spec in config["rows"].items()}
         scenes = {}
         for episode, name in tqdm(todo, desc=f"objectnav {config['name']}", unit="episode", disable=not progress):
             if episode["scene_seed"] not in scenes:
