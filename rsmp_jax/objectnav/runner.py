@@ -3,8 +3,9 @@
     run_folder(config, out, rows=None, progress=True)   # `rsmp objectnav run`; again = resume
     resume_folder(out)                                   # `rsmp objectnav resume`: the folder's own settings
 
-OUT/run.json holds the config (with the rows) the folder was started with; a later run with other
-settings is refused (UserError naming the first difference). Each finished episode is one record,
+OUT/run.json holds the config (with the rows) of the folder; a later run with other rules, agent,
+mapping or episode lists, or another spec for a row already there, is refused (UserError naming the
+first difference); rows may be added (run.json then lists them all) and the episode count changed. Each finished episode is one record,
 OUT/records/<row>/<episode id>.json, written atomically (rsmp_jax.files), so a kill loses at most the
 episodes in flight and a re-run skips the finished ones. Episodes go house by house (one scene
 generation a house), every row of an episode before the next episode, so a partial folder has the
@@ -47,6 +48,11 @@ def parse_row(name: str, spec: str, agent: dict):
     return Row(name, "model", predict, weight)
 
 
+# What a record depends on: a folder refuses a config that differs here (rows may be added, and the
+# number of episodes and the config's name may change).
+RECORD_KEYS = ("split", "rules", "agent", "mapping", "episode_lists")
+
+
 def claim(out: Path, settings: dict) -> None:
     path = out / SETTINGS
     if path.is_file():
@@ -54,11 +60,14 @@ def claim(out: Path, settings: dict) -> None:
             recorded = json.loads(path.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
             raise UserError(f"{path}: not readable JSON ({err}); restore it or choose another --out") from None
-        if recorded != settings:
-            raise UserError(f"{out}: started with other settings ({first_difference(recorded, settings, ('there', 'now'))}); "
+        there = {k: recorded.get(k) for k in RECORD_KEYS}
+        there["rows"] = {k: v for k, v in recorded.get("rows", {}).items() if k in settings["rows"]}
+        here = {**{k: settings[k] for k in RECORD_KEYS}, "rows": {k: settings["rows"][k] for k in there["rows"]}}
+        if there != here:
+            raise UserError(f"{out}: started with other settings ({first_difference(there, here, ('there', 'now'))}); "
                             "use the same, `rsmp objectnav resume`, or another --out")
-    else:
-        write_json(path, settings)
+        settings = {**settings, "rows": {**recorded["rows"], **settings["rows"]}}
+    write_json(path, settings)
 
 
 def record_path(out: Path, row: str, episode_id: str) -> Path:
