@@ -30,6 +30,7 @@ from typing import Callable
 import numpy as np
 
 from rsmp_jax.classes import FREE_SPACE, ID, NUM_CLASSES
+from rsmp_jax.errors import UserError
 from rsmp_jax.frames import camera_to_body
 from rsmp_jax.objectnav import canvas
 from rsmp_jax.objectnav.episodes import scene_cell, target_distance
@@ -124,6 +125,9 @@ BELIEFS = {"partial": partial_belief, "model": model_belief, "oracle": oracle_be
 def run_episode(scene, episode: dict, row: Row, settings: dict, rules: dict, map_config, camera) -> dict:
     if row.kind not in BELIEFS:
         raise ValueError(f"row {row.name}: unknown kind {row.kind!r} (expected one of {', '.join(BELIEFS)})")
+    if not canvas.fits(scene, map_config):
+        raise UserError(f"episode {episode['id']}: the house ({scene.size_m[0]:.1f} x {scene.size_m[1]:.1f} m) does not "
+                        f"fit the {map_config.canvas_size}-cell canvas of {map_config.resolution} m (mapping.canvas_size)")
     seconds = dict.fromkeys(PHASES, 0.0)
     res, cell_m = scene.resolution, map_config.resolution
     nav = navigable(scene, rules["agent_radius_m"])
