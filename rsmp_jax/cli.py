@@ -11,16 +11,16 @@ The stages, in the order data flows through them (each command's --help says mor
   ablation, tables             every run of the paper's Tables 1-3, and the tables
   nav                          the navigation system: collect images, train heads, run closed loop
 
-Bad input is reported in one line, exit code 2; a full disk in one line, exit code 1.
+Bad input is reported in one line, exit code 2; a full disk (or file-size limit) in one line, exit code 1.
 Docs: docs/*.md of the repository.
 """
 
 import argparse
-import errno
 import importlib
 import sys
 
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import write_error
 
 # One module a stage, each exposing `register(subparsers)`: it adds its parsers with
 # `parser.set_defaults(run=fn)`, and `fn(args)` returns an exit code (or None for 0). Heavy imports
@@ -49,19 +49,17 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         code = args.run(args)
-    except UserError as err:
-        print(f"rsmp: error: {err}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("rsmp: interrupted", file=sys.stderr)
         return 130
-    except OSError as err:
-        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+    except OSError as err:  # a write outside rsmp_jax.files (a library's own file); every write there is one line
+        if err.filename is None or write_error(err, err.filename) is err:
             raise
-        # every write is atomic (rsmp_jax.files) and every command resumes: free space, run it again
-        print(f"rsmp: error: {err.filename or 'a file'}: {err.strerror}; free some space and run the same command "
-              "again (it resumes; nothing half-written is used)", file=sys.stderr)
-        return 1
+        print(f"rsmp: error: {write_error(err, err.filename)}", file=sys.stderr)
+        return write_error(err, err.filename).exit_code
+    except UserError as err:
+        print(f"rsmp: error: {err}", file=sys.stderr)
+        return err.exit_code
     return 0 if code is None else int(code)
 
 

@@ -6,7 +6,9 @@ with its own folder on `sys.path`, so configs can share a module beside them
 folders that each hold a `map_prediction.py` never see each other's (nor a module of that name imported from
 anywhere else). What comes back is plain JSON-able data; tuples become lists, as in
 a run directory's config.json. A missing file or attribute, or a KeyError / ValueError raised by
-get_config (an unknown name), is a UserError naming the spec; so is a file that is not valid Python.
+get_config (an unknown name), is a UserError naming the spec; so is a file that is not valid Python,
+and any other exception raised while the file runs or get_config does (an import of a missing
+module, a typo): one line naming the file, the line and the exception.
 """
 
 import importlib.util
@@ -35,6 +37,8 @@ def load_attribute(path, name: str):
         module_spec.loader.exec_module(module)
     except SyntaxError as err:
         raise UserError(f"{path}:{err.lineno}: not valid Python ({err.msg})") from None
+    except Exception as err:  # noqa: BLE001 - whatever the user's file raises is its error, in one line
+        raise UserError(raised_in(path, err)) from None
     finally:
         sys.path.pop(0)
         _forget_modules_from(folder, set(sys.modules) - before)
@@ -42,6 +46,17 @@ def load_attribute(path, name: str):
     if not hasattr(module, name):
         raise UserError(f"{path}: defines no {name}")
     return getattr(module, name)
+
+
+def raised_in(path, err: Exception, doing: str = "running it") -> str:
+    """'FILE:LINE: DOING raised TYPE: MESSAGE', LINE the deepest frame of the traceback in FILE."""
+    file, line = Path(path).resolve(), None
+    frame = err.__traceback__
+    while frame is not None:
+        if Path(frame.tb_frame.f_code.co_filename).resolve() == file:
+            line = frame.tb_lineno
+        frame = frame.tb_next
+    return f"{path}{'' if line is None else f':{line}'}: {doing} raised {type(err).__name__}: {err}"
 
 
 def _forget_modules_from(folder: Path, names) -> None:
@@ -61,8 +76,12 @@ def load_config(spec: str, default_arg=None, where=None):
     get_config = load_attribute(path, "get_config")
     try:
         config = get_config(arg or default_arg)
+    except UserError:
+        raise
     except (KeyError, ValueError) as err:
         raise UserError(f"{where or spec}: {err.args[0] if err.args else err}") from None
+    except Exception as err:  # noqa: BLE001 - as for the file itself
+        raise UserError(raised_in(path, err, f"get_config({arg or default_arg!r})")) from None
     try:
         return json.loads(json.dumps(config))
     except (TypeError, ValueError) as err:

@@ -3,19 +3,52 @@
 Each writer puts its bytes under a temporary name in the target's own folder
 (`.NAME.tmpPID`, hidden and named by the writing process) and moves it into place with
 os.replace, so a kill leaves either the old file or the new one, never half of either; on any
-error the temporary is removed. Paths are `str` or `pathlib.Path`; the parent folder must exist
-unless a writer says otherwise. `check_writable` tests a destination before long work starts. A
-kill -9 can still leave a temporary behind: `remove_stale_temporaries(folder)` deletes those whose
-writing process is gone.
+error the temporary is removed. Paths are `str` or `pathlib.Path`; a missing parent folder is
+made. `check_writable` tests a destination before long work starts (and refuses one that is an
+input of the command). A failed write is one line naming the file (`write_error`): a read-only
+folder, a folder in the way or a parent that is a file is a UserError (exit 2); a full disk,
+a quota or the process's file-size limit (`ulimit -f`, EFBIG) an `OutOfSpace` (exit 1: free
+space and run the same command again, it resumes). A kill -9 can still leave a temporary behind:
+`remove_stale_temporaries(folder)` deletes those whose writing process is gone.
 """
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
 from pathlib import Path
 
-from rsmp_jax.errors import UserError
+from rsmp_jax.errors import OutOfSpace, UserError
+
+# errno -> what a failed write of a file means to its user
+_NO_SPACE = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is used up",
+             errno.EFBIG: "larger than this process's file-size limit (ulimit -f)"}
+_REFUSED = {errno.EACCES: "not writable (permission denied)", errno.EPERM: "not writable (operation not permitted)",
+            errno.EROFS: "not writable (a read-only file system)", errno.EISDIR: "a folder is in the way",
+            errno.ENOTDIR: "a parent of it is a file, not a folder", errno.ENOENT: "its folder is gone",
+            errno.ENAMETOOLONG: "the name is too long"}
+
+
+def write_error(err: OSError, path) -> UserError:
+    """The one-line error of a failed write of `path` (OSError `err`): OutOfSpace for a full disk,
+    quota or file-size limit, else a UserError; `err` itself when it is not about writing."""
+    if err.errno in _NO_SPACE:
+        return OutOfSpace(f"{path}: cannot write it, {_NO_SPACE[err.errno]}; free some space (or raise the limit) and "
+                          "run the same command again (it resumes; nothing half-written is used)")
+    if err.errno in _REFUSED:
+        return UserError(f"{path}: cannot write it, {_REFUSED[err.errno]}; choose another output")
+    return err
+
+
+@contextlib.contextmanager
+def writing(path):
+    """OSErrors of writing `path` inside the block -> write_error's one line (for appends and streams
+    that cannot go through atomic_path, e.g. a training log)."""
+    try:
+        yield
+    except OSError as err:
+        raise write_error(err, path) from None
 
 
 @contextlib.contextmanager
@@ -26,16 +59,21 @@ def atomic_path(path, fsync: bool = False):
     With fsync=True the temporary's contents are flushed to disk before the rename (checkpoints).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         yield tmp
         if fsync:
             with open(tmp, "rb") as f:
                 os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as err:
+        if err.filename not in (None, str(tmp), str(path), str(path.parent)) and not str(path).startswith(
+                str(err.filename)):
+            raise  # not this file's write (an input read inside the block)
+        raise write_error(err, path) from None
     finally:
-        if tmp.exists():
+        with contextlib.suppress(OSError):
             tmp.unlink()
 
 
@@ -55,9 +93,11 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_temporaries(folder) -> list:
-    """Delete the atomic writers' temporaries in `folder` whose process no longer runs; -> their names."""
-    stale = [p for p in sorted(Path(folder).glob(".*.tmp*"))
+def remove_stale_temporaries(folder, recursive: bool = False) -> list:
+    """Delete the atomic writers' temporaries in `folder` (and its subfolders, recursive=True) whose
+    process no longer runs; -> their names."""
+    found = Path(folder).rglob(".*.tmp*") if recursive else Path(folder).glob(".*.tmp*")
+    stale = [p for p in sorted(found)
              if (pid := _temporary_pid(p.name)) is not None and pid != os.getpid() and not _alive(pid)]
     for path in stale:
         path.unlink(missing_ok=True)
@@ -109,13 +149,18 @@ def save_figure(fig, path, **savefig_kwargs) -> None:
         fig.savefig(tmp, **savefig_kwargs)
 
 
-def check_writable(path, what: str, folder: bool) -> None:
-    """Raise UserError unless `path` (a folder, or a file's folder) can be created or written.
+def check_writable(path, what: str, folder: bool, inputs=()) -> None:
+    """Raise UserError unless `path` (a folder, or a file's folder) can be created or written, and
+    is none of the command's `inputs` (files or folders it reads: an output there would overwrite one).
 
     `what` names the option in the message (e.g. "--out"). Call it before long work, so nothing
     computes for minutes and then fails on its first write.
     """
     target = os.path.abspath(path)
+    for source in inputs:
+        if source is not None and _same_file(target, source):
+            raise UserError(f"{what} {path}: is the input {source}; writing it would overwrite the input, choose "
+                            "another output")
     if folder and os.path.exists(target) and not os.path.isdir(target):
         raise UserError(f"{what} {path}: exists and is not a folder")
     if not folder and os.path.isdir(target):
@@ -129,6 +174,13 @@ def check_writable(path, what: str, folder: bool) -> None:
         tempfile.TemporaryFile(dir=probe).close()
     except OSError:
         raise UserError(f"{what} {path}: not writable ({probe} does not accept new files)") from None
+
+
+def _same_file(a, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return os.path.realpath(a) == os.path.realpath(b)
 
 
 def make_folder(path, what: str = "--out") -> None:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rsmp_jax.checks import check_array, check_probabilities
 from rsmp_jax.classes import COLORS, NAMES, colorize
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import save_figure
@@ -23,12 +24,19 @@ SMOOTHING = 9  # training curves: moving mean over this many log records
 
 
 def read_maps(path) -> dict:
-    """An .npz with "map" (N, H, W, C) and optionally "labels" (N, H, W), "observed" (N, H, W)."""
+    """An .npz with "map" (N, H, W, C) and optionally "labels" (N, H, W), "observed" (N, H, W), each
+    checked (rsmp_jax.checks): "map" finite class probabilities (cells summing to 1), "labels"
+    integer class ids, "observed" booleans (or 0/1)."""
+    if Path(path).is_dir():
+        raise UserError(f"{path}: is a folder; give an .npz file (e.g. a dataset shard, or rsmp accumulate's maps.npz)")
+    if not Path(path).is_file():
+        raise UserError(f"{path}: no such file")
+    not_npz = what_file_is(path)
+    if not_npz:
+        raise UserError(f"{path}: not an .npz file ({not_npz}); give an .npz with an array 'map' (N, H, W, {len(NAMES)})")
     try:
         with np.load(path, allow_pickle=False) as npz:
             data = {k: npz[k] for k in ("map", "labels", "observed") if k in npz.files}
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such file") from None
     except Exception as err:  # zipfile and numpy raise many types for bad bytes
         raise UserError(f"{path}: not a readable .npz ({type(err).__name__}: {err})") from None
     if "map" not in data:
@@ -39,16 +47,39 @@ def read_maps(path) -> dict:
         maps = data["map"]
     if maps.ndim != 4 or maps.shape[-1] != len(NAMES):
         raise UserError(f"{path}: 'map' has shape {maps.shape}, expected (N, H, W, {len(NAMES)})")
+    check_probabilities(maps, f"{path}: 'map'")
     for key in ("labels", "observed"):
         if key in data and data[key].shape != maps.shape[:3]:
             raise UserError(f"{path}: '{key}' has shape {data[key].shape}, expected {maps.shape[:3]} "
                             "(one per map cell)")
+    if "observed" in data:
+        check_array(data["observed"], f"{path}: 'observed'", kind="biu", low=0, high=1)
+        data["observed"] = data["observed"].astype(bool)
     labels = data.get("labels")
+    if labels is not None:
+        check_array(labels, f"{path}: 'labels'", kind="iu")
     if labels is not None and labels.size and (labels.min() < 0 or labels.max() >= len(NAMES)):
         bad = np.unique(labels[(labels < 0) | (labels >= len(NAMES))])
         raise UserError(f"{path}: 'labels' holds {bad[:5].tolist()}, outside 0..{len(NAMES) - 1} "
                         "(mpcat40 ids? convert them: rsmp_jax.data.mpcat40)")
     return data
+
+
+# the first bytes of the files a user may give by mistake -> what they are
+MAGIC = {b"\x89PNG": "a PNG image", b"\xff\xd8\xff": "a JPEG image", b"\x93NUMPY": "a single .npy array, not an .npz",
+         b"\x89MCAP": "an MCAP recording (read as one when its name ends in .mcap)", b"%PDF": "a PDF"}
+
+
+def what_file_is(path) -> str:
+    """'' for a zip archive (an .npz), else what the file seems to be, from its first bytes."""
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head.startswith(b"PK\x03\x04") or head.startswith(b"PK\x05\x06"):
+        return ""
+    for magic, what in MAGIC.items():
+        if head.startswith(magic):
+            return f"it is {what}"
+    return "empty" if not head else "no zip archive of arrays"
 
 
 def save_panels(path, maps, pred, *, labels=None, observed=None, row_titles=None) -> None:

@@ -85,8 +85,8 @@ def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4, record
     shipped = run_dir is None or is_shipped(run_dir)  # never write into the package's folder
     folder = Path("predictions") if shipped else Path(run_dir) / "predictions"
     out = Path(out) if out else folder / f"{Path(path).stem}.png"
-    check_writable(out, "--out", folder=False)
-    check_writable(out.with_suffix(".npz"), "--out", folder=False)
+    check_writable(out, "--out", folder=False, inputs=[path])
+    check_writable(out.with_suffix(".npz"), "--out", folder=False, inputs=[path])
     models = [(source, *load_predictor(source)) for source in (run_dir, *beside)]
     titles = [model_title(source, config) for source, config, _ in models]
     if len(set(titles)) < len(titles):
