@@ -4,6 +4,7 @@ that a count, size or batch option implies.
     check_array(a, "maps.npz: 'map'", ndim=4, kind="f", low=0.0, high=1.0)   # UserError naming the problem
     check_probabilities(maps, "maps.npz: 'map'")                           # >= 0, each cell sums to 1
     check_memory(nbytes, "--size 100000")                                 # UserError when it cannot fit
+    check_input_file(path, "an .mcap recording")                          # a folder or nothing is one line
 
 `where` names the file and array (or the option) in the message. Memory is compared with what the
 machine has free now (/proc/meminfo MemAvailable, else the physical memory), so a command that
@@ -59,6 +60,14 @@ def check_probabilities(maps, where: str, tolerance: float = SUM_TOLERANCE) -> n
                             f"{sums[cell]:.4g}, not 1 (each cell holds one distribution over the "
                             f"{maps.shape[-1]} classes)")
     return maps
+
+
+def check_input_file(path, expected: str) -> None:
+    """UserError unless `path` is an existing file (not a folder); `expected` says what to give instead."""
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a folder; give {expected}")
+    if not os.path.isfile(path):
+        raise UserError(f"{path}: no such file (expected {expected})")
 
 
 def available_memory() -> int:

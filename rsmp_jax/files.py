@@ -43,11 +43,14 @@ def write_error(err: OSError, path) -> UserError:
 
 @contextlib.contextmanager
 def writing(path):
-    """OSErrors of writing `path` inside the block -> write_error's one line (for appends and streams
-    that cannot go through atomic_path, e.g. a training log)."""
+    """OSErrors of writing `path` inside the block (those naming `path`, or no file, as a write to an
+    open stream does) -> write_error's one line: for appends that cannot go through atomic_path (a
+    training log)."""
     try:
         yield
     except OSError as err:
+        if err.filename not in (None, str(path)):
+            raise
         raise write_error(err, path) from None
 
 

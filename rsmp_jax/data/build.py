@@ -17,8 +17,10 @@ from the same task (the same episode seeds, or MCAP files with the same sha256),
 at most the shards being written (one per worker), re-running the same command finishes the set,
 and a --source folder whose files changed gets the shards they touch rebuilt (shards past the new
 plan's end are deleted): the result equals a fresh build. A folder started with another protocol,
-source or version of the code that makes samples (`SAMPLE_CODE`) is refused, and so is a second
-build on a folder being built (its lock, `out/.lock`, names the holder).
+source or version of the code that makes samples (`SAMPLE_CODE`) is refused once it holds a shard
+(a start that failed before its first shard binds nothing: the next build replaces build.json),
+and so is a second build on a folder being built (its lock, `out/.lock`, names the holder). Taking
+the lock deletes the temporaries of killed writers in the folder and its split folders.
 
 Which episodes go into which shard: rsmp_jax.data.plan; how a shard's samples are made:
 rsmp_jax.data.samples; shard records and the manifest: rsmp_jax.data.manifest.
@@ -38,7 +40,7 @@ from rsmp_jax.data.plan import SPLITS, mcap_plan, sim_plan
 from rsmp_jax.data.samples import Sources, shard_samples
 from rsmp_jax.data.shards import sha256, write_shard
 from rsmp_jax.errors import UserError
-from rsmp_jax.files import write_json
+from rsmp_jax.files import remove_stale_temporaries, write_json
 from rsmp_jax.workers import worker_pool
 
 
@@ -117,6 +119,7 @@ def build_dataset(protocol: dict, out, source: str = "sim", workers: int = 1) ->
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with locks.hold(out, "dataset folder"):
+        remove_stale_temporaries(out, recursive=True)
         return _build(protocol, out, source, workers)
 
 
@@ -126,12 +129,12 @@ def _build(protocol: dict, out: Path, source: str, workers: int) -> dict:
     if (out / "config.json").is_file() and not started.is_file():
         raise UserError(f"--out {out}: is a run directory (it holds config.json); choose a dataset folder")
     existing = _read_identity(started)
-    if existing is not None and existing != identity:
+    if existing is not None and existing != identity and list(out.glob("*/shard-*.json")):
         raise UserError(f"{out}: already holds a dataset built with another protocol, source or version of "
                         f"the sample code ({started}); choose a fresh --out")
-    write_json(started, identity)
     plan = ({split: sim_plan(protocol, split) for split in SPLITS} if source == "sim"
             else mcap_plan(protocol, Path(source)))
+    write_json(started, identity)
     records, jobs = {split: {} for split in SPLITS}, []
     for split, tasks in plan.items():
         (out / split).mkdir(exist_ok=True)

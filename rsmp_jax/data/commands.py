@@ -80,6 +80,8 @@ def run_accumulate(args) -> None:
     from rsmp_jax.files import check_writable
 
     check_writable(args.out, "--out", folder=True)
+    for name in ("maps.npz", "maps.png", "final.png"):
+        check_writable(Path(args.out) / name, "--out", folder=False, inputs=[args.recording])
     summary = accumulate_recording(args.recording, args.out, every=args.every, **recording_options(args))
     agreement = summary.get("observed_agreement")
     print(f"{args.recording}: {summary['steps']} steps -> {summary['npz']}, {summary['png']}; observed "

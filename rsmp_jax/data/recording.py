@@ -4,7 +4,8 @@
 `accumulate_recording(path, out, mapping, topics, every=1, stride=1, mpcat40=False)`, which writes them:
 - reads the episode with `rsmp_jax.data.mcap_io.read_episode(path, topics)` (topics and frame
   names configurable: `Topics`), keeps every `stride`-th frame, converts mpcat40 semantic ids
-  to our 27 classes if asked (`rsmp_jax.data.mpcat40`), validates it (UserError naming the file
+  to our 27 classes if asked (`rsmp_jax.data.mpcat40`; refused for a recording that names a scene
+  seed, which rsmp simulate made with our classes), validates it (UserError naming the file
   and step) and accumulates it with MapConfig(**mapping), the canvas enlarged to cover the
   whole trajectory (its distance from the first pose + depth_max, on each side), at most
   max_canvas_size cells (`episodes.fit_canvas`: a pose beyond it is refused as an outlier);
@@ -21,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rsmp_jax.checks import check_input_file
 from rsmp_jax.data.mcap_io import Topics, read_episode
 from rsmp_jax.data.mpcat40 import to_27
 from rsmp_jax.errors import UserError
@@ -37,7 +39,11 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
     ("map", "observed", "poses", "stamps", and "labels" when the recording names a scene seed)."""
     if stride < 1:
         raise UserError(f"--stride must be >= 1, got {stride}")
+    check_input_file(path, "an .mcap recording")
     episode = read_episode(str(path), topics or Topics())
+    if mpcat40 and episode.scene_seed >= 0:
+        raise UserError(f"{path}: --mpcat40, but the recording names scene seed {episode.scene_seed} (rsmp simulate "
+                        "made it): its semantic ids are already our classes (rsmp_jax.classes); leave out --mpcat40")
     keep = slice(None, None, stride)
     semantic = episode.semantic[keep]
     if mpcat40:

@@ -8,8 +8,11 @@ numbers it, so any subset can be (re)made independently. A re-run skips episodes
 exists; files appear only complete (rsmp_jax.data.mcap_io writes atomically). Workers
 (rsmp_jax.workers) each take whole scenes. DIR/simulate.json records each split's settings
 (episodes per scene, SimConfig); a re-run with other settings is refused (UserError naming the
-first difference), so a folder never mixes episodes of two settings. A folder of episodes made
-before simulate.json existed is checked by its first episode's steps and image size.
+first difference) once the folder holds an episode of the split, so a folder never mixes episodes
+of two settings (settings recorded by a start that failed before its first episode are replaced).
+A folder of episodes made before simulate.json existed is checked by its first episode's steps and
+image size. A run holds the folder's lock (rsmp_jax.locks), whose taking deletes the temporaries of
+killed writers.
 """
 
 import dataclasses
@@ -17,10 +20,11 @@ import json
 import os
 from pathlib import Path
 
+from rsmp_jax import locks
 from rsmp_jax.configs import first_difference
 from rsmp_jax.data.mcap_io import read_episode, write_episode
 from rsmp_jax.errors import UserError
-from rsmp_jax.files import write_json
+from rsmp_jax.files import remove_stale_temporaries, write_json
 from rsmp_jax.sim.plan import episode_plan
 
 SETTINGS = "simulate.json"
@@ -33,14 +37,16 @@ def episode_path(out, split: str, index: int) -> str:
 def simulate_split(split: str, episodes: int, out, per_scene: int, config, workers: int = 1) -> tuple:
     """Write the first `episodes` episodes of `split` into the folder `out` (SimConfig `config`)."""
     plan = episode_plan(split, episodes, per_scene)
-    claim_settings(out, split, per_scene, config)
-    jobs = {}
-    for index, scene_seed, seed in plan:
-        path = episode_path(out, split, index)
-        if not os.path.exists(path):
-            jobs.setdefault(scene_seed, []).append((path, seed))
-    done = len(plan) - sum(len(v) for v in jobs.values())
-    _run_jobs([(s, todo, config) for s, todo in jobs.items()], workers, done, len(plan))
+    with locks.hold(out, "episode folder"):
+        remove_stale_temporaries(out)
+        claim_settings(out, split, per_scene, config)
+        jobs = {}
+        for index, scene_seed, seed in plan:
+            path = episode_path(out, split, index)
+            if not os.path.exists(path):
+                jobs.setdefault(scene_seed, []).append((path, seed))
+        done = len(plan) - sum(len(v) for v in jobs.values())
+        _run_jobs([(s, todo, config) for s, todo in jobs.items()], workers, done, len(plan))
     return len(plan), done
 
 
@@ -54,14 +60,14 @@ def claim_settings(out, split: str, per_scene: int, config) -> None:
             recorded = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise UserError(f"{path}: not valid JSON ({err}); restore it or choose another --out") from None
-    if split in recorded:
+    existing = sorted(Path(out).glob(f"{split}_*.mcap"))
+    if split in recorded and existing:
         if recorded[split] != settings:
             raise UserError(f"{out}: its {split} episodes were simulated with other settings "
                             f"({first_difference(recorded[split], settings, ('there', 'now'))}); "
                             "use the same settings, or another --out")
         return
-    existing = sorted(Path(out).glob(f"{split}_*.mcap"))
-    if existing:  # made before simulate.json: compare what the first episode shows
+    if existing and split not in recorded:  # made before simulate.json: compare what the first episode shows
         episode = read_episode(str(existing[0]))
         shown = {"steps": episode.steps, "size": list(episode.depth.shape[1:])}
         wanted = {"steps": config.steps, "size": [config.camera.height, config.camera.width]}

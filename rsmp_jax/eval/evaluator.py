@@ -9,7 +9,8 @@ over all cells and over the cells unobserved in the input map (`batch["observed"
 calibration histogram of the top-1 probabilities. They are summed on the host over the whole
 split, in order (the counts in int64, the histograms in float64), and scored once
 (rsmp_jax.eval.metrics): scores(confusion) plus "objects_through_walls" and "ece". The last, short
-batch is padded to the batch size with masked-out maps, so one compilation serves all.
+batch is padded to the batch size with masked-out maps, so one compilation serves all. A split
+with no maps, or a batch whose maps and logits alone would not fit in memory, is a UserError.
 """
 
 import jax
@@ -17,14 +18,23 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
+from rsmp_jax.checks import check_memory
+from rsmp_jax.errors import UserError
 from rsmp_jax.eval.metrics import (calibration_bins, confusion_matrix, expected_calibration_error,
                                    objects_through_walls, scores)
 
 SUBSETS = ("all", "unobserved")
+BATCH_COPIES = 4  # float32 copies of a batch of maps on the device at once: input, padded input, logits, softmax
 
 
 class Evaluator:
-    def __init__(self, split, model, batch_size: int):
+    def __init__(self, split, model, batch_size: int, where: str = "the split"):
+        """`where` names the split in errors (e.g. "data/maps/cpu/test")."""
+        if split.num_maps == 0:
+            raise UserError(f"{where}: holds no maps; nothing to evaluate")
+        check_memory(BATCH_COPIES * 4 * batch_size * int(np.prod(split.map_shape)), f"eval batch size {batch_size}",
+                     f"lower --batch-size ({where} holds {split.num_maps} maps; a batch of them all would be "
+                     f"--batch-size {split.num_maps})")
         self.split, self.batch_size = split, batch_size
         num_classes = split.map_shape[-1]
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rsmp_jax.checks import check_array, check_probabilities
+from rsmp_jax.checks import check_array, check_input_file, check_probabilities
 from rsmp_jax.classes import COLORS, NAMES, colorize
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import save_figure
@@ -27,10 +27,7 @@ def read_maps(path) -> dict:
     """An .npz with "map" (N, H, W, C) and optionally "labels" (N, H, W), "observed" (N, H, W), each
     checked (rsmp_jax.checks): "map" finite class probabilities (cells summing to 1), "labels"
     integer class ids, "observed" booleans (or 0/1)."""
-    if Path(path).is_dir():
-        raise UserError(f"{path}: is a folder; give an .npz file (e.g. a dataset shard, or rsmp accumulate's maps.npz)")
-    if not Path(path).is_file():
-        raise UserError(f"{path}: no such file")
+    check_input_file(path, "an .npz file (e.g. a dataset shard, or rsmp accumulate's maps.npz)")
     not_npz = what_file_is(path)
     if not_npz:
         raise UserError(f"{path}: not an .npz file ({not_npz}); give an .npz with an array 'map' (N, H, W, {len(NAMES)})")

@@ -58,7 +58,7 @@ def knockout(source, split: str, *, batch_size: int = 32, progress: bool = True)
     config, model, params, state, step = load_model(source)
     if not relation_blocks(params):
         raise UserError(f"{config['name']}: the model has no relationship layers (SeGRM / SpGRM) to switch off")
-    evaluator = Evaluator(open_checked_split(config, split), model, batch_size)
+    evaluator = Evaluator(open_checked_split(config, split), model, batch_size, where=f"{config['data']['root']}/{split}")
     rows = []
     settings = knockout_settings(params)
     for i, (name, blocks, modules) in enumerate(settings):

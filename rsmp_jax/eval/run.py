@@ -24,7 +24,8 @@ def evaluate_run(run_dir, split: str, *, batch_size=None, progress: bool = True)
     with locked(run_dir):
         config, model, params, state, step = load_trained(run_dir)
         data = open_checked_split(config, split)
-        evaluator = Evaluator(data, model, config["train"]["eval_batch_size"] if batch_size is None else batch_size)
+        evaluator = Evaluator(data, model, config["train"]["eval_batch_size"] if batch_size is None else batch_size,
+                              where=f"{config['data']['root']}/{split}")
         result = {"config": config["name"], "split": split, "step": step,
                   **evaluator.run(params, state, progress=progress)}
         path = metrics_path(run_dir, split)

@@ -18,6 +18,7 @@ import os
 
 import numpy as np
 
+from rsmp_jax.checks import check_input_file
 from rsmp_jax.errors import UserError
 
 HEADS = ("prm", "rrm", "srm")
@@ -100,6 +101,5 @@ def read_inputs(path: str, size: tuple, topic: str = RGB_TOPIC) -> tuple:
         return files, np.stack([read_image(f, size) for f in files])
     if path.lower().endswith(".mcap"):
         return mcap_frames(path, size, topic)
-    if not os.path.isfile(path):
-        raise UserError(f"{path}: no such file")
+    check_input_file(path, f"an image ({', '.join(EXTENSIONS)}), a folder of images or an .mcap recording")
     return [path], read_image(path, size)[None]

@@ -17,6 +17,11 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.files import check_writable, make_folder
 from rsmp_jax.sim.plan import MAX_PER_SCENE
 
+# memory of one worker per image pixel: the renderer's float64 work arrays (measured: peak RSS of a
+# 2-step episode at 512x512 against 128x128, about 300 bytes a pixel) and each step's stored frame
+# (rgb 3 + depth 4 + semantic 1 bytes)
+RENDER_BYTES_PER_PIXEL, FRAME_BYTES_PER_PIXEL = 290, 8
+
 
 def register(subparsers) -> None:
     sim = subparsers.add_parser("simulate", help="simulate episodes into MCAP files",
@@ -48,6 +53,7 @@ def _config(args):
 
 
 def run_simulate(args):
+    from rsmp_jax.checks import check_memory
     from rsmp_jax.data.simulated import episode_path, preview_recording, simulate_split
     from rsmp_jax.sim.scene import scene_seeds
 
@@ -62,9 +68,11 @@ def run_simulate(args):
         raise UserError(f"--pitch: must be in [0, 60) degrees, got {args.pitch}")
     if args.pose_noise < 0 or args.depth_noise < 0:
         raise UserError("--pose-noise and --depth-noise must not be negative")
+    check_memory(args.workers * args.size ** 2 * (RENDER_BYTES_PER_PIXEL + FRAME_BYTES_PER_PIXEL * args.steps),
+                 f"--size {args.size} --steps {args.steps} --workers {args.workers}", "lower --size (or --steps, --workers)")
     check_writable(args.out, "--out", folder=True)
     if args.preview:
-        check_writable(args.preview, "--preview", folder=False)
+        check_writable(args.preview, "--preview", folder=False, inputs=[episode_path(args.out, args.split, 0)])
     config = _config(args)
     make_folder(args.out)
     total, done = simulate_split(args.split, args.episodes, args.out, args.episodes_per_scene, config, args.workers)
@@ -76,6 +84,6 @@ def run_simulate(args):
 def run_preview(args):
     from rsmp_jax.data.simulated import preview_recording
 
-    check_writable(args.out, "--out", folder=False)
+    check_writable(args.out, "--out", folder=False, inputs=[args.episode])
     preview_recording(args.episode, args.out)
     print(f"wrote {args.out}")

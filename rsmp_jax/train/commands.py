@@ -18,6 +18,7 @@ def run_train(args) -> None:
     from rsmp_jax.train.config import load_config
     from rsmp_jax.train.loop import train
 
+    check_multi_host(args.coordinator, args.num_processes, args.process_id)
     check_writable(args.run_dir, "--run-dir", folder=True)
     if args.coordinator:
         import jax
@@ -27,3 +28,19 @@ def run_train(args) -> None:
     if "loss" in summary:
         speed = f", {summary['maps_per_s']:.1f} maps/s" if "maps_per_s" in summary else ""
         print(f"{args.run_dir}: step {summary['step']} of {summary['total_steps']}, loss {summary['loss']:.4f}{speed}")
+
+
+def check_multi_host(coordinator, num_processes, process_id) -> None:
+    """The three multi-host options go together (all or none), with 0 <= process id < processes."""
+    from rsmp_jax.errors import UserError
+
+    given = {"--coordinator": coordinator, "--num-processes": num_processes, "--process-id": process_id}
+    if all(v is None for v in given.values()):
+        return
+    missing = [name for name, value in given.items() if value is None]
+    if missing:
+        raise UserError(f"multi-host training needs --coordinator, --num-processes and --process-id together "
+                        f"(docs/training.md); missing {', '.join(missing)}")
+    if num_processes < 1 or not 0 <= process_id < num_processes:
+        raise UserError(f"--num-processes must be >= 1 and --process-id in 0..{num_processes - 1}, got "
+                        f"--num-processes {num_processes} --process-id {process_id}")

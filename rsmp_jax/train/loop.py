@@ -8,8 +8,10 @@ Batches come from `split.batches(batch_size, seed, epoch)`, deterministic in (se
 run resumed from its checkpoint at step s (epoch s // steps_per_epoch) skips the first
 s % steps_per_epoch batches of that epoch and continues exactly as if never stopped. Metrics stay
 on the device and are fetched (one host sync for all the steps since the last) at every log step,
-before every checkpoint and after the first step; each step's are checked there: a NaN or inf
-stops the run with a UserError naming the step, and the last good checkpoint stays as it was.
+before every checkpoint and after the first step; each step's are checked there: a NaN or inf, or
+a loss above DIVERGED times the run's first (a diverging run, e.g. too large a learning rate),
+stops the run with a UserError naming the step, and the last good checkpoint stays as it was. A
+train state that could not fit in memory is refused before it is allocated.
 A checkpoint is written every `checkpoint_every` steps and at the end; the log every `log_every`
 steps. With several hosts (jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
 shared file system) and process 0 alone writes the log and the checkpoints.
@@ -18,6 +20,7 @@ shared file system) and process 0 alone writes the log and the checkpoints.
 import contextlib
 import hashlib
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -26,13 +29,17 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
+from rsmp_jax.checks import check_memory
 from rsmp_jax.errors import UserError
+from rsmp_jax.files import writing
 from rsmp_jax.train import rundir
 from rsmp_jax.train.checkpoint import load_checkpoint, save_checkpoint
 from rsmp_jax.train.config import canonical, check_config
 from rsmp_jax.train.optim import adam, from_train_config
 from rsmp_jax.train.sharding import check_batch_size, data_mesh, put_batch, put_replicated
 from rsmp_jax.train.step import init_train_state, make_train_step
+
+DIVERGED = 100.0  # a loss this many times the run's first (at least 1) means the run diverged
 
 
 def open_checked_split(config: dict, split_name: str):
@@ -90,6 +97,7 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
         raise UserError(f"{config['data']['root']}: {split.num_maps} training maps, fewer than one batch of {batch_size}")
     total = tc["epochs"] * steps_per_epoch
     optimizer = from_train_config(tc, steps_per_epoch)
+    check_train_state_memory(config, model, optimizer, split.map_shape)
     train_state = init_train_state(model, optimizer, jax.random.PRNGKey(seed), split.map_shape)
     ckpt = run_dir / rundir.CHECKPOINT
     start = 0
@@ -108,8 +116,8 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
     meta = {"step": start, "total_steps": total, "config": config["name"], "config_sha256": config_digest(config),
             "model": config["model"]}
     step, last_saved = start, start
-    window_start, window_step, first, pending = time.perf_counter(), start, {}, []
-    with open(run_dir / rundir.LOG if primary else os.devnull, "a") as log, \
+    window_start, window_step, first, pending, ceiling = time.perf_counter(), start, {}, [], math.inf
+    with writing(run_dir / rundir.LOG), open(run_dir / rundir.LOG if primary else os.devnull, "a") as log, \
             tqdm(total=total, initial=start, disable=not progress, desc=config["name"], unit="step",
                  mininterval=1.0, dynamic_ncols=True) as bar:
         for epoch in range(start // steps_per_epoch, tc["epochs"]):
@@ -122,9 +130,10 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
                 saving = primary and (step % tc["checkpoint_every"] == 0 or step == total)
                 logging = step % tc["log_every"] == 0 or step == total
                 if logging or saving or step == start + 1:  # the one host sync, before any save
-                    metrics = fetch_finite(pending, run_dir, ckpt, last_saved)
+                    metrics = fetch_finite(pending, run_dir, ckpt, last_saved, ceiling)
                     pending = []
                 if step == start + 1:  # the first step compiles: keep it out of the throughput
+                    ceiling = DIVERGED * max(metrics["loss"], 1.0)
                     first = {"first_step_s": time.perf_counter() - window_start}
                     window_start, window_step = time.perf_counter(), step
                 if logging:
@@ -147,18 +156,34 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
     return summary
 
 
-def fetch_finite(pending, run_dir, ckpt, last_saved: int) -> dict:
+def fetch_finite(pending, run_dir, ckpt, last_saved: int, ceiling: float = math.inf) -> dict:
     """Fetch the metrics of the steps run since the last fetch ([(step, epoch, device metrics)]);
-    -> the last step's as floats. A NaN or inf -> UserError naming the first bad step."""
+    -> the last step's as floats. A NaN or inf, or a loss above `ceiling` -> UserError naming the
+    first bad step."""
     for step, epoch, metrics in jax.device_get(pending):
         metrics = {name: float(value) for name, value in metrics.items()}
         bad = sorted(name for name, value in metrics.items() if not np.isfinite(value))
-        if bad:
+        if bad or metrics["loss"] > ceiling:
             kept = (f"last good checkpoint kept: {ckpt} (step {last_saved})" if ckpt.exists()
                     else "no checkpoint was written")
-            raise UserError(f"{run_dir}: {bad[0]} is {metrics[bad[0]]} at step {step} (epoch {epoch}); "
-                            f"training stopped, {kept}")
+            what = (f"{bad[0]} is {metrics[bad[0]]}" if bad else
+                    f"the loss diverged ({metrics['loss']:.4g}, over {DIVERGED:g} times the first step's)")
+            raise UserError(f"{run_dir}: {what} at step {step} (epoch {epoch}); training stopped, {kept}; "
+                            "a smaller train.learning_rate may help")
     return metrics
+
+
+def check_train_state_memory(config: dict, model, optimizer, map_shape) -> None:
+    """UserError when the parameters, their gradients and the optimizer state alone (a lower bound
+    of what training needs) exceed the memory available: before anything is allocated."""
+    shapes = jax.eval_shape(lambda k: init_train_state(model, optimizer, k, map_shape), jax.random.PRNGKey(0))
+    leaves = jax.tree_util.tree_leaves(shapes)
+    params = jax.tree_util.tree_leaves(shapes["params"])
+    nbytes = sum(x.size * x.dtype.itemsize for x in leaves) + sum(x.size * x.dtype.itemsize for x in params)
+    check_memory(nbytes, f"{config['name']}: model {json.dumps(config['model'], sort_keys=True)} "
+                         f"({sum(x.size for x in params):,} parameters)",
+                 "that is its parameters, their gradients and the optimizer state alone; choose a smaller model "
+                 "(model.width)")
 
 
 def config_digest(config: dict) -> str:

@@ -1,6 +1,8 @@
 """A run directory: everything one training run writes, and nothing else.
 
-    DIR/config.json          the config (written once; a different config is refused)
+    DIR/config.json          the config (written once; a different config is refused once anything
+                             was made under it: a checkpoint or metrics; until then, as after a failed
+                             start, the new config replaces it)
     DIR/log.jsonl            one JSON object per logged step: {"step", "epoch", "loss", ..., "maps_per_s"}
     DIR/checkpoint.npz       the latest train state (rsmp_jax.train.checkpoint), meta {"step", "total_steps", ...}
     DIR/metrics-SPLIT.json   `rsmp eval` output: scores on all and on unobserved cells
@@ -39,19 +41,29 @@ def locked(run_dir, create: bool = False):
 
 
 def claim(run_dir, config: dict) -> Path:
-    """Create DIR with config.json, or check that DIR was made by this very config (and is no dataset folder)."""
+    """Create DIR with config.json, or check that DIR was made by this very config (and is no dataset
+    folder); a config.json under which nothing was made yet (made_under_config) is replaced."""
     run_dir = Path(run_dir)
     found = [name for name in ("manifest.json", "build.json") if (run_dir / name).is_file()]
     if found:
         raise UserError(f"--run-dir {run_dir}: is a dataset folder (it holds {found[0]}); choose another --run-dir")
     existing = read_config(run_dir, required=False)
-    if existing is None:
+    same = existing is not None and canonical(existing) == canonical(config)
+    if existing is not None and not same and made_under_config(run_dir):
+        raise UserError(f"{run_dir}: run directory of a different config ({existing.get('name')}; "
+                        f"{first_difference(existing, config)}; it holds {', '.join(made_under_config(run_dir))}); "
+                        "choose another --run-dir")
+    if not same:  # new, or nothing made under the old config yet (a failed start): this config's
         run_dir.mkdir(parents=True, exist_ok=True)
         write_text(run_dir / CONFIG, json.dumps(config, indent=2, sort_keys=True) + "\n")
-    elif canonical(existing) != canonical(config):
-        raise UserError(f"{run_dir}: run directory of a different config ({existing.get('name')}; "
-                        f"{first_difference(existing, config)}); choose another --run-dir")
     return run_dir
+
+
+def made_under_config(run_dir) -> list:
+    """The files of DIR that its config made and that a new config would disown: the checkpoint and
+    metrics (a log without a checkpoint is of a run that restarts from step 0 anyway)."""
+    run_dir = Path(run_dir)
+    return sorted(p.name for p in [run_dir / CHECKPOINT, *run_dir.glob("metrics-*.json")] if p.is_file())
 
 
 def read_config(run_dir, required: bool = True):
