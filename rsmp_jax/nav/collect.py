@@ -256,8 +256,8 @@ def load_dataset(path: str, params=None, pooling: str = "mean") -> tuple:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files if k != "meta"}
             meta = json.loads(str(z["meta"]))
-    except (OSError, ValueError, KeyError) as err:
-        raise UserError(f"{path}: not a nav feature cache ({err})") from None
+    except Exception as err:  # noqa: BLE001 - zipfile, numpy and json raise many types for bad bytes
+        raise UserError(f"{path}: not a nav feature cache ({type(err).__name__}: {err}); re-run `rsmp nav collect`") from None
     if params is not None and (meta.get("network") != efficientnet.fingerprint(efficientnet.network_of(params), pooling)
                                or meta.get("weights") != efficientnet.weights_digest(params)):
         raise UserError(f"{path}: features were made by another network ({meta.get('network')}, weights "

@@ -29,6 +29,7 @@ def _config(spec: str) -> dict:
 
 def _run(args) -> int:
     from rsmp_jax.errors import UserError
+    from rsmp_jax.files import check_writable
     from rsmp_jax.nav import buildings, experiment
     from rsmp_jax.nav.reports import TITLES
 
@@ -40,8 +41,13 @@ def _run(args) -> int:
     if args.topology:
         cfg["topology"] = args.topology
     if args.stage == "topology":
+        check_writable(args.out, "--out", folder=False, inputs=[cfg.get("topology")])
         print(f"topology: {experiment.write_topology(cfg, args.out)}")
         return 0
+    if args.stage in ("collect", "train", "all", "buildings"):
+        check_writable(args.work, "--work", folder=True)
+    if args.stage in ("validate", "run", "all", "buildings", "trace"):
+        check_writable(args.out, "--out", folder=True)
     params = experiment.feature_params(cfg)
     stages = ("collect", "train", "run") if args.stage == "all" else (args.stage,)
     control = None

@@ -88,28 +88,47 @@ TURNS = {"left": 1, "right": -1}
 
 def graph_from_spec(spec: dict, where: str = "topology") -> Graph:
     """A topology dict (the file format above) -> Graph; a bad key or value is a UserError naming it."""
-    def get(obj, key, ctx):
+    def get(obj, key, ctx, kind=str):
+        """obj[key], a `kind` (str: a name; float: a finite number; list: of names; None: anything)."""
         if not isinstance(obj, dict) or key not in obj:
             raise UserError(f"{where}: {ctx} needs key {key!r}")
-        return obj[key]
+        value, name = obj[key], key if ctx == "the file" else f"{ctx}.{key}"
+        if kind is None:
+            return value
+        if kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise UserError(f"{where}: {name} must be a finite number (metres), got {value!r}")
+            return float(value)
+        if kind is list:
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise UserError(f"{where}: {name} must be a list of region names, got {value!r}")
+            return value
+        if not isinstance(value, str):
+            raise UserError(f"{where}: {name} must be a name (a string), got {value!r}")
+        return value
 
     if isinstance(spec, dict) and "corridors" not in spec and "corridor" in spec:
         spec = dict(spec, corridors=[spec["corridor"]])
-    corridors, nodes = list(get(spec, "corridors", "the file")), list(get(spec, "regions", "the file"))
+    corridors, nodes = get(spec, "corridors", "the file", list), get(spec, "regions", "the file", list)
+    if len(set(nodes)) < len(nodes):
+        raise UserError(f"{where}: regions {nodes} name a region twice")
+    for key in ("doors", "corners"):
+        if not isinstance(spec.get(key, []), list) or not all(isinstance(d, dict) for d in spec.get(key, [])):
+            raise UserError(f"{where}: {key} must be a list of objects, got {spec.get(key)!r}")
     if not corridors or any(c not in nodes for c in corridors):
         raise UserError(f"{where}: the corridors {corridors} must be regions of {nodes}")
     edges, at, rotation = [], {}, {}
-    for k, door in enumerate(get(spec, "doors", "the file"), 1):
+    for k, door in enumerate(get(spec, "doors", "the file", None), 1):
         ctx = f"doors[{k - 1}]"
         room, side = get(door, "room", ctx), get(door, "side", ctx)
-        host = door.get("corridor", corridors[0]) if len(corridors) == 1 else get(door, "corridor", ctx)
+        host = get({"corridor": corridors[0], **door}, "corridor", ctx) if len(corridors) == 1 else get(door, "corridor", ctx)
         if host not in corridors:
             raise UserError(f"{where}: {ctx}.corridor {host!r} is not one of the corridors {corridors}")
         if room not in nodes or room == host:
             raise UserError(f"{where}: {ctx}.room {room!r} is not a region of {nodes} other than its corridor")
         if side not in SIDES:
             raise UserError(f"{where}: {ctx}.side {side!r} must be 'left' or 'right'")
-        along, s = float(get(door, "along_m", ctx)), SIDES[side]
+        along, s = get(door, "along_m", ctx, float), SIDES[side]
         for j, (src, dst, heading, turn) in enumerate(((host, room, 0.0, s), (host, room, math.pi, -s),
                                                         (room, host, -s * math.pi / 2, 0)), 1):
             edges.append((src, dst, f"RR{k}{j}"))
@@ -133,7 +152,7 @@ def load_topology(path: str) -> Graph:
     try:
         with open(path) as f:
             spec = json.load(f)
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, RecursionError) as err:
         raise UserError(f"{path}: not a readable topology JSON file ({err})") from None
     return graph_from_spec(spec, path)
 
