@@ -22,8 +22,9 @@ from pathlib import Path
 from rsmp_jax.errors import OutOfSpace, UserError
 
 # errno -> what a failed write of a file means to its user
-_NO_SPACE = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is used up",
-             errno.EFBIG: "larger than this process's file-size limit (ulimit -f)"}
+_NO_SPACE = {errno.ENOSPC: ("the disk is full", "free some space"),
+             errno.EDQUOT: ("the disk quota is used up", "free some space"),
+             errno.EFBIG: ("larger than this process's file-size limit", "raise the limit (ulimit -f)")}
 _REFUSED = {errno.EACCES: "not writable (permission denied)", errno.EPERM: "not writable (operation not permitted)",
             errno.EROFS: "not writable (a read-only file system)", errno.EISDIR: "a folder is in the way",
             errno.ENOTDIR: "a parent of it is a file, not a folder", errno.ENOENT: "its folder is gone",
@@ -34,8 +35,9 @@ def write_error(err: OSError, path) -> UserError:
     """The one-line error of a failed write of `path` (OSError `err`): OutOfSpace for a full disk,
     quota or file-size limit, else a UserError; `err` itself when it is not about writing."""
     if err.errno in _NO_SPACE:
-        return OutOfSpace(f"{path}: cannot write it, {_NO_SPACE[err.errno]}; free some space (or raise the limit) and "
-                          "run the same command again (it resumes; nothing half-written is used)")
+        what, remedy = _NO_SPACE[err.errno]
+        return OutOfSpace(f"{path}: cannot write it, {what}; {remedy} and run the same command again (it resumes; "
+                          "nothing half-written is used)")
     if err.errno in _REFUSED:
         return UserError(f"{path}: cannot write it, {_REFUSED[err.errno]}; choose another output")
     return err

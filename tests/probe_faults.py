@@ -1,4 +1,4 @@
-"""Probes of faults and bad input (issue 9), as a new user would try them; counts the outcomes.
+"""Probes of faults and bad input (issues 9 and 35), as a new user would try them; counts the outcomes.
 
     .venv/bin/python tests/probe_faults.py [--only SUBSTRING] [--skip SUBSTRING]
 
@@ -39,6 +39,7 @@ from test_mapping_recording import small_episode  # noqa: E402
 from test_train import tiny_model  # noqa: E402
 
 from rsmp_jax import cli  # noqa: E402
+from rsmp_jax.configs import REPOSITORY  # noqa: E402
 from rsmp_jax.data.mcap_io import write_episode  # noqa: E402
 from rsmp_jax.models import registry  # noqa: E402
 
@@ -635,6 +636,598 @@ def get_config(name):
         yield f"kill-train-after-{records}-records", lambda k=records, d=rng_kill.uniform(0, 0.02): killed_train(k, d)
 
 
+@contextlib.contextmanager
+def read_only(folder: Path):
+    """`folder` (made if missing) refusing new files for the block, root included (chmod, then chattr +i)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    os.chmod(folder, 0o555)
+    immutable = os.geteuid() == 0 and subprocess.run(["chattr", "+i", str(folder)], capture_output=True).returncode == 0
+    try:
+        yield folder
+    finally:
+        if immutable:
+            subprocess.run(["chattr", "-i", str(folder)], check=True)
+        os.chmod(folder, 0o755)
+
+
+@contextlib.contextmanager
+def file_size_limit(nbytes: int):
+    """`ulimit -f` for this process: a write past `nbytes` fails with EFBIG (Python ignores SIGXFSZ)."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+
+
+def expect_refusal(call, want=None) -> tuple:
+    """A library call where bad input is due: UserError -> clear, another exception -> traceback."""
+    from rsmp_jax.errors import UserError
+
+    try:
+        call()
+    except UserError as err:
+        if want is not None and want not in str(err):
+            return "silent", f"refused for another reason: {err}"
+        return "clear", str(err).splitlines()[0]
+    except Exception:  # noqa: BLE001 - the probe counts them
+        return "traceback", traceback.format_exc(limit=-1).strip().splitlines()[-1]
+    return "silent", "accepted"
+
+
+def unchanged(*paths):
+    """-> check(): every path still has its bytes of now (an input an output must never overwrite)."""
+    before = {p: Path(p).read_bytes() for p in paths}
+    return lambda: all(Path(p).read_bytes() == b for p, b in before.items())
+
+
+def dead_pid() -> int:
+    return int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True).stdout)
+
+
+def part_two_probes(ws: Workspace):
+    """Issue 35: outputs onto inputs, failed writes, config exceptions, array checks, memory bounds,
+    divergence, failed starts, temporaries; each class with cases of its own."""
+    shard = ws.data / "test" / "shard-00000.npz"
+    train = lambda config, run, **kw: expect_error("train", "--config", config, "--run-dir", run, "--no-progress", **kw)
+    topology_cmd = lambda out, *extra: ("nav", "topology", "--config", "experiments/nav.py:smoke", "--out", out, *extra)
+
+    # ---- outputs never overwrite an input (a loss when one does)
+    def onto_input(argv_of, inputs_of, want="is the input"):
+        def probe():
+            inputs = inputs_of()
+            same = unchanged(*inputs)
+            outcome = expect_error(*argv_of(inputs), check=same, want=want)
+            return ("loss", f"an input was overwritten: {outcome[1][:80]}") if not same() else outcome
+        return probe
+
+    def copied(name, source):  # name: FOLDER/FILE or FILE
+        folder, _, file = name.rpartition("/")
+        path = ws.fresh(folder) / file if folder else ws.fresh(name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(source, path)
+        return path
+    yield "out-onto-input-predict-npz-beside-png", onto_input(
+        lambda i: ("predict", "--run-dir", ws.run, i[0], "--out", i[0].with_suffix(".png")),
+        lambda: [copied("oi1/shard-00000.npz", shard)])
+    yield "out-onto-input-predict-png-is-the-npz", onto_input(
+        lambda i: ("predict", "--run-dir", ws.run, i[0], "--out", i[0]), lambda: [copied("oi2/s.npz", shard)])
+    yield "out-onto-input-predict-the-checkpoint", onto_input(
+        lambda i: ("predict", "--run-dir", i[0].parent, shard, "--out", i[0].with_suffix(".png")),
+        lambda: [ws.copy_run("oi3") / "checkpoint.npz"])
+    def shipped_copy():
+        folder = ws.fresh("oi4")
+        shutil.copytree(REPOSITORY / "rsmp_jax" / "pretrained", folder)
+        return [folder / "model.npz"]
+    yield "out-onto-input-predict-shipped-model.npz", onto_input(
+        lambda i: ("predict", "--run-dir", i[0].parent, shard, "--out", i[0].with_suffix(".png")), shipped_copy)
+    yield "out-onto-input-predict-beside-checkpoint", onto_input(
+        lambda i: ("predict", "--run-dir", ws.run, "--beside", i[0].parent, shard, "--out", i[0].with_suffix(".png")),
+        lambda: [ws.copy_run("oi5") / "checkpoint.npz"])
+    yield "out-onto-input-preview", onto_input(lambda i: ("preview", i[0], "--out", i[0]), lambda: [copied("oi6.mcap", ws.rec)])
+    yield "out-onto-input-accumulate-maps.npz", onto_input(
+        lambda i: ("accumulate", i[0], "--out", i[0].parent), lambda: [copied("oi7/maps.npz", ws.rec)])
+    yield "out-onto-input-accumulate-final.png", onto_input(
+        lambda i: ("accumulate", i[0], "--out", i[0].parent), lambda: [copied("oi8/final.png", ws.rec)])
+    yield "out-onto-input-topology", onto_input(
+        lambda i: topology_cmd(i[0], "--topology", i[0]), lambda: [write_topology(ws.fresh("oi9.json"))])
+    yield "out-onto-input-knockout-json", onto_input(
+        lambda i: ("knockout", "--run-dir", i[0].parent, "--out", i[0].with_suffix(".md")),
+        lambda: [ws.copy_run("oi10") / "config.json"])
+    yield "out-onto-input-simulate-preview", lambda: _simulate_preview_onto_episode(ws)
+    yield "out-onto-input-build-into-source", lambda: _build_into_source(ws)
+
+    # ---- failed writes: one line naming the file (read-only, folder in the way, parent a file, size limit, full disk)
+    def ro(name, argv_of, code_due=2):
+        def probe():
+            with read_only(ws.fresh(name)) as folder:
+                return expect_error(*argv_of(folder), code_due=code_due)
+        return probe
+    yield "read-only-predict", ro("ro-predict", lambda f: ("predict", "--run-dir", ws.run, shard, "--out", f / "p.png"))
+    yield "read-only-preview", ro("ro-preview", lambda f: ("preview", ws.rec, "--out", f / "p.png"))
+    yield "read-only-accumulate", ro("ro-acc", lambda f: ("accumulate", ws.rec, "--out", f / "acc"))
+    yield "read-only-simulate", ro("ro-sim", lambda f: sim(f / "eps"))
+    yield "read-only-build", ro("ro-build", lambda f: ws.build_args(f / "maps"))
+    yield "read-only-train", ro("ro-train", lambda f: ("train", "--config", ws.config, "--run-dir", f / "run", "--no-progress"))
+    yield "read-only-topology", ro("ro-topo", lambda f: topology_cmd(f / "t.json"))
+    yield "read-only-knockout", ro("ro-ko", lambda f: ("knockout", "--run-dir", ws.run, "--split", "test", "--out", f / "k.md"))
+
+    def ro_run_dir():  # eval writes into the run directory itself
+        run = ws.copy_run("ro-eval")
+        with read_only(run):
+            return expect_error("eval", "--run-dir", run)
+    yield "read-only-eval-run-dir", ro_run_dir
+
+    def ro_while_writing():  # writable when checked, read-only by the time of the write
+        from rsmp_jax.sim import commands
+
+        folder = ws.fresh("ro-late")
+        folder.mkdir()
+        real = commands.check_writable
+        commands.check_writable = lambda *a, **k: None
+        try:
+            with read_only(folder):
+                return expect_error("preview", ws.rec, "--out", folder / "p.png", want="p.png")
+        finally:
+            commands.check_writable = real
+    yield "read-only-after-the-check", ro_while_writing
+
+    def folder_in_way(name, argv_of, blocker):
+        def probe():
+            base = ws.fresh(name)
+            (base / blocker).mkdir(parents=True)
+            return expect_error(*argv_of(base))
+        return probe
+    yield "folder-in-the-way-predict-npz", folder_in_way("fw1", lambda b: ("predict", "--run-dir", ws.run, shard, "--out", b / "p.png"), "p.npz")
+    yield "folder-in-the-way-accumulate", folder_in_way("fw2", lambda b: ("accumulate", ws.rec, "--out", b), "maps.npz")
+    yield "folder-in-the-way-topology", folder_in_way("fw3", lambda b: topology_cmd(b / "t.json"), "t.json")
+    yield "folder-in-the-way-knockout-json", folder_in_way(
+        "fw4", lambda b: ("knockout", "--run-dir", ws.run, "--split", "test", "--out", b / "k.md"), "k.json")
+    yield "folder-in-the-way-simulate-preview", folder_in_way("fw5", lambda b: (*sim(b / "eps"), "--preview", b / "p.png"), "p.png")
+    yield "folder-in-the-way-eval-md", lambda: _eval_md_folder(ws)
+
+    def under_a_file(name, argv_of):
+        def probe():
+            blocker = ws.fresh(name)
+            blocker.write_text("a file")
+            return expect_error(*argv_of(blocker))
+        return probe
+    yield "parent-is-a-file-simulate", under_a_file("pf1", lambda f: sim(f / "eps"))
+    yield "parent-is-a-file-accumulate", under_a_file("pf2", lambda f: ("accumulate", ws.rec, "--out", f / "acc"))
+    yield "parent-is-a-file-train", under_a_file("pf3", lambda f: ("train", "--config", ws.config, "--run-dir", f / "r", "--no-progress"))
+    yield "parent-is-a-file-build", under_a_file("pf4", lambda f: ws.build_args(f / "maps"))
+    yield "parent-is-a-file-topology", under_a_file("pf5", lambda f: topology_cmd(f / "t.json"))
+    yield "parent-is-a-file-preview", under_a_file("pf6", lambda f: ("preview", ws.rec, "--out", f / "p.png"))
+    yield "parent-is-a-file-knockout", under_a_file("pf7", lambda f: ("knockout", "--run-dir", ws.run, "--out", f / "k.md"))
+
+    def missing_parents():  # documented: writers make missing folders
+        out = ws.fresh("deep") / "a" / "b" / "p.png"
+        code, err, tb = rsmp("predict", "--run-dir", ws.run, shard, "--out", out)
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+        return ("handled", "folders made") if out.is_file() and out.with_suffix(".npz").is_file() else ("silent", "no output")
+    yield "missing-parents-predict", missing_parents
+
+    def size_limit(argv, limit=20_000):
+        with file_size_limit(limit):
+            outcome = expect_error(*argv, code_due=1, want="file-size limit")
+        return outcome if outcome[0] != "clear" or "/" in outcome[1] else ("silent", f"no file named: {outcome[1]}")
+    yield "file-size-limit-simulate", lambda: size_limit(sim(ws.fresh("fs-sim"), steps=3), 600)
+    yield "file-size-limit-train", lambda: size_limit(("train", "--config", ws.config, "--run-dir", ws.fresh("fs-run"), "--no-progress"), 2000)
+    yield "file-size-limit-build", lambda: size_limit(ws.build_args(ws.fresh("fs-build")), 5000)
+    yield "file-size-limit-accumulate", lambda: size_limit(("accumulate", ws.rec, "--out", ws.fresh("fs-acc")), 5000)
+    yield "file-size-limit-predict", lambda: size_limit(("predict", "--run-dir", ws.run, shard, "--out", ws.fresh("fs.png")), 5000)
+    yield "file-size-limit-preview", lambda: size_limit(("preview", ws.rec, "--out", ws.fresh("fs-pv.png")), 5000)
+    yield "file-size-limit-eval", lambda: size_limit(("eval", "--run-dir", ws.copy_run("fs-eval")), 500)
+    yield "file-size-limit-topology", lambda: size_limit(topology_cmd(ws.fresh("fs-t.json")), 100)
+
+    def size_limit_then_resume(name, argv_of, reference_of, limit):
+        def probe():
+            out = ws.fresh(name)
+            with file_size_limit(limit):
+                first = rsmp(*argv_of(out))
+            if first[2]:
+                return "traceback", first[2]
+            code, err, tb = rsmp(*argv_of(out))
+            if tb or code:
+                return ("traceback", tb) if tb else ("silent", err.strip()[-100:])
+            diff = differing(tree(out), reference_of(), ignore=("log.jsonl",))
+            return ("loss", diff) if diff else ("handled", f"exit {first[0]} at the limit, then resumed to the clean result")
+        return probe
+    yield "file-size-limit-then-resume-train", size_limit_then_resume(
+        "fsr-run", lambda out: ("train", "--config", ws.config, "--run-dir", out, "--no-progress"), lambda: tree(ws.run), 2000)
+    yield "file-size-limit-then-resume-build", size_limit_then_resume(
+        "fsr-build", ws.build_args, lambda: tree(ws.data), 8000)
+
+    def full_names_file(argv):
+        with disk_full():
+            outcome = expect_error(*argv, code_due=1)
+        return outcome if outcome[0] != "clear" or "/" in outcome[1] else ("silent", f"no file named: {outcome[1]}")
+    yield "disk-full-names-file-preview", lambda: full_names_file(("preview", ws.rec, "--out", ws.fresh("df.png")))
+    yield "disk-full-names-file-topology", lambda: full_names_file(topology_cmd(ws.fresh("df.json")))
+    yield "disk-full-names-file-accumulate", lambda: full_names_file(("accumulate", ws.rec, "--out", ws.fresh("df-acc")))
+    yield "disk-full-names-file-train-log", lambda: _full_log(ws)
+
+    # ---- config files: any exception of the user's file is one line naming it
+    def config_file(name, body, command="train"):
+        def probe():
+            path = ws.fresh(f"{name}.py")
+            path.write_text(body)
+            argv = {"train": ("train", "--config", path, "--run-dir", ws.fresh(name + "-run"), "--no-progress"),
+                    "protocols": ("build-dataset", "--protocol", "fi", "--protocols", path, "--out", ws.fresh(name + "-b")),
+                    "accumulate": ("accumulate", ws.rec, "--protocols", path, "--out", ws.fresh(name + "-a")),
+                    "nav": ("nav", "topology", "--config", f"{path}:smoke", "--out", ws.fresh(name + ".json")),
+                    "tables": ("tables", "--tables", path, "--runs", ws.fresh(name + "-runs"), "--out", ws.fresh(name + "-t"))}[command]
+            return expect_error(*argv, want=str(path.name))
+        return probe
+    ok = "def get_config(arg=None):\n    return {}\n"
+    for name, body, command in (
+            ("cfg-import-missing", "import no_such_module_35\n" + ok, "train"),
+            ("cfg-from-import-missing", "from map_prediction import no_such_name\n" + ok, "train"),
+            ("cfg-zero-division", "def get_config(arg=None):\n    return 1 / 0\n", "train"),
+            ("cfg-name-error", "def get_config(arg=None):\n    return undefined_35\n", "train"),
+            ("cfg-type-error-arity", "def get_config():\n    return {}\n", "train"),
+            ("cfg-runtime-error-at-import", "raise RuntimeError('not today')\n" + ok, "train"),
+            ("cfg-attribute-error", "import os\ndef get_config(arg=None):\n    return os.no_such\n", "train"),
+            ("cfg-recursion", "def get_config(arg=None):\n    return get_config(arg)\n", "train"),
+            ("cfg-assert", "assert False, 'configured wrong'\n" + ok, "train"),
+            ("cfg-index-error", "def get_config(arg=None):\n    return [][3]\n", "train"),
+            ("protocols-import-missing", "import no_such_module_35\n" + ok, "protocols"),
+            ("protocols-zero-division", "def get_config(arg=None):\n    return 1 / 0\n", "protocols"),
+            ("accumulate-protocols-name-error", "def get_config(arg=None):\n    return nope\n", "accumulate"),
+            ("nav-config-import-missing", "import no_such_module_35\n" + ok, "nav"),
+            ("nav-config-type-error", "def get_config(arg=None):\n    return len(5)\n", "nav"),
+            ("tables-file-import-missing", "import no_such_module_35\nTABLES = {}\n", "tables")):
+        yield f"config-exception-{name}", config_file(name, body, command)
+
+    def not_utf8():
+        path = ws.fresh("cfg-latin1.py")
+        path.write_bytes(b"# caf\xe9\n" + ok.encode())
+        return train(path, ws.fresh("latin1-run"))
+    yield "config-exception-not-utf8", not_utf8
+
+    def config_is_folder():
+        path = ws.fresh("cfg-folder.py")
+        path.mkdir()
+        return train(path, ws.fresh("cfgdir-run"))
+    yield "config-file-is-a-folder", config_is_folder
+
+    # ---- array inputs: shape, dtype, finiteness, range
+    rng = np.random.default_rng(35)
+    maps32 = rng.dirichlet(np.ones(27), (2, 32, 32)).astype(np.float32)
+    def npz(name, **arrays):
+        path = ws.fresh(name + ".npz")
+        np.savez(path, **arrays)
+        return path
+    predict_npz = lambda name, want=None, **arrays: expect_error(
+        "predict", "--run-dir", ws.run, npz(name, **arrays), "--out", ws.fresh(name + "-out.png"), want=want)
+    labels = maps32.argmax(-1).astype(np.uint8)
+    for name, arrays, want in (
+            ("negative", dict(map=maps32 - 0.01), "below 0"),
+            ("doubled", dict(map=2 * maps32), "sums to"),
+            ("halved", dict(map=0.5 * maps32), "sums to"),
+            ("nan", dict(map=np.where(maps32 > 0.1, np.nan, maps32)), "non-finite"),
+            ("inf", dict(map=np.where(maps32 > 0.1, np.inf, maps32)), "non-finite"),
+            ("int", dict(map=(maps32 * 100).astype(np.int32)), "dtype"),
+            ("bool", dict(map=maps32 > 0.1), "dtype"),
+            ("complex", dict(map=maps32.astype(np.complex64)), "dtype"),
+            ("string", dict(map=np.array(["a", "b"])), None),
+            ("5d", dict(map=maps32[None]), "shape"),
+            ("2d", dict(map=maps32[0, 0]), "shape"),
+            ("labels-float", dict(map=maps32, labels=labels.astype(np.float32) + 0.5), "labels"),
+            ("labels-negative", dict(map=maps32, labels=labels.astype(np.int16) - 1), "labels"),
+            ("observed-2", dict(map=maps32, observed=np.full((2, 32, 32), 2, np.uint8)), "observed"),
+            ("observed-float", dict(map=maps32, observed=np.full((2, 32, 32), 0.5, np.float32)), "observed"),
+            ("logits-not-probabilities", dict(map=np.log(maps32)), "below 0")):
+        yield f"array-predict-map-{name}", lambda n=name, a=arrays, w=want: predict_npz(f"arr-{n}", want=w, **a)
+    yield "array-predict-no-maps", lambda: predict_npz("arr-empty", map=maps32[:0])
+
+    def disguised(name, data, want):
+        path = ws.fresh(name)
+        path.write_bytes(data)
+        return expect_error("predict", "--run-dir", ws.run, path, "--out", ws.fresh(name + "-out.png"), want=want)
+    png = ws.fresh("real.png")
+    from rsmp_jax.files import write_image
+    write_image(png, np.zeros((4, 4, 3), np.uint8))
+    yield "input-kind-predict-png", lambda: disguised("p.npz", png.read_bytes(), "PNG")
+    yield "input-kind-predict-jpeg", lambda: disguised("j.npz", b"\xff\xd8\xff\xe0" + bytes(100), "JPEG")
+    yield "input-kind-predict-npy", lambda: disguised("a.npz", _npy_bytes(maps32), ".npy")
+    yield "input-kind-predict-mcap-named-npz", lambda: disguised("m.npz", ws.rec.read_bytes(), "MCAP")
+    yield "input-kind-predict-empty", lambda: disguised("e.npz", b"", "empty")
+    yield "input-kind-predict-folder", lambda: expect_error("predict", "--run-dir", ws.run, ws.root, "--out",
+                                                             ws.fresh("pf.png"), want="is a folder")
+    yield "input-kind-accumulate-folder", lambda: expect_error("accumulate", ws.root, "--out", ws.fresh("af"), want="is a folder")
+    yield "input-kind-preview-folder", lambda: expect_error("preview", ws.root, "--out", ws.fresh("pvf.png"), want="is a folder")
+    yield "input-kind-accumulate-npz", lambda: expect_error("accumulate", shard, "--out", ws.fresh("anpz"))
+
+    spec = json.loads(write_topology(ws.fresh("base-topology.json")).read_text())
+    def topology_probe(name, edit, want):
+        def probe():
+            bad = json.loads(json.dumps(spec))
+            edit(bad)
+            path = ws.fresh(f"topo-{name}.json")
+            path.write_text(json.dumps(bad))
+            return expect_error(*topology_cmd(ws.fresh(f"topo-{name}-out.json"), "--topology", path), want=want)
+        return probe
+    for name, edit, want in (
+            ("along-string", lambda s: s["doors"][0].update(along_m="far"), "along_m"),
+            ("along-nan", lambda s: s["doors"][0].update(along_m=float("nan")), "along_m"),
+            ("along-inf", lambda s: s["doors"][0].update(along_m=float("inf")), "along_m"),
+            ("along-bool", lambda s: s["doors"][0].update(along_m=True), "along_m"),
+            ("along-list", lambda s: s["doors"][0].update(along_m=[1]), "along_m"),
+            ("room-list", lambda s: s["doors"][0].update(room=["x"]), "room"),
+            ("side-number", lambda s: s["doors"][0].update(side=1), "side"),
+            ("regions-string", lambda s: s.update(regions="R1A"), "regions"),
+            ("regions-twice", lambda s: s.update(regions=s["regions"] + s["regions"][:1]), "twice"),
+            ("doors-dict", lambda s: s.update(doors={"room": "x"}), "doors"),
+            ("doors-of-numbers", lambda s: s.update(doors=[1, 2]), "doors"),
+            ("corner-turn-list", lambda s: s.update(corners=[{"from": s["regions"][0], "to": s["regions"][1], "turn": ["left"]}]), "turn"),
+            ("corner-from-number", lambda s: s.update(corners=[{"from": 3, "to": s["regions"][1], "turn": "left"}]), "from"),
+            ("top-level-list", lambda s: (s.clear(), None), "corridors"),
+            ("corridor-number", lambda s: s.update(corridors=[7]), "corridors")):
+        yield f"array-topology-{name}", topology_probe(name, edit, want)
+
+    def topology_top_list():
+        path = ws.fresh("topo-list.json")
+        path.write_text("[1, 2]")
+        return expect_error(*topology_cmd(ws.fresh("topo-list-out.json"), "--topology", path))
+    yield "array-topology-file-is-a-list", topology_top_list
+
+    def nav_cache(name, target, damage):
+        def probe():
+            from rsmp_jax.files import write_npz
+
+            work = ws.fresh(name)
+            work.mkdir()
+            write_npz(work / target, {"meta": np.array("{}"), "x": np.zeros((64, 64), np.float32)})
+            (work / target).write_bytes(damage((work / target).read_bytes()))
+            stage = ("train",) if target == "dataset.npz" else ("predict", png)  # predict reads the heads first
+            return expect_error("nav", *stage, "--config", "experiments/nav.py:smoke", "--work", work,
+                                "--out", ws.fresh(name + "-out"), want=target)
+        return probe
+    yield "nav-dataset.npz-truncated", nav_cache("nav-cut", "dataset.npz", lambda b: b[:300])
+    yield "nav-dataset.npz-flipped", nav_cache("nav-flip", "dataset.npz", lambda b: b[:100] + bytes(x ^ 0xFF for x in b[100:200]) + b[200:])
+    yield "nav-dataset.npz-empty", nav_cache("nav-empty-cache", "dataset.npz", lambda b: b"")
+    yield "nav-heads.npz-truncated", nav_cache("nav-heads-cut", "heads.npz", lambda b: b[:300])
+
+    episode = small_episode()
+    rec = lambda name, **changes: ws.recording(name, **changes)
+    acc = lambda path, *extra, want=None: expect_error("accumulate", path, "--out", ws.fresh(f"acc2-{Path(path).stem}"),
+                                                       *extra, want=want)
+    yield "recording-mpcat40-on-our-recording", lambda: acc(rec("ours", scene_seed=3), "--mpcat40", want="--mpcat40")
+    yield "recording-mpcat40-ids-above-41", lambda: acc(rec("m45", semantic=np.full_like(episode.semantic, 45)), "--mpcat40")
+    def no_return(name, depth):  # documented (rsmp_jax.mapping.projection): such a pixel is no evidence
+        code, err, tb = rsmp("accumulate", rec(name, depth=depth), "--out", ws.fresh(f"acc2-{name}"))
+        if tb or code:
+            return ("traceback", tb) if tb else ("silent", f"refused: {err.strip()[-100:]}")
+        return "handled", "pixels without a return (no evidence), as documented"
+    yield "recording-depth-nan", lambda: no_return("dnan", np.where(episode.depth > 2, np.nan, episode.depth))
+    yield "recording-depth-negative", lambda: no_return("dneg", -episode.depth)
+    yield "recording-pose-inf", lambda: acc(rec("pinf", poses=np.where([[0, 0, 0], [1, 0, 0], [0, 0, 0]], np.inf, episode.poses)))
+    k = episode.intrinsics.copy()
+    k[0, 0] = -k[0, 0]
+    yield "recording-negative-focal", lambda: acc(rec("kneg", intrinsics=k))
+
+    # ---- counts, sizes and batches bounded by the memory they imply
+    yield "memory-simulate-size-100000", lambda: expect_error(*sim(ws.fresh("m-sim"))[:-4], "--size", 100000, "--out",
+                                                              ws.fresh("m-sim"), want="GiB")
+    yield "memory-simulate-steps-1e9", lambda: expect_error(*sim(ws.fresh("m-steps"), steps=10 ** 9), want="GiB")
+    yield "memory-simulate-workers-1e4", lambda: expect_error(*sim(ws.fresh("m-wk")), "--size", 128, "--workers", 10 ** 4,
+                                                              want="GiB")
+    yield "memory-eval-batch-1e6", lambda: expect_error("eval", "--run-dir", ws.copy_run("m-eval"), "--batch-size", 10 ** 6,
+                                                        want="GiB")
+    yield "memory-train-width-64", lambda: train(
+        ws.config_with("m-w64", lambda s: s.replace('"model": {"name": "tiny"}', '"model": {"name": "l2m_unet", "num_classes": 27, "width": 64}')),
+        ws.fresh("m-w64-run"), want="GiB")
+    protocols = ws.fresh("memory-protocols.py")
+    protocols.write_text(PROTOCOLS + """
+BIG = {"canvas": {"mapping": {"map_size": 32, "canvas_size": 96, "max_canvas_size": 1000000}},
+       "camera": {"sim": {"steps": 2, "camera": {"width": 100000, "height": 100000}}},
+       "map": {"mapping": {"map_size": 200000, "canvas_size": 400000, "max_canvas_size": 400000}}}
+_fi = get_config
+def get_config(name):
+    return {**_fi("fi"), **BIG[name], "name": name}
+""")
+    for name in ("canvas", "camera", "map"):
+        yield f"memory-build-protocol-{name}", lambda n=name: expect_error(
+            "build-dataset", "--protocol", n, "--protocols", protocols, "--out", ws.fresh(f"m-b-{n}"), want="GiB")
+    yield "memory-accumulate-protocol-canvas", lambda: expect_error(
+        "accumulate", ws.rec, "--protocol", "canvas", "--protocols", protocols, "--out", ws.fresh("m-acc"), want="GiB")
+    yield "memory-build-workers-1e4", lambda: expect_error(*ws.build_args(ws.fresh("m-bw")), "--workers", 10 ** 4, want="GiB")
+
+    # ---- a diverging run stops in one line and keeps its last good checkpoint
+    def diverging(name, lr, checkpoint_every="3"):
+        def probe():
+            config = ws.config_with(name, lambda s: s.replace('"learning_rate": 1e-2', f'"learning_rate": {lr}')
+                                    .replace('"checkpoint_every": 3', f'"checkpoint_every": {checkpoint_every}'))
+            run = ws.fresh(name + "-run")
+            outcome = train(config, run)
+            if outcome[0] != "clear":
+                return outcome
+            if not any(w in outcome[1] for w in ("diverged", "is nan", "is inf")):
+                return "silent", f"refused for another reason: {outcome[1]}"
+            kept = re.search(r"step (\d+)\)", outcome[1])
+            if kept and not (run / "checkpoint.npz").is_file():
+                return "loss", "the checkpoint it names is gone"
+            return outcome
+        return probe
+    yield "diverge-lr-1e6", diverging("div-1e6", "1e6")
+    yield "diverge-lr-1e4-checkpoint-each-step", diverging("div-1e4", "1e4", "1")
+    yield "diverge-lr-1e3", diverging("div-1e3", "1e3")
+
+    def diverge_then_corrected():
+        run = ws.fresh("div-retry-run")
+        bad = ws.config_with("div-retry", lambda s: s.replace('"learning_rate": 1e-2', '"learning_rate": 1e6'))
+        rsmp("train", "--config", bad, "--run-dir", run, "--no-progress")
+        return _retry_succeeds(("train", "--config", ws.config, "--run-dir", run, "--no-progress"), run, ws.run)
+    yield "diverge-then-corrected-config", diverge_then_corrected
+
+    # ---- a failed start leaves nothing that blocks the corrected retry
+    def failed_then(first, retry, out, reference):
+        """first() runs the failing start (argv, or a callable doing it), then the corrected retry."""
+        def probe():
+            argv = first()
+            if argv is not None:
+                rsmp(*argv)
+            return _retry_succeeds(retry(), out, reference)
+        return probe
+    b1 = ws.fresh("fs-build-source")
+    yield "failed-start-build-bad-source", failed_then(lambda: ws.build_args(b1, "--source", ws.fresh("no-such-source")),
+                                                       lambda: ws.build_args(b1), b1, ws.data)
+    b2 = ws.fresh("fs-build-text")
+    def text_source():
+        source = ws.fresh("fs-text-source")
+        source.mkdir(exist_ok=True)
+        (source / "train_000000.mcap").write_text("not mcap")
+        return ws.build_args(b2, "--source", source)
+    yield "failed-start-build-text-source", failed_then(text_source, lambda: ws.build_args(b2), b2, ws.data)
+    b3 = ws.fresh("fs-build-memory")
+    yield "failed-start-build-workers-memory", failed_then(lambda: (*ws.build_args(b3), "--workers", 10 ** 4),
+                                                           lambda: ws.build_args(b3), b3, ws.data)
+    r1 = ws.fresh("fs-train-batch")
+    yield "failed-start-train-batch-too-large", failed_then(
+        lambda: ("train", "--config", ws.config_with("fs-b64", lambda s: s.replace('"batch_size": 2', '"batch_size": 64')),
+                 "--run-dir", r1, "--no-progress"),
+        lambda: ("train", "--config", ws.config, "--run-dir", r1, "--no-progress"), r1, ws.run)
+    r2 = ws.fresh("fs-train-width")
+    yield "failed-start-train-model-too-large", failed_then(
+        lambda: ("train", "--config", ws.config_with("fs-w64", lambda s: s.replace(
+            '"model": {"name": "tiny"}', '"model": {"name": "l2m_unet", "num_classes": 27, "width": 64}')),
+                 "--run-dir", r2, "--no-progress"),
+        lambda: ("train", "--config", ws.config, "--run-dir", r2, "--no-progress"), r2, ws.run)
+    r3 = ws.fresh("fs-train-size-limit")
+    def size_limited_first_train():
+        with file_size_limit(2000):  # config.json is written, the log and checkpoint are not
+            rsmp("train", "--config", ws.config_with("fs-lim", lambda s: s.replace('"seed": 0', '"seed": 1')),
+                 "--run-dir", r3, "--no-progress")
+    yield "failed-start-train-config-written-then-limit", failed_then(
+        size_limited_first_train, lambda: ("train", "--config", ws.config, "--run-dir", r3, "--no-progress"), r3, ws.run)
+    s1 = ws.fresh("fs-sim")
+    def sim_limited():
+        with file_size_limit(600):  # simulate.json is written, no episode
+            assert rsmp(*sim(s1, steps=3))[0] == 1 and (s1 / "simulate.json").is_file()
+    reference_sim = ws.fresh("fs-sim-reference")
+    yield "failed-start-simulate-limit-then-other-steps", failed_then(
+        sim_limited, lambda: sim(s1), s1, lambda: (rsmp(*sim(reference_sim)), tree(reference_sim))[1])
+
+    def eval_empty_split():
+        data = ws.fresh("empty-split-data")
+        shutil.copytree(ws.data, data)
+        manifest = json.loads((data / "manifest.json").read_text())
+        manifest["splits"]["test"].update(shards=[], num_maps=0)
+        (data / "manifest.json").write_text(json.dumps(manifest))
+        run = ws.fresh("empty-split-run")
+        config = ws.config_with("empty-split", lambda s: s.replace(repr(str(ws.data)), repr(str(data))))
+        assert rsmp("train", "--config", config, "--run-dir", run, "--no-progress")[0] == 0
+        return expect_error("eval", "--run-dir", run, check=lambda: not (run / "metrics-test.json").exists(),
+                            want="no maps")
+    yield "eval-split-with-0-maps", eval_empty_split
+
+    # ---- temporaries of killed writers: deleted by the next holder of the folder's lock, a live writer's kept
+    def stale(name, folder_of, argv_of, live=False):
+        def probe():
+            folder = folder_of()
+            pid = os.getpid() if live else dead_pid()
+            tmp = folder / f".x.npz.tmp{pid}"
+            folder.mkdir(parents=True, exist_ok=True)
+            tmp.write_bytes(b"half")
+            code, err, tb = rsmp(*argv_of())
+            if tb:
+                return "traceback", tb
+            if live:
+                return ("handled", "a live writer's temporary kept") if tmp.exists() else ("loss", "a live writer's temporary deleted")
+            return ("silent", "left forever") if tmp.exists() else ("handled", f"removed (exit {code})")
+        return probe
+    bs = ws.fresh("tmp-build")
+    yield "temporary-in-dataset-split-folder", stale("t1", lambda: (shutil.copytree(ws.data, bs), bs / "train")[1],
+                                                     lambda: ws.build_args(bs))
+    yield "temporary-in-dataset-root", stale("t2", lambda: ws.fresh("tmp-build2"), lambda: ws.build_args(ws.fresh("tmp-build2")))
+    ss = ws.fresh("tmp-sim")
+    yield "temporary-in-episode-folder", stale("t3", lambda: ss, lambda: sim(ss))
+    sa = ws.fresh("tmp-acc")
+    yield "temporary-in-accumulate-folder", stale("t4", lambda: sa, lambda: ("accumulate", ws.rec, "--out", sa))
+    sl = ws.fresh("tmp-live")
+    yield "temporary-of-a-live-writer-kept", stale("t5", lambda: sl, lambda: sim(sl), live=True)
+
+    # ---- multi-host options, and the rest of the issue's cases
+    for name, extra, want in (("num-processes-alone", ("--num-processes", 2), "--coordinator"),
+                              ("process-id-alone", ("--process-id", 0), "--coordinator"),
+                              ("coordinator-alone", ("--coordinator", "localhost:1234"), "--num-processes"),
+                              ("process-id-out-of-range", ("--coordinator", "h:1", "--num-processes", 2, "--process-id", 5), "--process-id"),
+                              ("num-processes-0", ("--coordinator", "h:1", "--num-processes", 0, "--process-id", 0), "--num-processes")):
+        yield f"multi-host-{name}", lambda e=extra, w=want: expect_error(
+            "train", "--config", ws.config, "--run-dir", ws.fresh("mh-" + w), "--no-progress", *e, want=w)
+
+
+def write_topology(path: Path) -> Path:
+    assert rsmp("nav", "topology", "--config", "experiments/nav.py:smoke", "--out", path)[0] == 0
+    return path
+
+
+def _npy_bytes(array) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
+def _simulate_preview_onto_episode(ws):
+    out = ws.fresh("oi-sim")
+    assert rsmp(*sim(out))[0] == 0
+    same = unchanged(out / "val_000000.mcap")
+    outcome = expect_error(*sim(out), "--preview", out / "val_000000.mcap", want="is the input")
+    return outcome if same() else ("loss", "the episode was overwritten by its preview")
+
+
+def _build_into_source(ws):
+    source = ws.fresh("oi-source")
+    assert rsmp(*sim(source))[0] == 0
+    same = unchanged(*source.glob("*.mcap"))
+    outcome = expect_error(*ws.build_args(source, "--source", source), want="--source")
+    return outcome if same() else ("loss", "an episode was changed")
+
+
+def _eval_md_folder(ws):
+    run = ws.copy_run("fw-eval")
+    (run / "metrics-test.md").mkdir()
+    return expect_error("eval", "--run-dir", run, check=lambda: not (run / "metrics-test.json").is_file())
+
+
+def _full_log(ws):
+    """Only the log's append fails (a stream: the OSError names no file)."""
+    import builtins
+    import errno
+
+    real_open = builtins.open
+
+    class Full(io.StringIO):
+        def write(self, text):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    def open_(file, mode="r", *args, **kwargs):
+        return Full() if "a" in mode and str(file).endswith("log.jsonl") else real_open(file, mode, *args, **kwargs)
+
+    builtins.open = open_
+    try:
+        outcome = expect_error("train", "--config", ws.config, "--run-dir", ws.fresh("df-log-run"), "--no-progress",
+                               code_due=1, want="log.jsonl")
+    finally:
+        builtins.open = real_open
+    return outcome
+
+
+def _retry_succeeds(argv, out, reference) -> tuple:
+    code, err, tb = rsmp(*argv)
+    if tb or code:
+        return ("traceback", tb) if tb else ("silent", f"the corrected retry was refused: {err.strip()[-120:]}")
+    want = reference() if callable(reference) else tree(reference)
+    diff = differing(tree(out), want, ignore=("log.jsonl",))
+    return ("loss", diff) if diff else ("handled", "the corrected retry ran and equals a clean run")
+
+
 def current_umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -650,7 +1243,7 @@ def main() -> int:
     counts = {}
     with tempfile.TemporaryDirectory(prefix="rsmp-probes-") as tmp:
         ws = Workspace(Path(tmp))
-        for name, probe in itertools.chain(probes(ws), more_probes(ws)):
+        for name, probe in itertools.chain(probes(ws), more_probes(ws), part_two_probes(ws)):
             if args.only not in name or (args.skip and args.skip in name):
                 continue
             try:

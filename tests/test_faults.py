@@ -309,7 +309,7 @@ def test_a_full_disk_is_one_line(tmp_path, capsys, monkeypatch):
     write_episode(str(tmp_path / "rec.mcap"), small_episode())
     monkeypatch.setattr(recording, "write_npz", full)
     err = one_line_error(capsys, ["accumulate", tmp_path / "rec.mcap", "--out", tmp_path / "out"], code=1)
-    assert "maps.npz: No space left on device; free some space and run the same command again" in err
+    assert "maps.npz: cannot write it, the disk is full; free some space and run the same command again" in err
 
 
 def test_bad_arguments_and_inputs_of_eval_and_predict(tmp_path, capsys):

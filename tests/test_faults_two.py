@@ -70,9 +70,11 @@ def test_preview_and_topology_refuse_to_overwrite_their_input(tmp_path, capsys):
     assert "is the input" in one_line(capsys, ["preview", episode, "--out", episode])
     assert episode.read_bytes() == b"an episode"
     topology = tmp_path / "topology.json"
-    topology.write_text("{}")
+    assert main(["nav", "topology", "--config", "experiments/nav.py:smoke", "--out", str(topology)]) == 0
+    before = topology.read_bytes()
     assert "is the input" in one_line(capsys, ["nav", "topology", "--config", "experiments/nav.py:smoke",
                                                "--topology", topology, "--out", topology])
+    assert topology.read_bytes() == before
 
 
 def test_topology_into_a_read_only_folder_is_one_line(tmp_path, capsys):

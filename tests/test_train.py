@@ -172,6 +172,7 @@ def test_bad_input_is_one_clear_error(tmp_path):
         check_config({k: v for k, v in config.items() if k != "data"}, "x.py")
     split, model = make_split(4), tiny_model()
     rundir.claim(tmp_path / "run", config)
+    (tmp_path / "run" / "metrics-test.json").write_text("{}")  # made under the config: binds it
     with pytest.raises(UserError, match=r"run directory of a different config .*train.epochs: 2 here, 3"):
         fit(make_config(epochs=3), tmp_path / "run", model, split, progress=False)
     wrong_classes = ArraySplit(split.maps[..., :20], split.labels, split.observed)

@@ -7,7 +7,10 @@
 
 from pathlib import Path
 
+from rsmp_jax.classes import NAMES
 from rsmp_jax.data.recording_options import add_recording_arguments
+
+NUM_CLASSES = len(NAMES)
 
 
 def register(subparsers) -> None:
@@ -50,13 +53,44 @@ def run_build_dataset(args) -> None:
             return
     elif args.out is None:
         raise UserError("--protocol: say where the dataset goes with --out")
+    if args.source != "sim" and Path(args.source).resolve() == Path(args.out).resolve():
+        raise UserError(f"--out {args.out}: is the --source folder; the dataset goes into a folder of its own")
     check_writable(args.out, "--out", folder=True)
+    protocol = load_protocol(args.protocol, args.protocols)
+    check_protocol_memory(protocol, f"--protocol {args.protocol}", args.workers)
     start = time.perf_counter()
-    manifest = build_dataset(load_protocol(args.protocol, args.protocols), args.out, args.source, args.workers)
+    manifest = build_dataset(protocol, args.out, args.source, args.workers)
     splits = manifest["splits"]
     size = sum(s["bytes"] for split in splits.values() for s in split["shards"])
     print(f"{args.out}: " + ", ".join(f"{n} {s['num_maps']}" for n, s in splits.items())
           + f" maps, {size / 1e6:.1f} MB, {time.perf_counter() - start:.0f} s; see {args.out}/stats.md")
+
+
+def check_protocol_memory(protocol: dict, where: str, workers: int = 1) -> None:
+    """UserError when one worker's episode (the protocol's camera and steps) and its map canvas (at
+    most max_canvas_size cells a side, float32 per class, twice: evidence and posterior) with the
+    episode's maps, times `workers`, could not fit in memory."""
+    from rsmp_jax.checks import check_memory
+    from rsmp_jax.data.plan import sampled_steps
+    from rsmp_jax.mapping.config import MapConfig
+    from rsmp_jax.sim.commands import episode_memory
+    from rsmp_jax.sim.simulate import sim_config
+
+    sim, mapping = sim_config(protocol["sim"]), MapConfig(**protocol["mapping"])
+    maps = len(sampled_steps(protocol, sim.steps)) * mapping.map_size ** 2 * NUM_CLASSES * 4
+    check_memory(workers * (episode_memory(sim.camera.width, sim.camera.height, sim.steps)
+                            + canvas_memory(protocol["mapping"]) + maps),
+                 f"{where}: camera {sim.camera.width}x{sim.camera.height}, {sim.steps} steps, maps of "
+                 f"{mapping.map_size}^2 cells on a canvas of up to {mapping.max_canvas_size}^2, {workers} worker(s)",
+                 "make them smaller")
+
+
+def canvas_memory(mapping: dict) -> int:
+    """Bytes of an accumulator's canvas at its largest (max_canvas_size cells a side, float32 per
+    class, twice: evidence and posterior)."""
+    from rsmp_jax.mapping.config import MapConfig
+
+    return 2 * MapConfig(**mapping).max_canvas_size ** 2 * NUM_CLASSES * 4
 
 
 def _dataset_of_config(spec: str, protocols) -> tuple:
@@ -75,6 +109,7 @@ def _dataset_of_config(spec: str, protocols) -> tuple:
 
 
 def run_accumulate(args) -> None:
+    from rsmp_jax.checks import check_memory
     from rsmp_jax.data.recording import accumulate_recording
     from rsmp_jax.data.recording_options import recording_options
     from rsmp_jax.files import check_writable
@@ -82,7 +117,10 @@ def run_accumulate(args) -> None:
     check_writable(args.out, "--out", folder=True)
     for name in ("maps.npz", "maps.png", "final.png"):
         check_writable(Path(args.out) / name, "--out", folder=False, inputs=[args.recording])
-    summary = accumulate_recording(args.recording, args.out, every=args.every, **recording_options(args))
+    options = recording_options(args)
+    check_memory(canvas_memory(options["mapping"]), f"--protocol {args.protocol}: a canvas of up to "
+                 f"{options['mapping'].get('max_canvas_size', 'the default')} cells a side", "make it smaller")
+    summary = accumulate_recording(args.recording, args.out, every=args.every, **options)
     agreement = summary.get("observed_agreement")
     print(f"{args.recording}: {summary['steps']} steps -> {summary['npz']}, {summary['png']}; observed "
           f"{100 * summary['observed_fraction_last']:.1f}% of the last map"

@@ -22,11 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from rsmp_jax import locks
 from rsmp_jax.checks import check_input_file
 from rsmp_jax.data.mcap_io import Topics, read_episode
 from rsmp_jax.data.mpcat40 import to_27
 from rsmp_jax.errors import UserError
-from rsmp_jax.files import write_npz
+from rsmp_jax.files import remove_stale_temporaries, write_npz
 from rsmp_jax.mapping.config import MapConfig
 from rsmp_jax.mapping.episodes import accumulate, fit_canvas, ground_truth, validate_episode
 from rsmp_jax.sim.generate import generate_scene
@@ -69,19 +70,29 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
 
 def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, stride: int = 1,
                          mpcat40: bool = False) -> dict:
+    """recording_maps, written to `out` holding its lock (a second writer is refused; temporaries of
+    killed writers are deleted)."""
+    if every < 1:
+        raise UserError(f"--every must be >= 1, got {every}")
+    arrays, summary = recording_maps(path, mapping, topics, stride, mpcat40)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with locks.hold(out, "output folder"):
+        remove_stale_temporaries(out)
+        _write_outputs(out, arrays, summary, every)
+    summary.update(npz=str(out / "maps.npz"), png=str(out / "maps.png"))
+    return summary
+
+
+def _write_outputs(out: Path, arrays: dict, summary: dict, every: int) -> None:
+    """out/maps.npz, out/maps.png (every `every`-th step, at most MAX_ROWS) and out/final.png."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from rsmp_jax.data.stats import render_pair_row, save_png
 
-    if every < 1:
-        raise UserError(f"--every must be >= 1, got {every}")
-    arrays, summary = recording_maps(path, mapping, topics, stride, mpcat40)
     maps, observed, steps_total = arrays["map"], arrays["observed"], summary["steps"]
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     write_npz(out / "maps.npz", arrays, compressed=True)
     labels = arrays.get("labels")
     steps = list(range(0, steps_total, every))[-MAX_ROWS:]
@@ -94,5 +105,3 @@ def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, 
             render_pair_row(row, maps[t], None if labels is None else labels[t], observed[t], f"step {t}")
         save_png(fig, out / name)
         plt.close(fig)
-    summary.update(npz=str(out / "maps.npz"), png=str(out / "maps.png"))
-    return summary

@@ -81,10 +81,12 @@ def run_knockout(args) -> None:
     from pathlib import Path
 
     from rsmp_jax.eval.knockout import knockout, knockout_table
+    from rsmp_jax.eval.shipped import model_files
     from rsmp_jax.files import check_writable, write_json, write_text
 
     if args.out is not None:
-        check_writable(args.out, "--out", folder=False)
+        check_writable(args.out, "--out", folder=False, inputs=model_files(args.run_dir))
+        check_writable(Path(args.out).with_suffix(".json"), "--out", folder=False, inputs=model_files(args.run_dir))
     result = knockout(args.run_dir, args.split)
     text = knockout_table(result, f"Relationship modules switched off: {result['config']} on {args.split}")
     sys.stdout.write(text)

@@ -31,7 +31,7 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import read_maps, save_panels
 from rsmp_jax.files import check_writable, write_npz
-from rsmp_jax.eval.shipped import is_shipped, load_model
+from rsmp_jax.eval.shipped import is_shipped, load_model, model_files
 
 
 def read_input(path, recording=None) -> dict:
@@ -85,8 +85,9 @@ def predict_file(run_dir, path, out=None, start: int = 0, count: int = 4, record
     shipped = run_dir is None or is_shipped(run_dir)  # never write into the package's folder
     folder = Path("predictions") if shipped else Path(run_dir) / "predictions"
     out = Path(out) if out else folder / f"{Path(path).stem}.png"
-    check_writable(out, "--out", folder=False, inputs=[path])
-    check_writable(out.with_suffix(".npz"), "--out", folder=False, inputs=[path])
+    inputs = [path, *model_files(run_dir, *beside)]
+    check_writable(out, "--out", folder=False, inputs=inputs)
+    check_writable(out.with_suffix(".npz"), "--out", folder=False, inputs=inputs)
     models = [(source, *load_predictor(source)) for source in (run_dir, *beside)]
     titles = [model_title(source, config) for source, config, _ in models]
     if len(set(titles)) < len(titles):

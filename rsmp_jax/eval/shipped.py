@@ -30,6 +30,13 @@ SHIPPED = Path(__file__).resolve().parents[1] / "pretrained"
 MODEL, METRICS = "model.npz", "metrics-test.json"
 
 
+def model_files(*sources) -> list:
+    """The files a model is read from, of run directories or shipped-model folders (None: the shipped
+    model): outputs must never overwrite them."""
+    folders = [Path(SHIPPED if source is None else source) for source in sources]
+    return [folder / name for folder in folders for name in (rundir.CONFIG, rundir.CHECKPOINT, MODEL, METRICS)]
+
+
 def is_shipped(folder) -> bool:
     return (Path(folder) / MODEL).is_file()
 

@@ -30,7 +30,7 @@ def _config(spec: str) -> dict:
 def _run(args) -> int:
     from rsmp_jax.errors import UserError
     from rsmp_jax.files import check_writable
-    from rsmp_jax.nav import buildings, experiment
+    from rsmp_jax.nav import buildings, experiment, topology
     from rsmp_jax.nav.reports import TITLES
 
     if args.stage == "predict" and not args.input:
@@ -39,6 +39,7 @@ def _run(args) -> int:
     if args.weights:
         cfg["weights"] = args.weights
     if args.topology:
+        topology.load_topology(args.topology)  # checked before any work
         cfg["topology"] = args.topology
     if args.stage == "topology":
         check_writable(args.out, "--out", folder=False, inputs=[cfg.get("topology")])

@@ -23,6 +23,11 @@ from rsmp_jax.sim.plan import MAX_PER_SCENE
 RENDER_BYTES_PER_PIXEL, FRAME_BYTES_PER_PIXEL = 290, 8
 
 
+def episode_memory(width: int, height: int, steps: int) -> int:
+    """Bytes one worker needs to simulate an episode of `steps` width x height frames."""
+    return width * height * (RENDER_BYTES_PER_PIXEL + FRAME_BYTES_PER_PIXEL * steps)
+
+
 def register(subparsers) -> None:
     sim = subparsers.add_parser("simulate", help="simulate episodes into MCAP files",
                                 description=__doc__.splitlines()[0])
@@ -68,8 +73,7 @@ def run_simulate(args):
         raise UserError(f"--pitch: must be in [0, 60) degrees, got {args.pitch}")
     if args.pose_noise < 0 or args.depth_noise < 0:
         raise UserError("--pose-noise and --depth-noise must not be negative")
-    check_memory(args.workers * args.size ** 2 * (RENDER_BYTES_PER_PIXEL + FRAME_BYTES_PER_PIXEL * args.steps),
-                 f"--size {args.size} --steps {args.steps} --workers {args.workers}", "lower --size (or --steps, --workers)")
+    check_memory(args.workers * episode_memory(args.size, args.size, args.steps), f"--size {args.size} --steps {args.steps} --workers {args.workers}", "lower --size (or --steps, --workers)")
     check_writable(args.out, "--out", folder=True)
     if args.preview:
         check_writable(args.preview, "--preview", folder=False, inputs=[episode_path(args.out, args.split, 0)])
@@ -84,6 +88,9 @@ def run_simulate(args):
 def run_preview(args):
     from rsmp_jax.data.simulated import preview_recording
 
+    from rsmp_jax.checks import check_input_file
+
+    check_input_file(args.episode, "an episode .mcap file")
     check_writable(args.out, "--out", folder=False, inputs=[args.episode])
     preview_recording(args.episode, args.out)
     print(f"wrote {args.out}")

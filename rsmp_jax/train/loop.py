@@ -166,10 +166,9 @@ def fetch_finite(pending, run_dir, ckpt, last_saved: int, ceiling: float = math.
         if bad or metrics["loss"] > ceiling:
             kept = (f"last good checkpoint kept: {ckpt} (step {last_saved})" if ckpt.exists()
                     else "no checkpoint was written")
-            what = (f"{bad[0]} is {metrics[bad[0]]}" if bad else
-                    f"the loss diverged ({metrics['loss']:.4g}, over {DIVERGED:g} times the first step's)")
-            raise UserError(f"{run_dir}: {what} at step {step} (epoch {epoch}); training stopped, {kept}; "
-                            "a smaller train.learning_rate may help")
+            what = (f"{bad[0]} is {metrics[bad[0]]}" if bad else f"the loss diverged ({metrics['loss']:.4g}, over "
+                    f"{DIVERGED:g} times the first step's; a smaller train.learning_rate may help)")
+            raise UserError(f"{run_dir}: {what} at step {step} (epoch {epoch}); training stopped, {kept}")
     return metrics
 
 
