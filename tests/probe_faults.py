@@ -738,6 +738,12 @@ def part_two_probes(ws: Workspace):
     yield "out-onto-input-knockout-json", onto_input(
         lambda i: ("knockout", "--run-dir", i[0].parent, "--out", i[0].with_suffix(".md")),
         lambda: [ws.copy_run("oi10") / "config.json"])
+    readme = lambda name: [copied(f"{name}/README.md", REPOSITORY / "README.md")]
+    yield "out-onto-input-summary-readme", onto_input(
+        lambda i: ("summary", "--runs", ws.fresh("no-runs"), "--out", i[0], "--readme", i[0]), lambda: readme("oi11"))
+    yield "out-onto-input-summary-tables-file", onto_input(
+        lambda i: ("summary", "--runs", ws.fresh("no-runs"), "--out", i[0], "--tables", i[0]),
+        lambda: [copied("oi12/map_prediction.py", REPOSITORY / "experiments" / "map_prediction.py")])
     yield "out-onto-input-simulate-preview", lambda: _simulate_preview_onto_episode(ws)
     yield "out-onto-input-build-into-source", lambda: _build_into_source(ws)
 
@@ -754,6 +760,8 @@ def part_two_probes(ws: Workspace):
     yield "read-only-build", ro("ro-build", lambda f: ws.build_args(f / "maps"))
     yield "read-only-train", ro("ro-train", lambda f: ("train", "--config", ws.config, "--run-dir", f / "run", "--no-progress"))
     yield "read-only-topology", ro("ro-topo", lambda f: topology_cmd(f / "t.json"))
+    yield "read-only-tables", ro("ro-tables", lambda f: ("tables", "--runs", ws.fresh("no-runs"), "--out", f / "t"))
+    yield "read-only-figures", ro("ro-figures", lambda f: ("figures", "--runs", ws.fresh("no-runs"), "--out", f / "f"))
     yield "read-only-knockout", ro("ro-ko", lambda f: ("knockout", "--run-dir", ws.run, "--split", "test", "--out", f / "k.md"))
 
     def ro_run_dir():  # eval writes into the run directory itself
@@ -802,6 +810,9 @@ def part_two_probes(ws: Workspace):
     yield "parent-is-a-file-build", under_a_file("pf4", lambda f: ws.build_args(f / "maps"))
     yield "parent-is-a-file-topology", under_a_file("pf5", lambda f: topology_cmd(f / "t.json"))
     yield "parent-is-a-file-preview", under_a_file("pf6", lambda f: ("preview", ws.rec, "--out", f / "p.png"))
+    yield "parent-is-a-file-summary", under_a_file("pf8", lambda f: ("summary", "--runs", ws.fresh("no-runs"), "--out", f / "s.md"))
+    yield "parent-is-a-file-ablation-runs", under_a_file("pf9", lambda f: ("ablation", "--runs", f / "runs", "--out", ws.fresh("pf9-out"),
+                                                                           "--records", ws.fresh("pf9-rec")))
     yield "parent-is-a-file-knockout", under_a_file("pf7", lambda f: ("knockout", "--run-dir", ws.run, "--out", f / "k.md"))
 
     def missing_parents():  # documented: writers make missing folders
@@ -976,6 +987,19 @@ def part_two_probes(ws: Workspace):
         path.write_text("[1, 2]")
         return expect_error(*topology_cmd(ws.fresh("topo-list-out.json"), "--topology", path))
     yield "array-topology-file-is-a-list", topology_top_list
+
+    def nav_images(name, damage):
+        root = ws.fresh(name)
+        for k, cls in enumerate(("a", "b")):
+            (root / "prm" / cls).mkdir(parents=True)
+            write_image(root / "prm" / cls / "x.png", np.full((8, 8, 3), 40 * k, np.uint8))
+        bad = root / "prm" / "a" / "x.png"
+        bad.write_bytes(damage(bad.read_bytes()))
+        return expect_error("nav", "train", "--images", root, "--config", "experiments/nav.py:smoke", "--work",
+                            ws.fresh(name + "-work"), want="x.png")
+    yield "nav-images-truncated-png", lambda: nav_images("img-cut", lambda b: b[:30])
+    yield "nav-images-empty-png", lambda: nav_images("img-empty", lambda b: b"")
+    yield "nav-images-text-as-png", lambda: nav_images("img-text", lambda b: b"not an image" * 9)
 
     def nav_cache(name, target, damage):
         def probe():

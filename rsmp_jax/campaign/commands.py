@@ -56,7 +56,9 @@ def _out_dir(args) -> str:
 def run_tables(args) -> None:
     from rsmp_jax.configs import load_attribute
     from rsmp_jax.eval.tables import write_tables
+    from rsmp_jax.files import check_writable
 
+    check_writable(_out_dir(args), "--out", folder=True)
     for path in write_tables(load_attribute(args.tables, "TABLES"), args.runs, args.protocol, _out_dir(args)):
         print(f"wrote {path}")
 
@@ -67,8 +69,9 @@ def run_summary(args) -> None:
     from rsmp_jax.configs import load_attribute
     from rsmp_jax.errors import UserError
     from rsmp_jax.eval.summary import replace_block, summary_markdown
-    from rsmp_jax.files import write_text
+    from rsmp_jax.files import check_writable, write_text
 
+    check_writable(args.out, "--out", folder=False, inputs=[args.readme, args.tables])
     tables = load_attribute(args.tables, "TABLES")
     protocols = tuple(p.strip() for p in args.protocols.split(",") if p.strip())
     readme = None
@@ -100,6 +103,10 @@ def run_ablation(args) -> None:
         print(status_table(campaign_status(args.protocol, args.runs, experiments=args.experiments, records=args.records,
                                            seeds=seeds, variants=variants)), end="")
         return
+    from rsmp_jax.files import check_writable
+
+    for option, folder in (("--runs", args.runs), ("--out", _out_dir(args)), ("--records", args.records)):
+        check_writable(folder, option, folder=True)
     for path in run(args.protocol, args.runs, experiments=args.experiments, out_dir=_out_dir(args), records=args.records,
                     seeds=seeds, variants=variants, progress=not args.no_progress):
         print(f"wrote {path}")
@@ -110,8 +117,10 @@ def run_figures(args) -> None:
 
     from rsmp_jax.campaign.figures import comparison_figure, episode_figure
     from rsmp_jax.eval.figures import PANELS
+    from rsmp_jax.files import check_writable
 
     out = Path(_out_dir(args))
+    check_writable(out, "--out", folder=True)
     (figure8, _), (figure9, _) = PANELS
     for path in (comparison_figure(args.runs, args.protocol, out / figure8, seed=args.seed),
                  episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)):
