@@ -1,6 +1,6 @@
 """Probes of faults and bad input (issues 9 and 35), as a new user would try them; counts the outcomes.
 
-    .venv/bin/python tests/probe_faults.py [--only SUBSTRING] [--skip SUBSTRING]
+    .venv/bin/python tests/probe_faults.py [--only SUBSTRING] [--skip SUBSTRING,...]
 
 Every probe runs `rsmp ...` in this process (rsmp_jax.cli.main; a few kill a subprocess) on a
 tiny workspace in a temporary folder (a 6-shard dataset of 32 x 32 maps, a run of the tiny model
@@ -1261,14 +1261,14 @@ def current_umask() -> int:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", default="", help="run the probes whose name contains this")
-    parser.add_argument("--skip", default=None, help="skip the probes whose name contains this (e.g. 'outlier' "
-                                                     "on old code, which asks for 43 GB)")
+    parser.add_argument("--skip", default="", help="skip the probes whose name contains one of these (comma-separated; "
+                                                   "e.g. 'outlier,memory' on old code, which asks for 43 GB and more)")
     args = parser.parse_args()
     counts = {}
     with tempfile.TemporaryDirectory(prefix="rsmp-probes-") as tmp:
         ws = Workspace(Path(tmp))
         for name, probe in itertools.chain(probes(ws), more_probes(ws), part_two_probes(ws)):
-            if args.only not in name or (args.skip and args.skip in name):
+            if args.only not in name or any(skip in name for skip in args.skip.split(",") if skip):
                 continue
             try:
                 outcome, detail = probe()
