@@ -7,7 +7,8 @@ that a count, size or batch option implies.
     check_input_file(path, "an .mcap recording")                          # a folder or nothing is one line
 
 `where` names the file and array (or the option) in the message. Memory is compared with what the
-machine has free now (/proc/meminfo MemAvailable, else the physical memory), so a command that
+machine has free now (/proc/meminfo MemAvailable, else the physical memory; an accelerator's own
+memory for what lives there: `on_device=True`), so a command that
 could never fit stops in one line before it allocates anything, instead of dying of a
 MemoryError (or the kernel's OOM killer) later.
 """
@@ -82,13 +83,24 @@ def available_memory() -> int:
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
+def device_memory():
+    """Bytes free on JAX's first accelerator (its memory_stats), None on a CPU (host memory is the limit)."""
+    import jax
+
+    device = jax.local_devices()[0]
+    stats = device.memory_stats() if device.platform != "cpu" else None
+    if not stats or "bytes_limit" not in stats:
+        return None
+    return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+
+
 def gib(nbytes: float) -> str:
     return f"{nbytes / 2 ** 30:.1f} GiB"
 
 
-def check_memory(nbytes: float, what: str, hint: str = "lower it") -> None:
+def check_memory(nbytes: float, what: str, hint: str = "lower it", on_device: bool = False) -> None:
     """UserError when `nbytes` (what `what`, an option or a config key with its value, needs) exceed
-    the memory available."""
-    free = available_memory()
+    the memory available: the host's, or with on_device=True the accelerator's when there is one."""
+    free = (device_memory() if on_device else None) or available_memory()
     if nbytes > free:
         raise UserError(f"{what}: needs about {gib(nbytes)} of memory, more than the {gib(free)} available; {hint}")

@@ -173,9 +173,9 @@ def check_writable(path, what: str, folder: bool, inputs=()) -> None:
     probe = target if folder else os.path.dirname(target)
     while not os.path.exists(probe):
         probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise UserError(f"{what} {path}: {probe} is a file, not a folder")
     try:  # the only honest test (permissions, read-only mounts, root): create and drop a file
-        if not os.path.isdir(probe):
-            raise NotADirectoryError(probe)
         tempfile.TemporaryFile(dir=probe).close()
     except OSError:
         raise UserError(f"{what} {path}: not writable ({probe} does not accept new files)") from None

@@ -64,7 +64,7 @@ def test_predict_refuses_an_output_that_would_overwrite_its_input(tmp_path, caps
     assert shard.read_bytes() == before
 
 
-def test_preview_and_topology_refuse_to_overwrite_their_input(tmp_path, capsys):
+def test_preview_topology_and_summary_refuse_to_overwrite_their_input(tmp_path, capsys):
     episode = tmp_path / "ep.mcap"
     episode.write_bytes(b"an episode")
     assert "is the input" in one_line(capsys, ["preview", episode, "--out", episode])
@@ -75,6 +75,10 @@ def test_preview_and_topology_refuse_to_overwrite_their_input(tmp_path, capsys):
     assert "is the input" in one_line(capsys, ["nav", "topology", "--config", "experiments/nav.py:smoke",
                                                "--topology", topology, "--out", topology])
     assert topology.read_bytes() == before
+    readme = tmp_path / "README.md"
+    readme.write_text("# a readme\n")
+    assert "is the input" in one_line(capsys, ["summary", "--runs", tmp_path, "--out", readme, "--readme", readme])
+    assert readme.read_text() == "# a readme\n"
 
 
 def test_topology_into_a_read_only_folder_is_one_line(tmp_path, capsys):
@@ -218,6 +222,7 @@ def test_options_that_cannot_fit_in_memory_are_refused_before_allocating(tmp_pat
     with pytest.raises(UserError, match=r"x.py:m0: model .*width.*64.* parameters\): needs about .* GiB"):
         check_train_state_memory(config, build_model(config["model"]), adam(1e-3), (64, 64, 27))
     monkeypatch.setattr(checks, "available_memory", lambda: 1 << 20)  # 1 MiB: even the tiny model is refused
+    monkeypatch.setattr(checks, "device_memory", lambda: None)
     with pytest.raises(UserError, match="more than the 0.0 GiB available"):
         check_train_state_memory({"name": "t", "model": {"name": "tiny"}}, tiny_model(2048), adam(1e-3), (8, 8, 27))
 

@@ -34,7 +34,7 @@ class Evaluator:
             raise UserError(f"{where}: holds no maps; nothing to evaluate")
         check_memory(BATCH_COPIES * 4 * batch_size * int(np.prod(split.map_shape)), f"eval batch size {batch_size}",
                      f"lower --batch-size ({where} holds {split.num_maps} maps; a batch of them all would be "
-                     f"--batch-size {split.num_maps})")
+                     f"--batch-size {split.num_maps})", on_device=True)
         self.split, self.batch_size = split, batch_size
         num_classes = split.map_shape[-1]
 

@@ -182,7 +182,7 @@ def check_train_state_memory(config: dict, model, optimizer, map_shape) -> None:
     check_memory(nbytes, f"{config['name']}: model {json.dumps(config['model'], sort_keys=True)} "
                          f"({sum(x.size for x in params):,} parameters)",
                  "that is its parameters, their gradients and the optimizer state alone; choose a smaller model "
-                 "(model.width)")
+                 "(model.width)", on_device=True)
 
 
 def config_digest(config: dict) -> str:
