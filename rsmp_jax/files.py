@@ -73,9 +73,8 @@ def atomic_path(path, fsync: bool = False):
                 os.fsync(f.fileno())
         os.replace(tmp, path)
     except OSError as err:
-        if err.filename not in (None, str(tmp), str(path), str(path.parent)) and not str(path).startswith(
-                str(err.filename)):
-            raise  # not this file's write (an input read inside the block)
+        if err.filename not in (None, str(tmp)) and not str(path).startswith(str(err.filename)):
+            raise  # not about this file or its folders (an input read inside the block)
         raise write_error(err, path) from None
     finally:
         with contextlib.suppress(OSError):
