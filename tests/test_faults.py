@@ -285,7 +285,7 @@ def test_blocked_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypat
     assert "--run-dir" in one_line_error(
         capsys, ["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", blocker])
     monkeypatch.setattr(predict, "load_model", lambda source: pytest.fail("computed before checking --out"))
-    assert "not writable" in one_line_error(
+    assert "a-file is a file, not a folder" in one_line_error(
         capsys, ["predict", "--run-dir", tmp_path, tmp_path / "rec.mcap", "--out", blocker / "p.png"])
     from rsmp_jax.cli import main
 

@@ -271,7 +271,7 @@ def test_cli_rejects_unwritable_output(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert main(["simulate", "--split", "val", "--episodes", "1", "--out", str(blocker / "sub")]) == 2
-    assert "not writable" in capsys.readouterr().err
+    assert "file is a file, not a folder" in capsys.readouterr().err
     assert sorted(os.listdir(tmp_path)) == ["file"]
 
 
