@@ -88,14 +88,18 @@ def test_topology_into_a_read_only_folder_is_one_line(tmp_path, capsys):
 
 
 def test_a_file_size_limit_is_one_line_naming_the_file(tmp_path):
+    split, model = make_split(4), tiny_model()
     soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
-    resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 10, hard))  # Python ignores SIGXFSZ: writes get EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (8 << 10, hard))  # Python ignores SIGXFSZ: writes get EFBIG
     try:
         with pytest.raises(OutOfSpace, match=r"big.npz: cannot write it, larger than this process's file-size limit"):
             files.write_npz(tmp_path / "big.npz", {"a": np.zeros(1 << 16)})
+        with pytest.raises(OutOfSpace, match=r"run/checkpoint.npz: cannot write it, larger than"):
+            fit(make_config(epochs=1), tmp_path / "run", model, split, progress=False)
     finally:
         resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
-    assert os.listdir(tmp_path) == []  # no temporary left
+    assert sorted(os.listdir(tmp_path)) == ["run"]  # no temporary left
+    assert fit(make_config(epochs=1), tmp_path / "run", model, split, progress=False)["step"] == 1  # it resumes
 
 
 def test_a_full_disk_during_an_append_names_the_file(tmp_path, capsys, monkeypatch):
