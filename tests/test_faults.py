@@ -285,7 +285,7 @@ def test_blocked_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypat
     assert "--run-dir" in one_line_error(
         capsys, ["train", "--config", "experiments/smoke.py:no_prediction", "--run-dir", blocker])
     monkeypatch.setattr(predict, "load_model", lambda source: pytest.fail("computed before checking --out"))
-    assert "not writable" in one_line_error(
+    assert "a-file is a file, not a folder" in one_line_error(
         capsys, ["predict", "--run-dir", tmp_path, tmp_path / "rec.mcap", "--out", blocker / "p.png"])
     from rsmp_jax.cli import main
 
@@ -309,7 +309,7 @@ def test_a_full_disk_is_one_line(tmp_path, capsys, monkeypatch):
     write_episode(str(tmp_path / "rec.mcap"), small_episode())
     monkeypatch.setattr(recording, "write_npz", full)
     err = one_line_error(capsys, ["accumulate", tmp_path / "rec.mcap", "--out", tmp_path / "out"], code=1)
-    assert "maps.npz: No space left on device; free some space and run the same command again" in err
+    assert "maps.npz: cannot write it, the disk is full; free some space and run the same command again" in err
 
 
 def test_bad_arguments_and_inputs_of_eval_and_predict(tmp_path, capsys):

@@ -4,7 +4,8 @@
 `accumulate_recording(path, out, mapping, topics, every=1, stride=1, mpcat40=False)`, which writes them:
 - reads the episode with `rsmp_jax.data.mcap_io.read_episode(path, topics)` (topics and frame
   names configurable: `Topics`), keeps every `stride`-th frame, converts mpcat40 semantic ids
-  to our 27 classes if asked (`rsmp_jax.data.mpcat40`), validates it (UserError naming the file
+  to our 27 classes if asked (`rsmp_jax.data.mpcat40`; refused for a recording that names a scene
+  seed, which rsmp simulate made with our classes), validates it (UserError naming the file
   and step) and accumulates it with MapConfig(**mapping), the canvas enlarged to cover the
   whole trajectory (its distance from the first pose + depth_max, on each side), at most
   max_canvas_size cells (`episodes.fit_canvas`: a pose beyond it is refused as an outlier);
@@ -21,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from rsmp_jax import locks
+from rsmp_jax.checks import check_input_file
 from rsmp_jax.data.mcap_io import Topics, read_episode
 from rsmp_jax.data.mpcat40 import to_27
 from rsmp_jax.errors import UserError
-from rsmp_jax.files import write_npz
+from rsmp_jax.files import remove_stale_temporaries, write_npz
 from rsmp_jax.mapping.config import MapConfig
 from rsmp_jax.mapping.episodes import accumulate, fit_canvas, ground_truth, validate_episode
 from rsmp_jax.sim.generate import generate_scene
@@ -37,7 +40,11 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
     ("map", "observed", "poses", "stamps", and "labels" when the recording names a scene seed)."""
     if stride < 1:
         raise UserError(f"--stride must be >= 1, got {stride}")
+    check_input_file(path, "an .mcap recording")
     episode = read_episode(str(path), topics or Topics())
+    if mpcat40 and episode.scene_seed >= 0:
+        raise UserError(f"{path}: --mpcat40, but the recording names scene seed {episode.scene_seed} (rsmp simulate "
+                        "made it): its semantic ids are already our classes (rsmp_jax.classes); leave out --mpcat40")
     keep = slice(None, None, stride)
     semantic = episode.semantic[keep]
     if mpcat40:
@@ -63,19 +70,29 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
 
 def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, stride: int = 1,
                          mpcat40: bool = False) -> dict:
+    """recording_maps, written to `out` holding its lock (a second writer is refused; temporaries of
+    killed writers are deleted)."""
+    if every < 1:
+        raise UserError(f"--every must be >= 1, got {every}")
+    arrays, summary = recording_maps(path, mapping, topics, stride, mpcat40)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with locks.hold(out, "output folder"):
+        remove_stale_temporaries(out)
+        _write_outputs(out, arrays, summary, every)
+    summary.update(npz=str(out / "maps.npz"), png=str(out / "maps.png"))
+    return summary
+
+
+def _write_outputs(out: Path, arrays: dict, summary: dict, every: int) -> None:
+    """out/maps.npz, out/maps.png (every `every`-th step, at most MAX_ROWS) and out/final.png."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from rsmp_jax.data.stats import render_pair_row, save_png
 
-    if every < 1:
-        raise UserError(f"--every must be >= 1, got {every}")
-    arrays, summary = recording_maps(path, mapping, topics, stride, mpcat40)
     maps, observed, steps_total = arrays["map"], arrays["observed"], summary["steps"]
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     write_npz(out / "maps.npz", arrays, compressed=True)
     labels = arrays.get("labels")
     steps = list(range(0, steps_total, every))[-MAX_ROWS:]
@@ -88,5 +105,3 @@ def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, 
             render_pair_row(row, maps[t], None if labels is None else labels[t], observed[t], f"step {t}")
         save_png(fig, out / name)
         plt.close(fig)
-    summary.update(npz=str(out / "maps.npz"), png=str(out / "maps.png"))
-    return summary
