@@ -25,7 +25,9 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("accumulate", help="accumulated semantic maps of your own MCAP recording (npz + PNG)")
     p.add_argument("recording", help="MCAP file with depth, semantic, CameraInfo, pose and static-TF topics")
-    p.add_argument("--out", required=True, help="folder for maps.npz, maps.png and final.png")
+    p.add_argument("--out", required=True, help="folder for maps.npz, maps.png and final.png; or an .mcap path: "
+                                                "the maps as nav_msgs/OccupancyGrid and foxglove.Grid in the world "
+                                                "frame (docs/mapping.md)")
     p.add_argument("--every", type=int, default=1, help="draw every k-th step in maps.png (at most 16 rows)")
     add_recording_arguments(p)
     p.set_defaults(run=run_accumulate)
@@ -79,9 +81,10 @@ def run_accumulate(args) -> None:
     from rsmp_jax.data.recording_options import recording_options
     from rsmp_jax.files import check_writable
 
-    check_writable(args.out, "--out", folder=True)
+    check_writable(args.out, "--out", folder=not args.out.endswith(".mcap"))
     summary = accumulate_recording(args.recording, args.out, every=args.every, **recording_options(args))
     agreement = summary.get("observed_agreement")
-    print(f"{args.recording}: {summary['steps']} steps -> {summary['npz']}, {summary['png']}; observed "
+    written = summary.get("mcap") or f"{summary['npz']}, {summary['png']}"
+    print(f"{args.recording}: {summary['steps']} steps -> {written}; observed "
           f"{100 * summary['observed_fraction_last']:.1f}% of the last map"
           + ("" if agreement is None else f", argmax = ground truth on {100 * agreement:.1f}% of observed cells"))

@@ -53,20 +53,29 @@ _DEFS = {
     "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z\n",
     "geometry_msgs/Pose": "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
     "geometry_msgs/PoseStamped": "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+    # the maps `rsmp predict` / `rsmp accumulate --out X.mcap` write (rsmp_jax.data.map_mcap)
+    "nav_msgs/MapMetaData": ("builtin_interfaces/Time map_load_time\nfloat32 resolution\nuint32 width\n"
+                             "uint32 height\ngeometry_msgs/Pose origin\n"),
+    "nav_msgs/OccupancyGrid": "std_msgs/Header header\nnav_msgs/MapMetaData info\nint8[] data\n",
+    "foxglove_msgs/Vector2": "float64 x\nfloat64 y\n",
+    "foxglove_msgs/PackedElementField": ("uint8 UNKNOWN=0\nuint8 UINT8=1\nuint8 INT8=2\nuint8 UINT16=3\n"
+                                         "uint8 INT16=4\nuint8 UINT32=5\nuint8 INT32=6\nuint8 FLOAT32=7\n"
+                                         "uint8 FLOAT64=8\nstring name\nuint32 offset\nuint8 type\n"),
+    "foxglove_msgs/Grid": ("builtin_interfaces/Time timestamp\nstring frame_id\ngeometry_msgs/Pose pose\n"
+                           "uint32 column_count\nfoxglove_msgs/Vector2 cell_size\nuint32 row_stride\n"
+                           "uint32 cell_stride\nfoxglove_msgs/PackedElementField[] fields\nuint8[] data\n"),
 }
-_DEPS = {
-    "sensor_msgs/Image": ("std_msgs/Header", "builtin_interfaces/Time"),
-    "sensor_msgs/CameraInfo": ("std_msgs/Header", "builtin_interfaces/Time", "sensor_msgs/RegionOfInterest"),
-    "tf2_msgs/TFMessage": ("geometry_msgs/TransformStamped", "std_msgs/Header", "builtin_interfaces/Time",
-                           "geometry_msgs/Transform", "geometry_msgs/Vector3", "geometry_msgs/Quaternion"),
-    "geometry_msgs/PoseStamped": ("std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Pose",
-                                  "geometry_msgs/Point", "geometry_msgs/Quaternion"),
-}
+
+
+def _dependencies(name: str) -> list:
+    """The message types `name` uses, directly or not, depth first (repeats included)."""
+    kinds = [line.split()[0].split("[")[0] for line in _DEFS[name].splitlines() if "=" not in line]
+    return [dep for kind in kinds if "/" in kind for dep in (kind, *_dependencies(kind))]
 
 
 def msgdef(name: str) -> str:
     """The ROS 2 .msg text of `name` with its dependencies, as MCAP's ros2msg schema encoding wants."""
-    return _DEFS[name] + "".join(f"{_SEP}MSG: {dep}\n{_DEFS[dep]}" for dep in _DEPS[name])
+    return _DEFS[name] + "".join(f"{_SEP}MSG: {dep}\n{_DEFS[dep]}" for dep in dict.fromkeys(_dependencies(name)))
 
 
 def schema_name(name: str) -> str:
@@ -224,17 +233,25 @@ def _messages(path, topic_list):
         with open(path, "rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
             summary = reader.get_summary()
-            present = {c.topic for c in summary.channels.values()} if summary else None
+            present = topic_types(summary) if summary else None
             if present is not None:
                 missing = [t for t in topic_list if t not in present]
                 if missing:
-                    raise UserError(f"{path}: missing topic {', '.join(missing)}")
+                    listing = "; ".join(f"{t} ({kind})" for t, kind in sorted(present.items())) or "none"
+                    raise UserError(f"{path}: missing topic {', '.join(missing)} (the file's topics: {listing}; "
+                                    "name yours with --depth-topic, --pose-topic, ...)")
             for schema, channel, message, decoded in reader.iter_decoded_messages(topics=list(topic_list)):
                 yield channel.topic, schema.name, decoded
     except UserError:
         raise
     except Exception as err:  # the mcap library raises many types for bad bytes
         raise UserError(f"{path}: not a readable MCAP file ({type(err).__name__}: {err})") from None
+
+
+def topic_types(summary) -> dict:
+    """{topic: message type} of an MCAP summary's channels (type "?" where a channel has no schema)."""
+    names = {i: schema.name for i, schema in summary.schemas.items()}
+    return {channel.topic: names.get(channel.schema_id, "?") for channel in summary.channels.values()}
 
 
 def scene_seed(path) -> int:
@@ -316,6 +333,7 @@ def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
         parts["depth"] = by_kind["depth"][int(stamp)]
         cam = parts["info"]
         position, orientation = parts["pose"]
+        _check_upright(path, topics, int(stamps["pose"][match["pose"]]), orientation)
         frames.append({"stamp": int(stamp),
                        **{kind: _decode_image(path, names[kind], parts[kind], kind, cam) for kind in names},
                        "pose": np.array([position.x, position.y, _yaw(orientation)]),
@@ -323,6 +341,22 @@ def iter_frames(path: str, topics: Topics = Topics(), max_skew_s: float = 0.01):
     if not frames:
         raise UserError(f"{path}: topic {topics.depth} has no messages")
     yield from frames
+
+
+MAX_TILT_DEG = 45.0  # a body frame tilted further from z-up is no robot's base on a floor
+
+
+def _check_upright(path, topics: Topics, stamp: int, rotation) -> None:
+    """Refuse a pose whose z axis is not up: the camera's optical frame (z forward) given as the body
+    turns the map by -90 degrees and smears it (issue 34)."""
+    z_up = matrix_from_quaternion([rotation.x, rotation.y, rotation.z, rotation.w])[2, 2]
+    tilt = float(np.degrees(np.arccos(np.clip(z_up, -1.0, 1.0))))
+    if tilt > MAX_TILT_DEG:
+        raise UserError(f"{path}: topic {topics.pose} at stamp {stamp} ns: the pose of {topics.body_frame} in "
+                        f"{topics.world_frame} has its z axis {tilt:.0f} degrees from vertical, so it is not a "
+                        "body frame (REP 103: x forward, z up) but likely the camera's optical frame (z forward); "
+                        "give the robot base's pose (--pose-topic, --body-frame, e.g. base_link) and the camera "
+                        f"as its child on {topics.tf_static}")
 
 
 def _extrinsics_matrix(transform) -> np.ndarray:

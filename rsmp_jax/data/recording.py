@@ -11,12 +11,17 @@
 - if the recording names a scene seed (the simulator's recordings do), regenerates the scene
   and adds the ground-truth crops and the agreement on observed cells;
 - writes, atomically, out/maps.npz: "map" (T, H, W, 27) float32, "observed" (T, H, W) bool,
-  "poses" (T, 3), "stamps" (T,) ns, and "labels" (T, H, W) uint8 when there is ground truth
-  (the keys `rsmp predict` reads); out/maps.png (every `every`-th step, at most 16 rows) and
-  out/final.png (the last step). Returns a summary dict.
+  "poses" (T, 3) world (x, y, yaw) of the body, "stamps" (T,) ns since the first frame,
+  "resolution" () m per cell, "frame" () the world frame's name, and "labels" (T, H, W) uint8 when
+  there is ground truth (the keys `rsmp predict` reads); out/maps.png (every `every`-th step, at
+  most 16 rows) and out/final.png (the last step); or, when `out` ends in .mcap, that one MCAP of
+  the maps in the world frame (rsmp_jax.data.map_mcap). Returns a summary dict.
+A trajectory whose moves go sideways or backwards in the body frame (`heading_warning`: the pose's
+yaw off by 90 degrees, as when a camera frame is given as the body) is reported on stderr.
 """
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -48,9 +53,13 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
     episode = dataclasses.replace(episode, rgb=episode.rgb[keep], depth=episode.depth[keep], semantic=semantic,
                                   poses=episode.poses[keep], stamps=episode.stamps[keep])
     validate_episode(episode, str(path))
+    warning = heading_warning(episode.poses)
+    if warning:
+        print(f"rsmp: warning: {path}: {warning}", file=sys.stderr)
     config = fit_canvas(MapConfig(**mapping), episode.poses, episode.stamps, str(path))
     maps, observed = accumulate(episode, config, str(path))
-    arrays = {"map": maps, "observed": observed, "poses": episode.poses, "stamps": episode.stamps}
+    arrays = {"map": maps, "observed": observed, "poses": episode.poses, "stamps": episode.stamps,
+              "resolution": np.float64(config.resolution), "frame": np.array((topics or Topics()).world_frame)}
     summary = {"steps": episode.steps, "canvas_size": config.canvas_size,
                "observed_fraction_last": float(observed[-1].mean())}
     if episode.scene_seed >= 0:
@@ -59,6 +68,28 @@ def recording_maps(path, mapping: dict, topics=None, stride: int = 1, mpcat40: b
         agree = (maps.argmax(-1) == arrays["labels"])[observed]
         summary["observed_agreement"] = float(agree.mean()) if agree.size else None
     return arrays, summary
+
+
+MIN_MOVE_M = 0.05  # moves shorter than this (turning on the spot, jitter) say nothing about the heading
+
+
+def heading_warning(poses, share: float = 0.5):
+    """A line saying the yaw looks wrong when more than `share` of the moves between frames (those of at
+    least MIN_MOVE_M) head more than 45 degrees off the body's x axis (forward), else None.
+    poses (T, 3) world (x, y, yaw). A robot that drives sideways or backwards on purpose can ignore it."""
+    poses = np.asarray(poses, float)
+    step = np.diff(poses[:, :2], axis=0)
+    moving = np.hypot(*step.T) >= MIN_MOVE_M
+    if moving.sum() < 2:
+        return None
+    turn = np.exp(1j * (np.arctan2(step[moving, 1], step[moving, 0]) - poses[:-1][moving, 2]))
+    off = np.abs(np.degrees(np.angle(turn))) > 45
+    if np.mean(off) <= share:
+        return None
+    return (f"in {off.sum()} of {moving.sum()} moves the body heads {np.degrees(np.angle(turn.mean())):+.0f} degrees "
+            "(circular mean) off its x axis (forward): is the pose's yaw that of the robot base (REP 103: x forward)? A "
+            "camera frame given as the body turns the map by 90 degrees and smears it; check --pose-topic and "
+            "--body-frame")
 
 
 def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, stride: int = 1,
@@ -75,6 +106,13 @@ def accumulate_recording(path, out, mapping: dict, topics=None, every: int = 1, 
     maps, observed, steps_total = arrays["map"], arrays["observed"], summary["steps"]
 
     out = Path(out)
+    if out.suffix == ".mcap":
+        from rsmp_jax.data.map_mcap import write_maps_mcap
+
+        write_maps_mcap(out, maps, arrays["poses"], arrays["stamps"], float(arrays["resolution"]),
+                        str(arrays["frame"]), observed=observed)
+        summary.update(npz=None, png=None, mcap=str(out))
+        return summary
     out.mkdir(parents=True, exist_ok=True)
     write_npz(out / "maps.npz", arrays, compressed=True)
     labels = arrays.get("labels")

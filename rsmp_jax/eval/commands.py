@@ -12,20 +12,26 @@ def register(subparsers) -> None:
     p.add_argument("--batch-size", type=int, default=None, help="default: the config's train.eval_batch_size")
     p.set_defaults(run=run_eval)
 
-    p = subparsers.add_parser("predict", help="predicted maps (npz of class probabilities + PNG panels) for maps in an "
-                                              ".npz or an MCAP recording")
+    p = subparsers.add_parser("predict", help="predicted maps for maps in an .npz or an MCAP recording: an MCAP of "
+                                              "world-frame OccupancyGrid + foxglove.Grid, or PNG panels; and an npz "
+                                              "of class probabilities")
     p.add_argument("--run-dir", default=None, help="a run directory (its checkpoint) or a shipped-model folder; "
                                                   "default: the model shipped in the package (`rsmp ship`)")
     p.add_argument("--beside", action="append", default=[], metavar="RUN_DIR",
                    help="another model's predictions as one more PNG column (repeatable): a run directory, a "
                         "shipped-model folder, or 'shipped' for the shipped model")
-    p.add_argument("input", help='.npz with "map" (N, H, W, 27), optional "labels", "observed" (e.g. a dataset shard), '
-                                 'or an .mcap recording (accumulated as `rsmp accumulate` does, with the same options)')
-    p.add_argument("--out", default=None, help="PNG path (default RUN_DIR/predictions/<input name>.png, for the shipped "
-                                               "model predictions/<input name>.png); the probabilities (of the --run-dir "
-                                               "model) go to the same name with .npz")
-    p.add_argument("--start", type=int, default=0, help="first map")
-    p.add_argument("--count", type=int, default=4, help="number of maps (rows)")
+    p.add_argument("input", help='.npz with "map" (N, H, W, 27), optional "labels", "observed" (e.g. a dataset shard, '
+                                 'or the maps.npz of `rsmp accumulate`), or an .mcap recording (accumulated as '
+                                 '`rsmp accumulate` does, with the same options)')
+    p.add_argument("--out", default=None, help="PRED.mcap: per map, the input and the prediction as nav_msgs/"
+                                               "OccupancyGrid and foxglove.Grid in the world frame (needs a recording "
+                                               "or accumulate's maps.npz); or PRED.png: panels of at most 16 maps "
+                                               "(default RUN_DIR/predictions/<input name>.png, for the shipped model "
+                                               "predictions/<input name>.png). The probabilities (of the --run-dir "
+                                               "model) and the maps' poses go to the same name with .npz")
+    p.add_argument("--start", type=int, default=0, help="first map (default 0)")
+    p.add_argument("--count", type=int, default=None, help="number of maps (default: every map from --start to "
+                                                           "the last; a recording's last frames are its most observed)")
     add_recording_arguments(p)
     p.set_defaults(run=run_predict)
 
@@ -64,9 +70,9 @@ def run_predict(args) -> None:
 
     recording = recording_options(args) if args.input.endswith(".mcap") else None
     beside = [None if source == "shipped" else source for source in args.beside]
-    png, npz = predict_file(args.run_dir, args.input, out=args.out, start=args.start, count=args.count,
+    out, npz = predict_file(args.run_dir, args.input, out=args.out, start=args.start, count=args.count,
                             recording=recording, beside=beside)
-    print(f"wrote {png} and {npz} (class probabilities)")
+    print(f"wrote {out} and {npz} (class probabilities, poses)")
 
 
 def run_ship(args) -> None:
