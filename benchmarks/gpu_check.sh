@@ -7,11 +7,12 @@
 # 1. benchmarks/bench_train.py at widths BENCH_WIDTHS (default "1.0 0.25"): M0 / M5 train-step maps/s and
 #    M5 inference latency on the card -> $OUT/train-gpu.md
 # 2. PROTOCOL's dataset (`rsmp build-dataset`, JAX on the CPU in 16 workers) -> data/maps/PROTOCOL
-# 3. M5 on PROTOCOL (experiments/PROTOCOL.py:m5) for at most TRAIN_S seconds (interrupted then: the run keeps
-#    its last checkpoint, every 1,000 steps on the paper protocol), scored on test -> $OUT/ (config, log,
-#    val curve, test metrics). Resumable: a second call trains the same run directory on.
-# On this CPU machine `OUT=/tmp/gc BENCH_WIDTHS=0.125 BENCH_STEPS=2 PYTHON=.venv/bin/python bash benchmarks/gpu_check.sh smoke 60`
-# runs the same steps in a few minutes.
+# 3. M5 on PROTOCOL (experiments/PROTOCOL.py:m5) for at most TRAIN_S seconds (`rsmp train --max-seconds`: it
+#    then saves a checkpoint of the steps it made and stops), scored on test -> $OUT/ (config, log, val curve,
+#    test metrics). Resumable: a second call trains the same run directory on.
+# Exits 0 when every step worked (training stopped by its time cap counts as worked), else 1.
+# On this CPU machine `OUT=/tmp/gc BENCH_WIDTHS=0.125 BENCH_STEPS=2 WORKERS=2 PYTHON=.venv/bin/python bash
+# benchmarks/gpu_check.sh smoke 60` runs the same steps in a few minutes.
 set -uo pipefail
 OUT=${OUT:?set OUT to the folder for the results}
 PROTOCOL=${1:-paper}
@@ -23,14 +24,20 @@ mkdir -p "$OUT"
 { date -u; nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>/dev/null;
   $PY -c "import jax; print('jax', jax.__version__, jax.devices())"; } | tee "$OUT/device.txt"
 # shellcheck disable=SC2086
+status=0
 $PY benchmarks/bench_train.py --steps "${BENCH_STEPS:-20}" --widths ${BENCH_WIDTHS:-1.0 0.25} --out "$OUT/train-gpu.md" \
-    || echo "bench_train failed (rc $?)"
-JAX_PLATFORMS=cpu $PY -m rsmp_jax.cli build-dataset --protocol "$PROTOCOL" --out "data/maps/$PROTOCOL" --workers 16 \
-    2>&1 | tail -n 3 || exit 1
-timeout -s INT "$TRAIN_S" $PY -m rsmp_jax.cli train --config "experiments/$PROTOCOL.py:m5" --run-dir "$RUN" --no-progress
-echo "train rc $? (130 or 124: stopped at ${TRAIN_S} s, last checkpoint kept)"
-$PY -m rsmp_jax.cli eval --run-dir "$RUN" --split test || echo "eval failed (rc $?)"
+    || { echo "bench_train failed (rc $?)"; status=1; }
+JAX_PLATFORMS=cpu $PY -m rsmp_jax.cli build-dataset --protocol "$PROTOCOL" --out "data/maps/$PROTOCOL" \
+    --workers "${WORKERS:-16}" 2>&1 | tail -n 3 || exit 1
+# the time cap is the train command's own; timeout is a backstop (its SIGINT also checkpoints)
+timeout -s INT "$((TRAIN_S + 600))" $PY -m rsmp_jax.cli train --config "experiments/$PROTOCOL.py:m5" --run-dir "$RUN" \
+    --no-progress --max-seconds "$TRAIN_S"
+rc=$?
+echo "train rc $rc (0: finished or stopped at its ${TRAIN_S} s cap; 130: interrupted; either way a checkpoint)"
+[ "$rc" = 0 ] || [ "$rc" = 130 ] || status=1
+$PY -m rsmp_jax.cli eval --run-dir "$RUN" --split test || { echo "eval failed (rc $?)"; status=1; }
 for f in config.json log.jsonl curve-val.jsonl metrics-test.json metrics-test.md; do
     [ -f "$RUN/$f" ] && cp "$RUN/$f" "$OUT/m5-$f"
 done
 ls -l "$OUT"
+exit $status

@@ -152,6 +152,45 @@ def test_resume_continues_bit_for_bit(tmp_path):
     assert fit(config, tmp_path / "resumed", model, split, progress=False)["step"] == 6
 
 
+class SignallingSplit(ArraySplit):
+    """Sends this process `signal_number` while handing out batch number `at` (counted over all epochs)."""
+
+    def __init__(self, split, at, signal_number):
+        super().__init__(split.maps, split.labels, split.observed)
+        self.left, self.signal_number = at, signal_number
+
+    def batches(self, *args, **kwargs):
+        import os
+
+        for batch in super().batches(*args, **kwargs):
+            self.left -= 1
+            if self.left == 0:
+                os.kill(os.getpid(), self.signal_number)
+            yield batch
+
+
+def test_a_stopped_run_checkpoints_its_steps_and_resumes_bit_for_bit(tmp_path):
+    """SIGINT, SIGTERM or the time cap: the step in flight finishes, then a checkpoint and a log record."""
+    import signal
+
+    split, model = make_split(12), tiny_model()
+    config = make_config(epochs=2, checkpoint_every=100)  # 6 steps; no checkpoint before the end
+    handler = signal.getsignal(signal.SIGINT)
+    for stop, at in (("SIGINT", 5), ("SIGTERM", 2), ("time cap", 1)):  # the cap is checked after each step
+        data = split if stop == "time cap" else SignallingSplit(split, at, getattr(signal, stop))
+        summary = fit(config, tmp_path / stop, model, data, progress=False, max_seconds=0 if stop == "time cap" else None)
+        assert signal.getsignal(signal.SIGINT) is handler  # handlers restored
+        assert summary["stopped"] == stop and summary["step"] == at
+        assert read_state(tmp_path / stop, model, split)[1]["step"] == at
+        assert rundir.read_log(tmp_path / stop)[-1]["step"] == at
+    fit(config, tmp_path / "straight", model, split, progress=False)
+    assert fit(config, tmp_path / "SIGINT", model, split, progress=False)["step"] == 6
+    a, _ = read_state(tmp_path / "straight", model, split)
+    b, _ = read_state(tmp_path / "SIGINT", model, split)
+    for (name, x), y in zip(named_leaves(a).items(), named_leaves(b).values()):
+        np.testing.assert_array_equal(x, y, err_msg=name)
+
+
 def test_nan_stops_naming_the_step_and_keeps_the_last_good_checkpoint(tmp_path):
     split, model = make_split(12), tiny_model()
     # metrics are fetched only at log steps and before checkpoints: step 3's NaN is found at step 4

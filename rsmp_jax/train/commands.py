@@ -6,6 +6,9 @@ def register(subparsers) -> None:
     p.add_argument("--config", required=True, help="experiments/FILE.py:VARIANT, e.g. experiments/cpu.py:m5")
     p.add_argument("--run-dir", required=True, help="run directory (config, log, checkpoint)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--max-seconds", type=float, default=None,
+                   help="stop after this much wall time (and on SIGINT/SIGTERM), saving a checkpoint first; the "
+                        "same command resumes")
     p.add_argument("--coordinator", default=None,
                    help="multi-host: HOST:PORT of process 0, for jax.distributed.initialize (docs/training.md)")
     p.add_argument("--num-processes", type=int, default=None, help="multi-host: number of processes")
@@ -13,17 +16,27 @@ def register(subparsers) -> None:
     p.set_defaults(run=run_train)
 
 
-def run_train(args) -> None:
+def run_train(args):
+    from rsmp_jax.errors import UserError
     from rsmp_jax.files import check_writable
     from rsmp_jax.train.config import load_config
     from rsmp_jax.train.loop import train
 
+    if args.max_seconds is not None and args.max_seconds < 0:
+        raise UserError(f"--max-seconds must be >= 0, got {args.max_seconds}")
     check_writable(args.run_dir, "--run-dir", folder=True)
     if args.coordinator:
         import jax
 
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
-    summary = train(load_config(args.config), args.run_dir, progress=not args.no_progress)
+    summary = train(load_config(args.config), args.run_dir, progress=not args.no_progress, max_seconds=args.max_seconds)
     if "loss" in summary:
         speed = f", {summary['maps_per_s']:.1f} maps/s" if "maps_per_s" in summary else ""
         print(f"{args.run_dir}: step {summary['step']} of {summary['total_steps']}, loss {summary['loss']:.4f}{speed}")
+    if summary.get("stopped"):
+        print(f"{args.run_dir}: stopped ({summary['stopped']}) at step {summary['step']} of {summary['total_steps']}, "
+              "checkpoint saved; the same command resumes")
+        return EXIT_CODES.get(summary["stopped"], 0)
+
+
+EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # the shell's codes for a run stopped by a signal; a time cap exits 0

@@ -11,7 +11,10 @@ on the device and are fetched (one host sync for all the steps since the last) a
 before every checkpoint and after the first step; each step's are checked there: a NaN or inf
 stops the run with a UserError naming the step, and the last good checkpoint stays as it was.
 A checkpoint is written every `checkpoint_every` steps and at the end; the log every `log_every`
-steps. With several hosts (jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
+steps. A stop request also writes one, after the step in flight, so a short run keeps its steps:
+SIGINT or SIGTERM (a second SIGINT stops at once, keeping only the last checkpoint) or the time cap
+`max_seconds` (wall time since `fit` began); the summary then says "stopped" (the signal's name or
+"time cap") and the same command resumes. With several hosts (jax.distributed, docs/training.md) every process runs this loop on the same run directory (a
 shared file system) and process 0 alone writes the log and the checkpoints.
 """
 
@@ -19,6 +22,8 @@ import contextlib
 import hashlib
 import json
 import os
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -59,7 +64,30 @@ def build_model(config: dict):
     return build(config["model"])
 
 
-def train(config: dict, run_dir, *, progress: bool = True, on_checkpoint=None) -> dict:
+@contextlib.contextmanager
+def stop_requests():
+    """Yield a dict whose "stopped" becomes the signal's name on the first SIGINT or SIGTERM (the loop
+    then checkpoints and returns); a second SIGINT raises KeyboardInterrupt. Handlers are restored on exit;
+    outside the main thread (where signals cannot be caught) nothing is installed."""
+    request = {"stopped": None}
+    if threading.current_thread() is not threading.main_thread():
+        yield request
+        return
+
+    def handle(number, frame):
+        if request["stopped"] is not None and number == signal.SIGINT:
+            raise KeyboardInterrupt
+        request["stopped"] = signal.Signals(number).name
+
+    previous = {number: signal.signal(number, handle) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield request
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def train(config: dict, run_dir, *, progress: bool = True, on_checkpoint=None, max_seconds=None) -> dict:
     model = build_model(config)
     if not model.trainable:
         with rundir.locked(run_dir, create=True):
@@ -67,20 +95,28 @@ def train(config: dict, run_dir, *, progress: bool = True, on_checkpoint=None) -
         print(f"{run_dir}: model {model.name!r} has nothing to train; evaluate it with rsmp eval")
         return {"step": 0, "total_steps": 0}
     return fit(config, run_dir, model, open_checked_split(config, config["data"]["train_split"]), progress=progress,
-               on_checkpoint=on_checkpoint)
+               on_checkpoint=on_checkpoint, max_seconds=max_seconds)
 
 
-def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None, on_checkpoint=None) -> dict:
-    """Train to the end (or resume and finish); -> {"step", "total_steps", last logged metrics}.
+def fit(config: dict, run_dir, model, split, *, progress: bool = True, devices=None, on_checkpoint=None,
+        max_seconds=None) -> dict:
+    """Train to the end (or resume and finish, or stop when asked, module docstring); -> {"step",
+    "total_steps", last logged metrics, and "stopped" when stopped early}.
     Process 0 holds the run directory's lock throughout (a second `rsmp train` on it exits 2).
     `on_checkpoint(step, total_steps, params, state)`, if given, runs on process 0 after each checkpoint is saved
     (rsmp ablation evaluates the val split there for the training curves)."""
     primary = jax.process_index() == 0  # with several hosts, one writes the log and checkpoints
-    with rundir.locked(run_dir, create=True) if primary else contextlib.nullcontext():
-        return _fit(config, rundir.claim(run_dir, config), model, split, progress, devices, primary, on_checkpoint)
+    if max_seconds is not None and jax.process_count() > 1:
+        raise UserError("--max-seconds: one host only (hosts would stop at different steps); stop a multi-host run "
+                        "with SIGTERM to every process")
+    deadline = None if max_seconds is None else time.monotonic() + max_seconds
+    with rundir.locked(run_dir, create=True) if primary else contextlib.nullcontext(), stop_requests() as request:
+        return _fit(config, rundir.claim(run_dir, config), model, split, progress, devices, primary, on_checkpoint,
+                    lambda: request["stopped"] or ("time cap" if deadline is not None and time.monotonic() >= deadline else None))
 
 
-def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, primary: bool, on_checkpoint) -> dict:
+def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, primary: bool, on_checkpoint,
+         stop_reason) -> dict:
     tc = config["train"]
     batch_size, seed = tc["batch_size"], tc["seed"]
     mesh = data_mesh(devices)
@@ -119,8 +155,9 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
                 train_state, metrics = step_fn(train_state, put_batch(batch, mesh))
                 step += 1
                 pending.append((step, epoch, metrics))  # left on the device: no host sync per step
-                saving = primary and (step % tc["checkpoint_every"] == 0 or step == total)
-                logging = step % tc["log_every"] == 0 or step == total
+                stopped = stop_reason()
+                saving = primary and (step % tc["checkpoint_every"] == 0 or step == total or stopped is not None)
+                logging = step % tc["log_every"] == 0 or step == total or stopped is not None
                 if logging or saving or step == start + 1:  # the one host sync, before any save
                     metrics = fetch_finite(pending, run_dir, ckpt, last_saved)
                     pending = []
@@ -141,8 +178,10 @@ def _fit(config: dict, run_dir: Path, model, split, progress: bool, devices, pri
                 if saving:
                     save_checkpoint(ckpt, jax.device_get(train_state), {**meta, "step": step})
                     last_saved = step
-                    if on_checkpoint is not None:
+                    if on_checkpoint is not None and stopped is None:
                         on_checkpoint(step, total, train_state["params"], train_state["state"])
+                if stopped is not None:
+                    return {**summary, "step": step, "stopped": stopped}
     summary["step"] = step
     return summary
 
