@@ -387,3 +387,12 @@ def test_every_nav_config_passes_the_key_check():
 
     for name in load_attribute(NAV_CONFIGS, "SIZES"):
         check_config(load_config(f"{NAV_CONFIGS}:{name}"), f"nav.py:{name}")
+
+
+def test_the_committed_topology_template_is_what_its_command_writes(tmp_path):
+    """experiments/results/nav/topology.json = `rsmp nav topology --out F` (default config `small`)."""
+    from rsmp_jax.nav.experiment import write_topology
+
+    write_topology(load_config(f"{NAV_CONFIGS}:small"), str(tmp_path / "t.json"))
+    committed = Path(__file__).resolve().parents[1] / "experiments" / "results" / "nav" / "topology.json"
+    assert (tmp_path / "t.json").read_text() == committed.read_text()
