@@ -64,7 +64,8 @@ def stream_step(apply, params, model_state, state: StreamState, frame: dict, con
 @dataclasses.dataclass(frozen=True)
 class Stream:
     """A model and its mapping settings, with `init` and `step` (module docstring). Holds no map: the
-    state goes in and out of `step`, so a robot may keep several or go back to an old one."""
+    state goes in and out of `step`. `step` consumes the state it is given (its buffers are donated, so
+    the canvas is updated in place); to go back to a state later, keep a copy: jax.tree.map(jnp.copy, state)."""
     config: MapConfig
     params: dict
     model_state: dict
@@ -95,7 +96,8 @@ def make_stream(model, params, model_state, mapping: MapConfig) -> Stream:
     """A Stream of any model honouring rsmp_jax.models' contract (e.g. freshly initialised, for timing)."""
     key = (json.dumps(model.config, sort_keys=True), mapping)
     if key not in _STEPS:
-        _STEPS[key] = jax.jit(functools.partial(stream_step, model.apply, config=mapping))
+        # the state is donated: the canvas (113 MB at 1024 cells) is updated in place, not copied every frame
+        _STEPS[key] = jax.jit(functools.partial(stream_step, model.apply, config=mapping), donate_argnums=(2,))
     return Stream(mapping, params, model_state, _STEPS[key])
 
 
