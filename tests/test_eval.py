@@ -243,3 +243,18 @@ def test_moving_mean_equals_a_loop_over_windows():
         want = [values[i:i + w].mean() for i in range(len(values) - w + 1)]
         np.testing.assert_allclose(got, want, rtol=1e-12)
         assert list(got_steps) == [steps[i + w // 2] for i in range(len(values) - w + 1)]
+
+
+def test_per_class_error_bars_stop_at_zero(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    from rsmp_jax.eval.figures import save_per_class_bars
+
+    drawn = []
+    bar = matplotlib.axes.Axes.bar
+    monkeypatch.setattr(matplotlib.axes.Axes, "bar", lambda self, *a, **k: drawn.append(k["yerr"]) or bar(self, *a, **k))
+    values, spread = [0.01] + [0.5] * 26, [0.05] + [0.1] * 26
+    save_per_class_bars(tmp_path / "b.png", {"M0": values}, "IoU", "t", errors={"M0": spread})
+    (lower, upper), = drawn
+    np.testing.assert_allclose(lower, [1.0] + [10.0] * 26)  # the first bar's 1 % - 5 % would go below 0
+    np.testing.assert_allclose(upper, [5.0] + [10.0] * 26)

@@ -1,13 +1,13 @@
 """The paper's qualitative figures from trained runs: methods side by side (Fig. 8) and one
 episode step by step (Fig. 9).
 
-    comparison_figure(runs_root, protocol, out)   # input | SSCNav (two inits) | L2M | ours | truth, on test houses
+    comparison_figure(runs_root, protocol, out)   # input | SSCNav (two inits) | M0 | ours | truth, on test houses
     episode_figure(runs_root, protocol, out)      # one test episode's samples, step by step, M5
 
 Runs are `runs_root/<protocol>-<variant>-s<seed>` as `rsmp ablation` names them (checkpoints
 needed, so these run where the runs are, not from the records). Maps come from the test split of
 the runs' dataset, read in shard order: Fig. 8 takes the last sample of `count` different houses,
-Fig. 9 every sample of the first episode.
+Fig. 9 every sample of the first episode. Each figure's title names the protocol.
 """
 
 from pathlib import Path
@@ -20,7 +20,7 @@ from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import save_panels
 from rsmp_jax.eval.predict import load_predictor, normalised
 
-METHODS = (("SSCNav", "sscnav"), ("SSCNav, zero-init", "sscnav_zero_init"), ("L2M", "m0"), ("Ours (M5)", "m5"))
+METHODS = (("SSCNav", "sscnav"), ("SSCNav, zero-init", "sscnav_zero_init"), ("M0", "m0"), ("Ours (M5)", "m5"))
 SPLIT = "test"
 
 
@@ -49,7 +49,8 @@ def comparison_figure(runs_root, protocol: str, out, methods=METHODS, seed: int 
     maps = normalised(samples["map"][chosen])
     predictions = {label: predict(maps).argmax(-1) for label, (_, predict) in predictors.items()}
     save_panels(out, maps, predictions, labels=samples["labels"][chosen], observed=samples["observed"][chosen],
-                row_titles=[f"house {samples['scene_seed'][i]}" for i in chosen])
+                row_titles=[f"house {samples['scene_seed'][i]}" for i in chosen],
+                title=f"Fig. 8, {protocol} protocol, seed {seed}: test houses, the last (most observed) map of each")
     return Path(out)
 
 
@@ -60,5 +61,6 @@ def episode_figure(runs_root, protocol: str, out, variant: str = "m5", seed: int
                             & (samples["scene_seed"] == samples["scene_seed"][0]))
     maps = normalised(samples["map"][chosen])
     save_panels(out, maps, {f"{variant} prediction": predict(maps).argmax(-1)}, labels=samples["labels"][chosen],
-                observed=samples["observed"][chosen], row_titles=[f"step {s}" for s in samples["step"][chosen]])
+                observed=samples["observed"][chosen], row_titles=[f"step {s}" for s in samples["step"][chosen]],
+                title=f"Fig. 9, {protocol} protocol, seed {seed}: one test episode step by step, {variant}")
     return Path(out)

@@ -4,7 +4,8 @@
     save_panels(path, maps["map"], pred, labels=..., observed=...)
 
 One row per map; columns: the input (argmax of the partial map, unobserved cells black), the
-prediction (argmax of the logits), the ground truth when known; a legend of the classes shown.
+prediction (argmax of the logits), the ground truth when known; a legend of the classes shown. Maps
+are egocentric (rsmp_jax.frames): every panel marks the robot, in the centre cell facing up.
 """
 
 from pathlib import Path
@@ -17,7 +18,7 @@ from rsmp_jax.files import save_figure
 
 UNOBSERVED = np.array([0, 0, 0], np.uint8)  # no class is black
 # the qualitative figures of `rsmp figures` (rsmp_jax.campaign.figures), which the tables link: (file, caption)
-PANELS = (("figure8-comparison.png", "Fig. 8: input, SSCNav (as released; zero-init), L2M, ours (M5) and the truth on test houses"),
+PANELS = (("figure8-comparison.png", "Fig. 8: input, SSCNav (as released; zero-init), M0, ours (M5) and the truth on test houses"),
           ("figure9-episode.png", "Fig. 9: one test episode predicted step by step by M5"))
 SMOOTHING = 9  # training curves: moving mean over this many log records
 
@@ -51,39 +52,46 @@ def read_maps(path) -> dict:
     return data
 
 
-def save_panels(path, maps, pred, *, labels=None, observed=None, row_titles=None) -> None:
+def save_panels(path, maps, pred, *, labels=None, observed=None, row_titles=None, title=None) -> None:
     """One row per map (N, H, W, C): the input, then `pred` (N, H, W) class ids, or one column per
-    entry of a {title: (N, H, W)} dict (several methods side by side), then the ground truth."""
+    entry of a {title: (N, H, W)} dict (several methods side by side), then the ground truth;
+    `title` above it all (e.g. the protocol)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     if observed is None:  # a never-observed cell is uniform
         observed = maps.max(axis=-1) > 1.0 / maps.shape[-1] + 1e-6
     shown = np.where(observed[..., None], colorize(maps.argmax(axis=-1)), UNOBSERVED)
     predictions = pred if isinstance(pred, dict) else {"prediction": pred}
-    columns = [("input (unobserved black)", shown)] + [(title, colorize(p)) for title, p in predictions.items()]
+    columns = [("input (unobserved black)", shown)] + [(name, colorize(p)) for name, p in predictions.items()]
     if labels is not None:
         columns.append(("ground truth", colorize(labels)))
     n = len(maps)
     fig, axes = plt.subplots(n, len(columns), figsize=(2.6 * len(columns) + 2.2, 2.6 * n), squeeze=False)
     for row in range(n):
-        for col, (title, images) in enumerate(columns):
+        for col, (heading, images) in enumerate(columns):
             ax = axes[row, col]
             ax.imshow(images[row], interpolation="nearest")
+            h, w = images[row].shape[:2]
+            ax.plot(w // 2, h // 2, marker="^", ms=6, mfc="red", mec="black", mew=0.6)  # the robot, facing up
             ax.set_xticks([]), ax.set_yticks([])
             if row == 0:
-                ax.set_title(title, fontsize=9)
+                ax.set_title(heading, fontsize=9)
             if col == 0 and row_titles is not None:
                 ax.set_ylabel(row_titles[row], fontsize=8)
     shown_ids = [p.ravel() for p in predictions.values()] + ([labels.ravel()] if labels is not None else [])
     classes = np.unique(np.concatenate(shown_ids))
     per_column = max(1, int(fig.get_figheight() / 0.16))  # legend rows that fit the figure's height
     columns_of_legend = -(-len(classes) // per_column)
-    fig.legend(handles=[Patch(facecolor=COLORS[c] / 255.0, edgecolor="0.6", linewidth=0.5, label=NAMES[c])
-                        for c in classes], loc="center right", fontsize=7, frameon=False, ncol=columns_of_legend)
+    robot = Line2D([], [], linestyle="none", marker="^", ms=6, mfc="red", mec="black", mew=0.6, label="robot (facing up)")
+    fig.legend(handles=[robot] + [Patch(facecolor=COLORS[c] / 255.0, edgecolor="0.6", linewidth=0.5, label=NAMES[c])
+                                  for c in classes], loc="center right", fontsize=7, frameon=False, ncol=columns_of_legend)
+    if title is not None:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1 - 1.6 * columns_of_legend / fig.get_figwidth(), 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -106,7 +114,8 @@ def save_per_class_bars(path, series: dict, metric: str, title: str, errors=None
     for i, (label, values) in enumerate(series.items()):
         heights = [100 * v if v is not None else 0.0 for v in values]
         spread = (errors or {}).get(label)
-        yerr = None if spread is None else [100 * e if e is not None else 0.0 for e in spread]
+        up = None if spread is None else [100 * e if e is not None else 0.0 for e in spread]
+        yerr = None if up is None else [np.minimum(up, heights), up]  # a score is never below 0 %: clip the bar there
         ax.bar(x + (i - (len(series) - 1) / 2) * width, heights, width, label=label, yerr=yerr,
                error_kw={"elinewidth": 0.6, "capsize": 1.5})
     ax.set_xticks(x, NAMES, rotation=60, ha="right", fontsize=8)

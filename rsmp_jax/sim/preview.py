@@ -28,7 +28,8 @@ def write_preview(path: str, scene, episode, max_frames: int = 5) -> None:
     if scene is not None:
         res = scene.resolution
         hs, ws = scene.shape
-        ax.imshow(colorize(scene.labels), extent=(0, ws * res, hs * res, 0), interpolation="nearest")
+        # row = y / res with y up: origin "lower", or the map is drawn mirror-imaged (left of the heading on the right)
+        ax.imshow(colorize(scene.labels), extent=(0, ws * res, 0, hs * res), origin="lower", interpolation="nearest")
         present = np.unique(scene.labels)
         handles = [Patch(color=COLORS[i] / 255.0, label=NAMES[i]) for i in present]
         ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=6, ncol=2, frameon=False)
