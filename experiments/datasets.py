@@ -1,7 +1,7 @@
 """Map-dataset protocols (plain data) for `rsmp build-dataset` (rsmp_jax/data/build.py).
 
     rsmp build-dataset --protocol smoke --out data/maps/smoke          # seconds
-    rsmp build-dataset --protocol cpu --out data/maps/cpu --workers 2  # minutes on 2 cores
+    rsmp build-dataset --protocol cpu --out data/maps/cpu --workers 2  # 98 s on 2 cores (docs/mapping.md)
     rsmp build-dataset --protocol paper --out data/maps/paper --workers 16
 
 A protocol: `maps` per split (exact counts), how episodes are made (`sim`: SimConfig fields;
@@ -26,7 +26,7 @@ PROTOCOLS = {
               "episodes_per_shard": 32},
     # Many houses, few maps each (issue 11): 400 / 60 / 100 houses of 3 episodes, the last 4 steps
     # of each episode as samples (steps 6-9 of 10, as the authors' loader), so test holds 1,200
-    # maps from 100 houses. Building it: about half an hour with 2 workers on 2 cores.
+    # maps from 100 houses.
     "cpu": {"maps": {"train": 4800, "val": 720, "test": 1200}, "episodes_per_scene": 3, "sampling": "last",
             "last_steps": 4},
     # The cpu protocol with six times the training houses (2,400 train houses, 28,800 maps); val and

@@ -40,7 +40,7 @@ CONTROL = dict(speed=0.4, correct_forward=0.5, strafe=0.2, correct_rate=0.3, tur
 RUNS = dict(table4_room=2, approach=4.5, offset=0.5, yaw_deg=20.0, room_start_depth=1.0, seed=1215)
 # `rsmp nav validate`: candidate CONTROL overrides compared on the Table 4 protocol towards other rooms
 # with other seeds (validation.md); the CONTROL above is what these runs chose, never the test runs.
-# Rounds 1-2 (the first heads, docs/navigation.md) chose confirm=2 and arrive_steps=10; round 3 re-asks
+# Rounds 1-2 (the first heads, experiments/results/nav/README.md) chose confirm=2 and arrive_steps=10; round 3 re-asks
 # confirm=2 against 3 with the current heads (layout features, no logit ReLU).
 # heads: overrides of the head settings (and the pooling, sliced from the `layout` cache) compared on the
 # validation split (validation_heads.md)
@@ -58,7 +58,7 @@ VALIDATION = dict(rooms=[3, 4], seed=50, seeds=1, control=[dict(confirm=2), dict
 # Table 4 rooms of test buildings 3 and 5 do; building 0's own Table 4 room is on C1)
 # rrm_min_prob / confirm / rrm_expected (the most probable of the leg's expected rotation regions instead of the
 # 3RM's top class): added after the second run, whose test failures were 3RM misses at doors (the 3RM's
-# probability of the door peaks 0.1-0.3 m before the labelled window and falls inside it: docs/navigation.md)
+# probability of the door peaks 0.1-0.3 m before the labelled window and falls inside it: experiments/results/nav/README.md)
 # The second run's candidates were dict(), look_around, look_around + relocalise off, look_around + confirm 1 and
 # look_around + arrive_steps 5 (chosen); this third run starts from the chosen one.
 CHOSEN2 = dict(look_around=True, arrive_steps=5)
@@ -145,7 +145,7 @@ FRESH_SEED5 = 1218
 # and 4 and the T building 3; so building 0 here is a straight one, generator seed 306 (the first after the test
 # buildings' 301-305, never generated before) with the same validation set (Table 4 towards its Table 4 room and Room
 # 1, 4 tours and 2 reverse tours); test seeds FRESH_SEED6, never run before (driven because the choice differed from
-# the fourth run's; docs/navigation.md "Sixth run")
+# the fourth run's; experiments/results/nav/README.md "Sixth run")
 BUILDINGS6 = dict(BUILDINGS4, validation_building=dict(seed=306, shape="straight"))
 SIZES["buildings6"] = SIZES["buildings"]
 FRESH_SEED6 = 1219
@@ -161,7 +161,7 @@ FRESH_SEED7 = 1220
 # `srm_hires`: `srm_exact`'s collection rendered at 224 x 224 (EfficientNet-Lite0's own input size) instead of
 # 128 x 128: the SRM's remaining errors are the centre lateral bin against a side bin at the right heading, which a
 # sharper view of the corridor's edges may separate. Chosen against `srm_exact` on the SRM's validation split only
-# (VALIDATION_SRM_ONLY for both), to be read once on test if chosen (it was not: docs/navigation.md)
+# (VALIDATION_SRM_ONLY for both), to be read once on test if chosen (it was not: experiments/results/nav/README.md)
 SIZES["srm_hires"] = SIZES["srm_exact"]
 HIRES_CAMERA = dict(CAMERA, width=224, height=224)
 VALIDATION_SRM_ONLY = dict(VALIDATION, compare=["srm"], heads=[dict()])

@@ -265,7 +265,7 @@ def test_short_closed_loop_run_reaches_its_goal(look_around):
 
 
 def test_a_door_named_early_is_retried_after_the_bump():
-    """A perception that names Room 2's door 1 m early (the 3RM's failure in docs/navigation.md, "Sixth
+    """A perception that names Room 2's door 1 m early (the 3RM's failure in experiments/results/nav/README.md, "Sixth
     run") turns the robot into the wall beside the door: without bump_retry it stays blocked, with it
     the robot backs off, walks on and turns again at the door."""
     r2 = B.room(2)

@@ -25,7 +25,7 @@ named the goal `arrive_confirm` frames in a row on the last leg; walk `arrive_st
 Blocked-turn recovery (`bump_retry` = N > 0; not in the paper, 0 = off in CONTROL): the one signal
 besides the images is a bumper bit, `bumped` = the last move was blocked. When a leg that began with
 a turn has N blocked steps, that turn is taken as wrong (early or the wrong way, into the wall
-beside a door; a brush against a door frame reads the same, docs/navigation.md "Seventh run"): mode
+beside a door; a brush against a door frame reads the same, experiments/results/nav/README.md, "Seventh run"): mode
 "back" replays the leg's moves backwards (open loop, blocked moves without their translation) to
 where it turned, turns back, returns to the leg before, walks `retry_walk` steps along it on
 Table 2 alone without looking, then looks for the rotation region again.
