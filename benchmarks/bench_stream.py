@@ -13,7 +13,6 @@ import argparse
 import os
 import platform
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -21,6 +20,7 @@ import numpy as np
 from rsmp_jax import frames
 from rsmp_jax.classes import NUM_CLASSES
 from rsmp_jax.eval.stream import make_stream
+from rsmp_jax.files import write_text
 from rsmp_jax.mapping import MapConfig
 from rsmp_jax.models import build_model
 
@@ -71,10 +71,8 @@ def main() -> None:
              f"average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end (a shared 2-core machine: "
              "times scale with the load).", "",
              "| model | median ms / frame | 90th pct ms | first frame (compiles) s |", "|---|---:|---:|---:|", *rows]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(text)
+    print("\n".join(lines))
+    write_text(args.out, "\n".join(lines) + "\n")  # atomic, its folder made if missing
 
 
 if __name__ == "__main__":
