@@ -177,6 +177,9 @@ def test_predict_and_accumulate_write_world_frame_maps_that_the_mcap_reader_read
     capsys.readouterr()
     assert main(["predict", "--run-dir", run, str(tmp_path / "rec.mcap"), "--out", str(tmp_path / "p.jpg")]) == 2
     assert ".png (panels) or an .mcap" in capsys.readouterr().err
+    assert main(["predict", "--run-dir", run, str(tmp_path / "rec.mcap"), "--out", str(tmp_path / "p.mcap"),
+                 "--beside", "shipped"]) == 2
+    assert "--beside adds PNG columns" in capsys.readouterr().err
 
 
 def rewrite(source, target, change) -> None:

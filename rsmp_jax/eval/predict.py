@@ -106,6 +106,8 @@ def predict_file(run_dir, path, out=None, start: int = 0, count=None, recording=
     out = Path(out) if out else folder / f"{Path(path).stem}.png"
     if out.suffix not in (".png", ".mcap"):
         raise UserError(f"--out {out}: give a .png (panels) or an .mcap (maps in the world frame) path")
+    if beside and out.suffix == ".mcap":
+        raise UserError(f"--beside adds PNG columns; it does not go with --out {out} (an .mcap holds one model's maps)")
     check_writable(out, "--out", folder=False)
     check_writable(out.with_suffix(".npz"), "--out", folder=False)
     models = [(source, *load_predictor(source)) for source in (run_dir, *beside)]
