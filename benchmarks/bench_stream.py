@@ -67,6 +67,7 @@ def main() -> None:
     lines = ["# Streaming predictor: latency per frame", "",
              f"`.venv/bin/python benchmarks/bench_stream.py --frames {args.frames}` on "
              f"{platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} device(s), "
+             f"{len(os.sched_getaffinity(0))} of {os.cpu_count()} cores allowed, "
              f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; 128 x 128 frames, 64 x 64 maps, canvas 1024 cells; load "
              f"average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end (a shared 2-core machine: "
              "times scale with the load).", "",

@@ -26,8 +26,9 @@ evidence is kept while it stays on the canvas) and the camera extrinsics. The ca
 canvas_size * resolution / 2 - depth_max metres from the first pose (47 m with the default 1024 cells
 of 0.1 m, 113 MB); `step` refuses a pose beyond that (UserError) rather than map it wrongly.
 The mapping settings are those of the model's dataset protocol (its config's data root), so the maps
-match what the model was trained on. Compiled once per stream; ~0.1 s a frame on 2 CPU cores at the
-shipped width (benchmarks/bench_stream.py, experiments/results/bench/stream.md).
+match what the model was trained on. Compiled once per model and mapping; 0.17 s a frame at the shipped
+width (M5, width 0.25) on one core of a loaded 2-core CPU, 0.04 s for the accumulator alone
+(benchmarks/bench_stream.py, experiments/results/bench/stream.md).
 """
 
 import dataclasses
