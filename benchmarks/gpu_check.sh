@@ -29,12 +29,13 @@ $PY benchmarks/bench_train.py --steps "${BENCH_STEPS:-20}" --widths ${BENCH_WIDT
     || { echo "bench_train failed (rc $?)"; status=1; }
 JAX_PLATFORMS=cpu $PY -m rsmp_jax.cli build-dataset --protocol "$PROTOCOL" --out "data/maps/$PROTOCOL" \
     --workers "${WORKERS:-16}" 2>&1 | tail -n 3 || exit 1
-# the time cap is the train command's own; timeout is a backstop (its SIGINT also checkpoints)
+# the time cap is the train command's own, checked after each step; timeout is a backstop for a first step (its
+# compilation) that outlasts it: its SIGINT also ends the run with a checkpoint, after that step
 timeout -s INT "$((TRAIN_S + 600))" $PY -m rsmp_jax.cli train --config "experiments/$PROTOCOL.py:m5" --run-dir "$RUN" \
     --no-progress --max-seconds "$TRAIN_S"
 rc=$?
-echo "train rc $rc (0: finished or stopped at its ${TRAIN_S} s cap; 130: interrupted; either way a checkpoint)"
-[ "$rc" = 0 ] || [ "$rc" = 130 ] || status=1
+echo "train rc $rc (0: finished or stopped at its ${TRAIN_S} s cap; 124 or 130: stopped by SIGINT)"
+case "$rc" in 0|124|130) [ -f "$RUN/checkpoint.npz" ] || { echo "no checkpoint in $RUN"; status=1; } ;; *) status=1 ;; esac
 $PY -m rsmp_jax.cli eval --run-dir "$RUN" --split test || { echo "eval failed (rc $?)"; status=1; }
 for f in config.json log.jsonl curve-val.jsonl metrics-test.json metrics-test.md; do
     [ -f "$RUN/$f" ] && cp "$RUN/$f" "$OUT/m5-$f"
