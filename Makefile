@@ -20,7 +20,8 @@ $(VENV)/.installed: pyproject.toml
 
 # The main job on a small default: simulate -> build maps -> train a small RSMPNet -> evaluate -> figures,
 # then the shipped model (rsmp_jax/pretrained/, trained on the cpu protocol) beside the demo model in one PNG.
-# It starts from an empty data/demo each time (about 2 minutes on 2 cores after the install).
+# It starts from an empty data/demo each time. Measured after the install: 4 min 24 s on 2 cores at load 3-6
+# (issue 34); 48 min pinned to one core at load 13-16 (2026-12-23): compiling dominates and slows with the load.
 demo: setup
 	rm -rf data/demo
 	$(RSMP) simulate --split train --episodes 4 --out data/demo/episodes --preview data/demo/preview.png
