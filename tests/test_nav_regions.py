@@ -265,7 +265,7 @@ def test_short_closed_loop_run_reaches_its_goal(look_around):
 
 
 def test_a_door_named_early_is_retried_after_the_bump():
-    """A perception that names Room 2's door 1 m early (the 3RM's failure in docs/navigation.md, "Sixth
+    """A perception that names Room 2's door 1 m early (the 3RM's failure in experiments/results/nav/README.md, "Sixth
     run") turns the robot into the wall beside the door: without bump_retry it stays blocked, with it
     the robot backs off, walks on and turns again at the door."""
     r2 = B.room(2)
@@ -387,3 +387,12 @@ def test_every_nav_config_passes_the_key_check():
 
     for name in load_attribute(NAV_CONFIGS, "SIZES"):
         check_config(load_config(f"{NAV_CONFIGS}:{name}"), f"nav.py:{name}")
+
+
+def test_the_committed_topology_template_is_what_its_command_writes(tmp_path):
+    """experiments/results/nav/topology.json = `rsmp nav topology --out F` (default config `small`)."""
+    from rsmp_jax.nav.experiment import write_topology
+
+    write_topology(load_config(f"{NAV_CONFIGS}:small"), str(tmp_path / "t.json"))
+    committed = Path(__file__).resolve().parents[1] / "experiments" / "results" / "nav" / "topology.json"
+    assert (tmp_path / "t.json").read_text() == committed.read_text()
