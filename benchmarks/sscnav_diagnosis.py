@@ -2,12 +2,12 @@
 weights move, the training loss and the class histogram of the predictions on val, for SSCNav as
 the cpu protocol trains it and for SSCNav's own recipe and its remedies (issue 32).
 
-    .venv/bin/python benchmarks/sscnav_diagnosis.py [--maps 1200] [--data data/maps/cpu]
+    .venv/bin/python benchmarks/sscnav_diagnosis.py [--maps 400] [--val-maps 128] [--data data/maps/cpu]
         [--variants faithful,zero_init,recipe,...] [--out experiments/results/sscnav]
 
 Each setup starts from the same key and trains on the first `--maps` maps of the cpu train split
-(its own batch size, so --maps / batch size steps, in the batch order of `rsmp train` for seed 0), then is scored on the whole val
-split. All setups share one model (width 0.25, probability input) and one compiled gradient per
+(its own batch size, so --maps / batch size steps, in the batch order of `rsmp train` for seed 0), then is scored on the first
+`--val-maps` maps of the val split (in order). All setups share one model (width 0.25, probability input) and one compiled gradient per
 batch size: the recipe's one-hot input is computed from the batch before the network
 (rsmp_jax.models.sscnav.one_hot_unknown, what `input_encoding: one_hot_unknown` does inside apply)
 and each init is a transform of the same PyTorch-default params. Writes diagnosis.md and
@@ -37,7 +37,7 @@ from rsmp_jax.train.step import global_norm
 WIDTH, CPU_EPOCHS = 0.25, 6
 PROTOCOL_OPT = {"batch_size": 8, "learning_rate": 2e-3}                      # the cpu protocol's
 RECIPE_OPT = {"batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}  # SSCNav's
-WARMUP_STEPS = 100
+WARMUP_STEPS = 50
 
 # setup -> (input, init, optimiser settings, warm-up steps)
 SETUPS = {
@@ -91,7 +91,7 @@ def stage_norms(tree) -> dict:
     return {stage: global_norm(sub) for stage, sub in tree.items() if jax.tree.leaves(sub)}
 
 
-def run_setup(name, model, grad_fn, forward, train, val, maps, key):
+def run_setup(name, model, grad_fn, forward, train, val, maps, val_maps, key):
     encoding, init_kind, settings, warmup = SETUPS[name]
     batch_size = settings["batch_size"]
     steps = maps // batch_size
@@ -116,7 +116,7 @@ def run_setup(name, model, grad_fn, forward, train, val, maps, key):
             break
     train_s = time.perf_counter() - t0
     confusion = [np.zeros((27, 27), np.int64) for _ in range(2)]
-    for batch in val.batches(32, seed=0, epoch=0, shuffle=False, drop_last=False):
+    for _, batch in zip(range(-(-val_maps // 32)), val.batches(32, seed=0, epoch=0, shuffle=False, drop_last=False)):
         pred = np.asarray(forward(params, state, encode(batch["map"])))
         labels, unobserved = np.asarray(batch["labels"]), ~np.asarray(batch["observed"])
         for i, mask in enumerate((np.ones_like(unobserved), unobserved)):
@@ -174,7 +174,8 @@ def report(results: list, machine: str, command: str) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="data/maps/cpu")
-    parser.add_argument("--maps", type=int, default=1200, help="training maps per setup")
+    parser.add_argument("--maps", type=int, default=400, help="training maps per setup")
+    parser.add_argument("--val-maps", type=int, default=128, help="val maps scored (a multiple of 32)")
     parser.add_argument("--variants", default=",".join(SETUPS))
     parser.add_argument("--out", default="experiments/results/sscnav")
     args = parser.parse_args()
@@ -192,19 +193,21 @@ def main() -> None:
 
     grad_fn = jax.jit(grad)  # one compile per batch size
     forward = jax.jit(lambda p, s, m: jnp.argmax(model.apply(p, s, m, train=False)[0], -1))
-    results = []
+    results, out = [], Path(args.out)
     for name in names:
-        results.append(run_setup(name, model, grad_fn, forward, train, val, args.maps, jax.random.PRNGKey(0)))
+        results.append(run_setup(name, model, grad_fn, forward, train, val, args.maps, args.val_maps,
+                                 jax.random.PRNGKey(0)))
         r = results[-1]
         print(f"{name}: loss {np.mean(r['loss'][:10]):.3f} -> {np.mean(r['loss'][-10:]):.3f}, val mIoU "
               f"{100 * r['val_mIoU_all']:.2f} / {100 * r['val_mIoU_unobserved']:.2f}, {r['train_s']:.0f} s", flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average "
-               f"{os.getloadavg()[0]:.1f} at the end, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    command = f"benchmarks/sscnav_diagnosis.py --maps {args.maps} --variants {','.join(names)}"
-    write_text(out / "diagnosis.md", report(results, machine, command))
-    write_text(out / "diagnosis.json", json.dumps({"command": command, "machine": machine, "results": results}, indent=1))
+        machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average "
+                   f"{os.getloadavg()[0]:.1f} after the last setup, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+        command = (f"benchmarks/sscnav_diagnosis.py --maps {args.maps} --val-maps {args.val_maps} "
+                   f"--variants {','.join(names)}")
+        out.mkdir(parents=True, exist_ok=True)
+        write_text(out / "diagnosis.md", report(results, machine, command))
+        write_text(out / "diagnosis.json", json.dumps({"command": command, "machine": machine, "results": results},
+                                                      indent=1))
 
 
 if __name__ == "__main__":
