@@ -12,9 +12,9 @@ A config file in experiments/ defines `get_config(arg)` returning plain data, lo
                "checkpoint_every": 100, "log_every": 10, "eval_batch_size": 32}}
 
 The train section may also hold the optional keys of OPTIONAL ("beta1", "lr_decay_per_epoch",
-"weight_decay", "poly_power"; rsmp_jax.train.optim: absent means Adam's b1 = 0.9, no weight decay and a
-constant rate, as before they existed, so a
-config without them, and its run directory, is unchanged). Unknown sections or keys (outside
+"weight_decay", "poly_power"; rsmp_jax.train.optim: absent means Adam's b1 = 0.9, no weight decay
+and a constant rate, as before they existed, so a config without them, and its run directory, is
+unchanged). Unknown sections or keys (outside
 "model", whose keys the model registry checks) raise UserError, and so do values out of range:
 optional ones, and those of `LIMITS` (learning rate finite and > 0, counts >= 1, seed >= 0,
 map_shape three positive ints).
