@@ -106,7 +106,7 @@ def control_table(record: dict, runs_root, protocol: str = PROTOCOL) -> str:
     val curve against the oracle's val rule-cell accuracy."""
     ceiling = record["val"]["oracle"][RULE]["pixel_acc"]
     lines = ["| row | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | "
-             f"steps to {THRESHOLD:g} x oracle (val, per seed) | rule-cell acc val, last |",
+             f"steps to {THRESHOLD:g} x oracle (val, per seed) | rule-cell acc on val (runs: last curve point) |",
              "|---|---|---|---|---|---|---|---|"]
     for name, label in REFERENCES.items():
         scores = record["test"][name]
