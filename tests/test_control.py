@@ -129,5 +129,6 @@ def test_steps_to_threshold_and_the_control_table(references, tmp_path):
     table = control_table(references, tmp_path)
     assert "| Oracle (the rule: the ceiling) | - | " in table
     row = next(line for line in table.splitlines() if line.startswith("| m0 | 2 | "))
-    assert row.endswith(f" ± 0.00 | 100.00 ± 0.00 | 100, never | 95.00, 50.00 |")  # rule-cell acc, steps, last val point
+    assert row.endswith(" ± 0.00 | 100.00 ± 0.00 | 100, 100 | 100, never | 95.00, 50.00 |")  # rule-cell acc, steps
+    # to 0.5 and 0.9 x the oracle per seed, the last val point per seed
     assert f"| {100 * references['test']['oracle']['all']['mIoU']:.2f} ± 0.00 |" in row

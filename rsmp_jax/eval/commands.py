@@ -177,5 +177,6 @@ def run_control_table(args) -> None:
 
 CONTROL_NOTE = ("mIoU and accuracy in %, mean ± std over seeds; 'rule cells' are the hidden object's cells, whose "
                 "class the far key decides; steps-to-threshold: the first val-curve step at which the run's rule-cell "
-                "accuracy reached 0.9 x the oracle's (never: not within the run). Made by `rsmp control table` from "
+                "accuracy reached 0.5 or 0.9 x the oracle's (never: not within the run; guessing one hidden class "
+                "gives 1/6). Made by `rsmp control table` from "
                 "references.json (`rsmp control references`) and the runs' records.\n\n")

@@ -34,6 +34,8 @@ REFERENCES = {"oracle": "Oracle (the rule: the ceiling)", "local_only": "Local-o
 COLUMNS = (("all", "mIoU"), ("unobserved", "mIoU"), (RULE, "mIoU"), (RULE, "pixel_acc"))  # control_table's
 PROTOCOL = "control"
 THRESHOLD = 0.9  # steps-to-threshold: the first step at which rule-cell accuracy >= THRESHOLD x the oracle's
+# the control table's columns of steps-to-threshold: 0.5 x the oracle is three times what guessing gives
+TABLE_THRESHOLDS = (0.5, THRESHOLD)
 CONFIDENT = 30.0  # the references' logits: CONFIDENT on the predicted class, 0 elsewhere
 
 
@@ -100,25 +102,28 @@ def reference_record(root, splits=("val", "test"), *, batch_size: int = 32) -> d
     return record
 
 
+def _step(step) -> str:
+    return "never" if step is None else str(step)
+
+
 def control_table(record: dict, runs_root, protocol: str = PROTOCOL) -> str:
     """Markdown: test scores of the references (`reference_record`) and of every evaluated run of
     `protocol` under runs_root (mean ± std over seeds, n), with each run's steps-to-threshold on its
     val curve against the oracle's val rule-cell accuracy."""
     ceiling = record["val"]["oracle"][RULE]["pixel_acc"]
-    lines = ["| row | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | "
-             f"steps to {THRESHOLD:g} x oracle (val, per seed) | rule-cell acc on val (runs: last curve point) |",
-             "|---|---|---|---|---|---|---|---|"]
+    steps = " | ".join(f"steps to {f:g} x oracle (val, per seed)" for f in TABLE_THRESHOLDS)
+    lines = [f"| row | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | {steps} | "
+             "rule-cell acc on val (runs: last curve point) |", "|---" * (8 + len(TABLE_THRESHOLDS) - 1) + "|"]
     for name, label in REFERENCES.items():
         scores = record["test"][name]
         lines.append(f"| {label} | - | " + " | ".join(fmt(scores[subset][key], key) for subset, key in COLUMNS)
-                     + f" | - | {fmt(record['val'][name][RULE]['pixel_acc'], 'acc')} |")
+                     + " | -" * len(TABLE_THRESHOLDS) + f" | {fmt(record['val'][name][RULE]['pixel_acc'], 'acc')} |")
     for variant, runs in collect_runs(runs_root, protocol).items():
-        curves = [read_curve(run_dir) for run_dir, _, _ in runs]
-        reached = [steps_to_threshold(curve, ceiling) if curve and f"{RULE}_pixel_acc" in curve[-1] else "-"
-                   for curve in curves]
-        last = [curve[-1][f"{RULE}_pixel_acc"] for curve in curves if curve and f"{RULE}_pixel_acc" in curve[-1]]
+        curves = [curve for curve in (read_curve(run_dir) for run_dir, _, _ in runs)
+                  if curve and f"{RULE}_pixel_acc" in curve[-1]]
+        reached = [", ".join(_step(steps_to_threshold(curve, ceiling, f)) for curve in curves) or "-"
+                   for f in TABLE_THRESHOLDS]
+        last = ", ".join(fmt(curve[-1][f"{RULE}_pixel_acc"], "acc") for curve in curves) or "-"
         cells = [mean_std(runs, subset, key) if all(subset in r for _, r, _ in runs) else "-" for subset, key in COLUMNS]
-        lines.append(f"| {variant} | {len(runs)} | " + " | ".join(cells) + " | "
-                     + ", ".join("never" if r is None else str(r) for r in reached)
-                     + f" | {', '.join(fmt(v, 'acc') for v in last) or '-'} |")
+        lines.append(f"| {variant} | {len(runs)} | " + " | ".join(cells + reached + [last]) + " |")
     return "\n".join(lines) + "\n"
