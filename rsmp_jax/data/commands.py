@@ -80,7 +80,7 @@ def check_protocol_memory(protocol: dict, where: str, workers: int = 1) -> None:
     from rsmp_jax.checks import check_memory
     from rsmp_jax.data.plan import sampled_steps
     from rsmp_jax.mapping.config import MapConfig
-    from rsmp_jax.sim.commands import episode_memory
+    from rsmp_jax.sim.memory import episode_memory
     from rsmp_jax.sim.simulate import sim_config
 
     sim, mapping = sim_config(protocol["sim"]), MapConfig(**protocol["mapping"])

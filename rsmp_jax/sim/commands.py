@@ -15,17 +15,8 @@ import math
 
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import check_writable, make_folder
+from rsmp_jax.sim.memory import episode_memory
 from rsmp_jax.sim.plan import MAX_PER_SCENE
-
-# memory of one worker per image pixel: the renderer's float64 work arrays (measured: peak RSS of a
-# 2-step episode at 512x512 against 128x128, about 300 bytes a pixel) and each step's stored frame
-# (rgb 3 + depth 4 + semantic 1 bytes)
-RENDER_BYTES_PER_PIXEL, FRAME_BYTES_PER_PIXEL = 290, 8
-
-
-def episode_memory(width: int, height: int, steps: int) -> int:
-    """Bytes one worker needs to simulate an episode of `steps` width x height frames."""
-    return width * height * (RENDER_BYTES_PER_PIXEL + FRAME_BYTES_PER_PIXEL * steps)
 
 
 def register(subparsers) -> None:
