@@ -104,12 +104,12 @@ def predict_file(run_dir, path, out=None, start: int = 0, count=None, recording=
     shipped = run_dir is None or is_shipped(run_dir)  # never write into the package's folder
     folder = Path("predictions") if shipped else Path(run_dir) / "predictions"
     out = Path(out) if out else folder / f"{Path(path).stem}.png"
+    inputs = [path, *model_files(run_dir, *beside)]
+    check_writable(out, "--out", folder=False, inputs=inputs)    # first: an output onto an input says so
     if out.suffix not in (".png", ".mcap"):
         raise UserError(f"--out {out}: give a .png (panels) or an .mcap (maps in the world frame) path")
     if beside and out.suffix == ".mcap":
         raise UserError(f"--beside adds PNG columns; it does not go with --out {out} (an .mcap holds one model's maps)")
-    inputs = [path, *model_files(run_dir, *beside)]
-    check_writable(out, "--out", folder=False, inputs=inputs)
     check_writable(out.with_suffix(".npz"), "--out", folder=False, inputs=inputs)
     models = [(source, *load_predictor(source)) for source in (run_dir, *beside)]
     titles = [model_title(source, config) for source, config, _ in models]
