@@ -28,6 +28,7 @@ Protocols:
          x 0.25, 7 epochs (1,400 steps); the val split scored 20 times along a run ("curve_points") for
          the steps-to-threshold of the rule-cell accuracy. Sized on val (experiments/results/control/
          README.md): with a 6 x 6 hidden object M0 had not learned even where it lies after 1,000 steps.
+- control_5x: the control protocol at 5x its steps (7,000), val scored 35 times along a run.
 - smoke: seconds, for tests and for trying the commands.
 - demo:  `make demo`: the smoke dataset, 240 steps of a narrow model (about two minutes).
 """
@@ -60,6 +61,10 @@ PROTOCOLS = {
                     "checkpoint_every": 100, "log_every": 10} for k in (2, 4)},
     "control": {"width": 0.25, "data": "data/maps/control", "epochs": 7, "batch_size": 8, "learning_rate": 2e-3,
                 "checkpoint_every": 50, "log_every": 10, "curve_points": 20},
+    # issue 31: the control protocol at 5x its steps (35 epochs = 7,000), to find the budget at which M0
+    # learns the rule and whether a relation row learns it sooner (steps-to-threshold every 200 steps)
+    "control_5x": {"width": 0.25, "data": "data/maps/control", "epochs": 35, "batch_size": 8, "learning_rate": 2e-3,
+                   "checkpoint_every": 100, "log_every": 10, "curve_points": 35},
     "smoke": {"width": 0.125, "data": "data/maps/smoke", "epochs": 1, "batch_size": 4, "learning_rate": 2e-4,
               "checkpoint_every": 20, "log_every": 5},
     # `make demo`: the smoke dataset (built in data/demo/maps), trained long enough (240 steps, ~2 minutes) to learn something.
