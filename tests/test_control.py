@@ -119,16 +119,18 @@ def test_steps_to_threshold_and_the_control_table(references, tmp_path):
     curve = [{"step": 50, "rule_pixel_acc": 0.2}, {"step": 150, "rule_pixel_acc": 0.95},
              {"step": 100, "rule_pixel_acc": 0.9}]
     assert steps_to_threshold(curve, 1.0) == 100 and steps_to_threshold(curve, 1.0, fraction=0.99) is None
-    for seed, last in ((0, 0.95), (1, 0.5)):
-        run = tmp_path / f"control-m0-s{seed}"
+    for protocol, seed, last in (("control", 0, 0.95), ("control", 1, 0.5), ("control_5x", 0, 0.2)):
+        run = tmp_path / f"{protocol}-m0-s{seed}"
         run.mkdir()
-        (run / "config.json").write_text(json.dumps({"protocol": "control", "variant": "m0", "train": {"seed": seed}}))
-        (run / "metrics-test.json").write_text(json.dumps(references["test"]["oracle"]))
+        (run / "config.json").write_text(json.dumps({"protocol": protocol, "variant": "m0", "train": {"seed": seed}}))
+        metrics = {**references["test"]["oracle"], "step": 1400 if protocol == "control" else 7000}
+        (run / "metrics-test.json").write_text(json.dumps(metrics))
         (run / "curve-val.jsonl").write_text("".join(json.dumps({**p, "rule_pixel_acc": min(p["rule_pixel_acc"], last)})
                                                      + "\n" for p in curve))
     table = control_table(references, tmp_path)
     assert "| Oracle (the rule: the ceiling) | - | " in table
-    row = next(line for line in table.splitlines() if line.startswith("| m0 | 2 | "))
+    assert "| m0 | 7,000 | 1 | " in table and table.index("| m0 | 1,400 | 2 | ") < table.index("| m0 | 7,000 | 1 | ")
+    row = next(line for line in table.splitlines() if line.startswith("| m0 | 1,400 | 2 | "))
     assert row.endswith(" ± 0.00 | 100.00 ± 0.00 | 100, 100 | 100, never | 95.00, 50.00 |")  # rule-cell acc, steps
     # to 0.5 and 0.9 x the oracle per seed, the last val point per seed
     assert f"| {100 * references['test']['oracle']['all']['mIoU']:.2f} ± 0.00 |" in row

@@ -32,7 +32,7 @@ from rsmp_jax.models import build_model
 REFERENCES = {"oracle": "Oracle (the rule: the ceiling)", "local_only": "Local-only (the oracle without the key)",
               "no_prediction": "No Prediction (the input's argmax)"}
 COLUMNS = (("all", "mIoU"), ("unobserved", "mIoU"), (RULE, "mIoU"), (RULE, "pixel_acc"))  # control_table's
-PROTOCOL = "control"
+PROTOCOLS = ("control", "control_5x")  # the control protocols (experiments/map_prediction.py): 1,400 and 7,000 steps
 THRESHOLD = 0.9  # steps-to-threshold: the first step at which rule-cell accuracy >= THRESHOLD x the oracle's
 # the control table's columns of steps-to-threshold: 0.5 x the oracle is three times what guessing gives
 TABLE_THRESHOLDS = (0.5, THRESHOLD)
@@ -106,24 +106,28 @@ def _step(step) -> str:
     return "never" if step is None else str(step)
 
 
-def control_table(record: dict, runs_root, protocol: str = PROTOCOL) -> str:
+def control_table(record: dict, runs_root, protocols=PROTOCOLS) -> str:
     """Markdown: test scores of the references (`reference_record`) and of every evaluated run of
-    `protocol` under runs_root (mean ± std over seeds, n), with each run's steps-to-threshold on its
-    val curve against the oracle's val rule-cell accuracy."""
+    `protocols` under runs_root, one row per protocol and variant (mean ± std over seeds, n; steps:
+    the training steps of the evaluated checkpoints), with each run's steps-to-threshold on its val
+    curve against the oracle's val rule-cell accuracy."""
     ceiling = record["val"]["oracle"][RULE]["pixel_acc"]
     steps = " | ".join(f"steps to {f:g} x oracle (val, per seed)" for f in TABLE_THRESHOLDS)
-    lines = [f"| row | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | {steps} | "
-             "rule-cell acc on val (runs: last curve point) |", "|---" * (8 + len(TABLE_THRESHOLDS) - 1) + "|"]
+    lines = [f"| row | steps | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | {steps} | "
+             "rule-cell acc on val (runs: last curve point) |", "|---" * (9 + len(TABLE_THRESHOLDS) - 1) + "|"]
     for name, label in REFERENCES.items():
         scores = record["test"][name]
-        lines.append(f"| {label} | - | " + " | ".join(fmt(scores[subset][key], key) for subset, key in COLUMNS)
+        lines.append(f"| {label} | - | - | " + " | ".join(fmt(scores[subset][key], key) for subset, key in COLUMNS)
                      + " | -" * len(TABLE_THRESHOLDS) + f" | {fmt(record['val'][name][RULE]['pixel_acc'], 'acc')} |")
-    for variant, runs in collect_runs(runs_root, protocol).items():
-        curves = [curve for curve in (read_curve(run_dir) for run_dir, _, _ in runs)
-                  if curve and f"{RULE}_pixel_acc" in curve[-1]]
-        reached = [", ".join(_step(steps_to_threshold(curve, ceiling, f)) for curve in curves) or "-"
-                   for f in TABLE_THRESHOLDS]
-        last = ", ".join(fmt(curve[-1][f"{RULE}_pixel_acc"], "acc") for curve in curves) or "-"
-        cells = [mean_std(runs, subset, key) if all(subset in r for _, r, _ in runs) else "-" for subset, key in COLUMNS]
-        lines.append(f"| {variant} | {len(runs)} | " + " | ".join(cells + reached + [last]) + " |")
+    for protocol in protocols:
+        for variant, runs in collect_runs(runs_root, protocol).items():
+            curves = [curve for curve in (read_curve(run_dir) for run_dir, _, _ in runs)
+                      if curve and f"{RULE}_pixel_acc" in curve[-1]]
+            reached = [", ".join(_step(steps_to_threshold(curve, ceiling, f)) for curve in curves) or "-"
+                       for f in TABLE_THRESHOLDS]
+            last = ", ".join(fmt(curve[-1][f"{RULE}_pixel_acc"], "acc") for curve in curves) or "-"
+            trained = ", ".join(dict.fromkeys(f"{r['step']:,}" if "step" in r else "-" for _, r, _ in runs))
+            cells = [mean_std(runs, subset, key) if all(subset in r for _, r, _ in runs) else "-"
+                     for subset, key in COLUMNS]
+            lines.append(f"| {variant} | {trained} | {len(runs)} | " + " | ".join(cells + reached + [last]) + " |")
     return "\n".join(lines) + "\n"
