@@ -62,6 +62,9 @@ CONTROL = {
     "control": {"maps": {"train": 1600, "val": 200, "test": 200}},
     # the harder rule: the hidden object sits at the key's point mirror, so where it is also comes from far away
     "control_mirror": {"maps": {"train": 1600, "val": 200, "test": 200}, "placement": "mirror"},
+    # the benchmark with 10x the train maps (the first 1,600 and the val / test maps are control's): does
+    # a net that memorises 1,600 maps' hidden classes learn the rule from more maps? (issue 31)
+    "control_16k": {"maps": {"train": 16000, "val": 200, "test": 200}},
     "control_smoke": {"maps": {"train": 16, "val": 8, "test": 8}, "maps_per_shard": 8},
 }
 
