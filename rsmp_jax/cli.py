@@ -9,7 +9,9 @@ The stages, in the order data flows through them (each command's --help says mor
                                default with the shipped model); installing a run as the shipped model
   knockout                     a trained model scored with its relationship modules switched off
   relation-audit               the floor of the relationship loss L_A on a dataset, beside the runs' final L_A
-  ablation, tables             every run of the paper's Tables 1-3, and the tables
+  control                      the relational control benchmark: its rule checked, its references, its table
+  ablation, tables, summary    every run of the paper's Tables 1-3, the tables, every protocol's rows side by side
+  figures                      the paper's Figs. 8-9 from trained run directories
   budget                       M5 - M0 at 1x, 2x and 4x the cpu protocol's steps (issue 31)
   nav                          the navigation system: collect images, train heads, run closed loop
   objectnav                    object-goal navigation in the houses with predicted maps (episodes, run, report)
