@@ -222,6 +222,26 @@ def test_figures_8_and_9_come_from_the_run_directories_and_the_tables_link_them(
     assert figure8 not in (out / "ablation.md").read_text()
 
 
+def test_figures_read_a_run_without_its_checkpoint_from_the_shipped_model_only_when_that_is_its_final_one(
+        tmp_path, monkeypatch):
+    from rsmp_jax.campaign.figures import _run_dir
+    from rsmp_jax.eval import shipped
+    from rsmp_jax.train.checkpoint import save_checkpoint
+
+    monkeypatch.setattr(shipped, "SHIPPED", tmp_path / "pretrained")
+    runs = tmp_path / "runs"
+    with pytest.raises(UserError, match="smoke-m5-s0: no trained run"):
+        _run_dir(runs, "smoke", "m5", 0)  # none shipped
+    (tmp_path / "pretrained").mkdir()
+    save_checkpoint(tmp_path / "pretrained" / "model.npz", {"params": {"w": np.zeros(2)}},
+                    {"step": 6, "total_steps": 6, "run": "smoke-m5-s0"})
+    assert _run_dir(runs, "smoke", "m5", 0) == tmp_path / "pretrained"
+    with pytest.raises(UserError, match="smoke-m5-s1: no trained run"):
+        _run_dir(runs, "smoke", "m5", 1)  # another run
+    (runs / "smoke-m5-s0").mkdir(parents=True)
+    (runs / "smoke-m5-s0" / "checkpoint.npz").write_bytes(b"")
+    assert _run_dir(runs, "smoke", "m5", 0) == runs / "smoke-m5-s0"  # the run's own checkpoint first
+
 def test_a_shipped_run_predicts_as_its_run_directory(campaign, tmp_path, monkeypatch, capsys):
     """`rsmp ship` installs params + batch-norm state (no optimiser moments) with config, metrics and
     provenance; `rsmp predict` without --run-dir then uses it and gives the run's probabilities bit for

@@ -48,6 +48,7 @@ def register(subparsers) -> None:
     p.add_argument("--protocol", default="cpu")
     p.add_argument("--runs", default="runs", help="folder of the run directories (with checkpoints)")
     p.add_argument("--seed", type=int, default=0, help="which seed's runs to show")
+    p.add_argument("--only", choices=("8", "9"), help="make only this figure (default: both)")
     p.add_argument("--out", help=OUT_HELP)
     p.set_defaults(run=run_figures)
 
@@ -128,9 +129,11 @@ def run_figures(args) -> None:
     out = Path(_out_dir(args))
     check_writable(out, "--out", folder=True)
     (figure8, _), (figure9, _) = PANELS
-    for path in (comparison_figure(args.runs, args.protocol, out / figure8, seed=args.seed),
-                 episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)):
-        print(f"wrote {path}")
+    makers = {"8": lambda: comparison_figure(args.runs, args.protocol, out / figure8, seed=args.seed),
+              "9": lambda: episode_figure(args.runs, args.protocol, out / figure9, seed=args.seed)}
+    for number, make in makers.items():
+        if args.only in (None, number):
+            print(f"wrote {make()}")
     print("the tables link them: run `rsmp tables` (make tables) to add the links")
 
 

@@ -41,6 +41,12 @@ def is_shipped(folder) -> bool:
     return (Path(folder) / MODEL).is_file()
 
 
+def shipped_from(run_name: str):
+    """-> SHIPPED when the shipped model is the final checkpoint of the run folder named `run_name`
+    (e.g. "cpu-m5-s0", as `rsmp ship` recorded it), else None."""
+    return SHIPPED if is_shipped(SHIPPED) and read_meta(SHIPPED / MODEL)["run"] == run_name else None
+
+
 def load_model(source=None) -> tuple:
     """-> (config, model, params, state, step) of `source`: None = the shipped model, a folder
     holding model.npz = a shipped-model folder, otherwise a run directory (load_trained)."""
