@@ -1,7 +1,7 @@
 """Every command the docs give exists as written: parsed by the CLI's own parser, never run.
 
 Commands are read from README.md and docs/*.md: each line of a fenced block, and each inline code
-span, that starts with `rsmp` or `make` (after environment assignments such as `OUT=DIR`). A block
+span, that starts with `rsmp`, `make`, `bash` or `python` (after assignments such as `OUT=DIR`). A block
 line is a full command, so it must parse (`rsmp_jax.cli.build_parser().parse_args`: subcommand,
 required arguments, flag values); an inline span is often a mention (`rsmp train --max-seconds`), so
 only its subcommands and flags must exist. `make` targets and the variables set on their command
@@ -24,6 +24,7 @@ from rsmp_jax.cli import build_parser
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted([ROOT / "README.md", *(ROOT / "docs").glob("*.md")])
 ASSIGNMENT = re.compile(r"^[A-Za-z_][A-Za-z_0-9]*=")
+PROGRAMS = ("rsmp", "make", "bash", "python", "python3", ".venv/bin/python")  # the commands looked at
 
 
 def doc_commands(text: str):
@@ -47,7 +48,7 @@ def doc_commands(text: str):
                 tokens = shlex.split(command)
                 while tokens and ASSIGNMENT.match(tokens[0]):
                     tokens = tokens[1:]
-                if tokens and tokens[0] in ("rsmp", "make"):
+                if tokens and tokens[0] in PROGRAMS:
                     found.append((at, tokens, block))
     return found
 
@@ -95,7 +96,8 @@ def test_every_rsmp_command_of_the_docs_exists_as_written(where, tokens, block):
     command, rest = resolve(argv)
     options = {s for action in command._actions for s in action.option_strings}
     unknown = [t for t in rest if t.startswith("--") and t.split("=")[0] not in options]
-    assert (command.prog != "rsmp" or argv == ["--help"]) and not unknown, f"{where}: `{' '.join(tokens)}`: unknown {unknown or argv[:1]}"
+    assert command.prog != "rsmp" or argv == ["--help"], f"{where}: `{' '.join(tokens)}`: no such command"
+    assert not unknown, f"{where}: `{' '.join(tokens)}`: unknown {unknown}"
 
 
 def test_every_make_command_of_the_docs_names_a_target_and_variables_of_the_makefile():
