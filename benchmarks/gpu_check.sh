@@ -12,7 +12,8 @@
 #    test metrics). Resumable: a second call trains the same run directory on.
 # Exits 0 when every step worked (training stopped by its time cap counts as worked), else 1.
 # On this CPU machine `OUT=/tmp/gc BENCH_WIDTHS=0.125 BENCH_STEPS=2 WORKERS=2 PYTHON=.venv/bin/python bash
-# benchmarks/gpu_check.sh smoke 60` runs the same steps in a few minutes.
+# benchmarks/gpu_check.sh smoke 60` runs the same steps: 18 min from scratch on one shared core, exit 0
+# (experiments/results/bench/README.md), most of it compiling.
 set -uo pipefail
 
 main() {  # the whole script is read before it runs: an edit during a run cannot change what the run does
