@@ -73,7 +73,8 @@ def resolve(argv):
 
 
 def test_the_finder_reads_blocks_spans_continuations_and_comments():
-    text = "Run `rsmp train --config C` or `make nav`.\n```\nOUT=/tmp/x rsmp eval \\\n  --run-dir R  # scores\nls\n```\n"
+    text = ("Run `rsmp train --config C` or `make nav`.\n"
+            "```\nOUT=/tmp/x rsmp eval \\\n  --run-dir R  # scores\nls\n```\n")
     assert doc_commands(text) == [(1, ["rsmp", "train", "--config", "C"], False), (1, ["make", "nav"], False),
                                   (3, ["rsmp", "eval", "--run-dir", "R"], True)]
 

@@ -12,7 +12,8 @@ SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "gpu_check.sh"
 STUB = """#!/bin/bash
 # python for gpu_check.sh: `train` exits TRAIN_RC, writing its checkpoint when SAVE=1; the rest succeeds
 case "$*" in
-  *" train "*) [ "$SAVE" = 1 ] && mkdir -p runs/gpu-smoke-m5 && touch runs/gpu-smoke-m5/checkpoint.npz; exit "$TRAIN_RC" ;;
+  *" train "*) [ "$SAVE" = 1 ] && mkdir -p runs/gpu-smoke-m5 && touch runs/gpu-smoke-m5/checkpoint.npz
+               exit "$TRAIN_RC" ;;
 esac
 """
 
