@@ -114,11 +114,13 @@ def test_the_evaluator_scores_rule_cells_and_the_oracle_reaches_its_ceiling(smok
 def test_steps_to_threshold_and_the_control_table(references, tmp_path):
     import json
 
-    from rsmp_jax.eval.control import control_table, steps_to_threshold
+    from rsmp_jax.eval.control import control_curves, control_table, steps_to_threshold
 
     curve = [{"step": 50, "rule_pixel_acc": 0.2}, {"step": 150, "rule_pixel_acc": 0.95},
              {"step": 100, "rule_pixel_acc": 0.9}]
     assert steps_to_threshold(curve, 1.0) == 100 and steps_to_threshold(curve, 1.0, fraction=0.99) is None
+    assert not control_curves(references, tmp_path, tmp_path / "none.png")  # no run yet: nothing drawn
+    assert not (tmp_path / "none.png").exists()
     for protocol, seed, last in (("control", 0, 0.95), ("control", 1, 0.5), ("control_5x", 0, 0.2)):
         run = tmp_path / f"{protocol}-m0-s{seed}"
         run.mkdir()
@@ -129,6 +131,7 @@ def test_steps_to_threshold_and_the_control_table(references, tmp_path):
                                                      + "\n" for p in curve))
     table = control_table(references, tmp_path)
     assert "| Oracle (the rule: the ceiling) | - | " in table
+    assert control_curves(references, tmp_path, tmp_path / "curves.png") and (tmp_path / "curves.png").stat().st_size
     assert "| m0 | 7,000 | 1 | " in table and table.index("| m0 | 1,400 | 2 | ") < table.index("| m0 | 7,000 | 1 | ")
     row = next(line for line in table.splitlines() if line.startswith("| m0 | 1,400 | 2 | "))
     assert row.endswith(" ± 0.00 | 100.00 ± 0.00 | 100, 100 | 100, never | 95.00, 50.00 |")  # rule-cell acc, steps

@@ -82,7 +82,8 @@ def register(subparsers) -> None:
                                              "steps-to-threshold (from the committed records)")
     table.add_argument("--runs", default="experiments/results/runs", help="folder of run directories or their records")
     table.add_argument("--references", default="experiments/results/control/references.json")
-    table.add_argument("--out", default="experiments/results/control/control.md")
+    table.add_argument("--out", default="experiments/results/control/control.md",
+                       help="Markdown path; the curves figure goes beside it (control-curves.png)")
     table.set_defaults(run=run_control_table)
 
 
@@ -187,15 +188,20 @@ def run_control_table(args) -> None:
     from pathlib import Path
 
     from rsmp_jax.errors import UserError
-    from rsmp_jax.eval.control import control_table
+    from rsmp_jax.eval.control import control_curves, control_table
     from rsmp_jax.files import check_writable, write_text
 
     path = Path(args.references)
     if not path.is_file():
         raise UserError(f"--references {path}: no such file; make it with `rsmp control references`")
-    check_writable(args.out, "--out", folder=False)
+    figure = Path(args.out).with_name("control-curves.png")
+    for out in (args.out, figure):
+        check_writable(out, "--out", folder=False)
+    record = json.loads(path.read_text())
     text = ("# Relational control benchmark: test scores (docs/control.md)\n\n" + CONTROL_NOTE
-            + control_table(json.loads(path.read_text()), args.runs))
+            + control_table(record, args.runs))
+    if control_curves(record, args.runs, figure):
+        text += f"\n![val rule-cell accuracy and training cross-entropy against step]({figure.name})\n"
     write_text(args.out, text)
     sys.stdout.write(text)
     print(f"wrote {args.out}")

@@ -5,6 +5,7 @@
     results = references(root, split)                     # {"oracle", "local_only", "no_prediction"}: eval results
     step = steps_to_threshold(curve, ceiling)             # first curve step whose rule-cell accuracy >= 0.9 ceiling
     text = control_table(references_record, runs_root)    # Markdown: the references and every control run
+    control_curves(references_record, runs_root, path)    # PNG: val rule-cell accuracy and train CE against step
 
 The oracle applies the rule: each rule cell (true class a hidden class; rsmp_jax.data.control) gets
 table[key], the key read from the input map as the key class that is the argmax of the most observed
@@ -25,8 +26,10 @@ import numpy as np
 from rsmp_jax.data.dataset import open_split
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.evaluator import RULE, SUBSETS, Evaluator, rule_classes
+from rsmp_jax.eval.figures import save_curves
 from rsmp_jax.eval.report import fmt
-from rsmp_jax.eval.tables import collect_runs, mean_std, read_curve
+from rsmp_jax.eval.tables import collect_runs, curves, mean_std, read_curve
+from rsmp_jax.train.rundir import read_log
 from rsmp_jax.models import build_model
 
 REFERENCES = {"oracle": "Oracle (the rule: the ceiling)", "local_only": "Local-only (the oracle without the key)",
@@ -131,3 +134,24 @@ def control_table(record: dict, runs_root, protocols=PROTOCOLS) -> str:
                      for subset, key in COLUMNS]
             lines.append(f"| {variant} | {trained} | {len(runs)} | " + " | ".join(cells + reached + [last]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def control_curves(record: dict, runs_root, path, protocols=PROTOCOLS) -> bool:
+    """Draw every control run's val rule-cell accuracy (one line per protocol, variant and seed) and
+    its training cross-entropy against step, the oracle and local-only references as levels, to
+    `path` (PNG). -> False (nothing drawn) when no run has a curve."""
+    val, train = {}, {}
+    for protocol in protocols:
+        for variant, runs in collect_runs(runs_root, protocol).items():
+            for run in runs:
+                name = f"{variant} {protocol} s{run[2]}"
+                val[name] = curves([run], lambda d: {p["step"]: p[f"{RULE}_pixel_acc"] for p in read_curve(d)
+                                                     if f"{RULE}_pixel_acc" in p})
+                train[name] = curves([run], lambda d: {r["step"]: r["ce"] for r in read_log(d) if "ce" in r})
+    if not any(len(steps) for steps, _ in val.values()):
+        return False
+    levels = {REFERENCES[name].split(" (")[0]: record["val"][name][RULE]["pixel_acc"] for name in ("oracle", "local_only")}
+    save_curves(path, val, train, "Control benchmark: val rule-cell accuracy and training cross-entropy",
+                val_label="val rule-cell accuracy (%)", levels=levels)
+    return True
+

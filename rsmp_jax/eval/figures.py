@@ -163,10 +163,12 @@ def moving_mean(steps, values, window: int = SMOOTHING) -> tuple:
     return np.asarray(steps)[window // 2:len(steps) - (window - 1) // 2], np.convolve(values, kernel, mode="valid")
 
 
-def save_curves(path, val: dict, train: dict, title: str) -> None:
-    """Training curves side by side: val mIoU (all cells, %) and the training cross-entropy against
-    step (a moving mean over SMOOTHING log records; the cross-entropy because every model's loss
-    has it, while M3-M5 add lambda-weighted L_A). val, train = {method: (steps, values)}."""
+def save_curves(path, val: dict, train: dict, title: str, val_label: str = "val mIoU, all cells (%)",
+                levels: dict = None) -> None:
+    """Training curves side by side: a val score (by default mIoU over all cells; fractions drawn in %)
+    and the training cross-entropy against step (a moving mean over SMOOTHING log records; the
+    cross-entropy because every model's loss has it, while M3-M5 add lambda-weighted L_A).
+    val, train = {method: (steps, values)}; levels = {reference: value}: dashed lines on the val panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,7 +182,9 @@ def save_curves(path, val: dict, train: dict, title: str) -> None:
     for label, (steps, values) in train.items():
         if len(values):
             right.plot(*moving_mean(steps, values), lw=0.9, label=label, color=color[label])
-    left.set(xlabel="step", ylabel="val mIoU, all cells (%)")
+    for i, (label, value) in enumerate((levels or {}).items()):
+        left.axhline(100 * value, ls="--", lw=0.8, color=f"0.{3 + 2 * i}", label=label)
+    left.set(xlabel="step", ylabel=val_label)
     right.set(xlabel="step", ylabel=f"training cross-entropy (mean of {SMOOTHING} logs)")
     left.legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
