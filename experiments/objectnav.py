@@ -29,6 +29,7 @@ AGENT = dict(
     distance_weight=0.05,    # score lost per metre of path to a candidate
     uncertainty_weight=1.0,  # ensemble rows: score = mean + this * std of the target's probability
     suppress_m=1.0,          # predicted candidates this close to where the agent stood unseen are dropped
+    give_up_after=20,        # decisions on a predicted goal without getting a canvas cell nearer: it is dropped
     occupied_observed=0.5,   # occupancy 1 - p(free) from which an observed cell is an obstacle
     occupied_predicted=0.7,  # ... a predicted (unobserved) cell
     inflate_m=0.2,           # obstacles grown by this for planning (agent radius 0.18 m)

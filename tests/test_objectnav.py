@@ -11,8 +11,9 @@ import pytest
 from rsmp_jax.classes import ID
 from rsmp_jax.errors import UserError
 from rsmp_jax.mapping.config import MapConfig
-from rsmp_jax.objectnav.agent import Row, run_episode, steer
+from rsmp_jax.objectnav.agent import Row, decide, move, position_key, refused_at, run_episode, stalled, steer
 from rsmp_jax.objectnav.episodes import read_episodes
+from rsmp_jax.objectnav.goals import Goal
 from rsmp_jax.objectnav.geodesic import distance_field, path_from
 from rsmp_jax.objectnav.metrics import spl, summarise
 from rsmp_jax.sim.materials import MATERIAL
@@ -21,7 +22,7 @@ from rsmp_jax.sim.scene import Scene
 
 RULES = dict(success_m=1.0, min_start_m=3.0, max_steps=40, agent_radius_m=0.18, forward_m=0.25, turn_deg=30)
 AGENT = dict(predict_every=10, look_around=0, confirm_p=0.5, stop_m=0.8, goal_p=0.2, distance_weight=0.05,
-             uncertainty_weight=1.0, suppress_m=1.0, occupied_observed=0.5, occupied_predicted=0.7, inflate_m=0.2,
+             uncertainty_weight=1.0, suppress_m=1.0, give_up_after=20, occupied_observed=0.5, occupied_predicted=0.7, inflate_m=0.2,
              frontier_min_m=1.0, visited_m=1.0, lookahead_m=0.5)
 
 
@@ -76,6 +77,51 @@ def test_steer_turns_towards_the_waypoint_and_skips_refused_headings():
     assert steer(np.array([0.0, 0.0, 0.0]), (0.0, 1.0), RULES) == "left"
     assert steer(np.array([0.0, 0.0, 0.0]), (0.0, -1.0), RULES) == "right"
     assert steer(np.array([0.0, 0.0, 0.0]), (1.0, 0.1), RULES, refused={0}) == "left"
+
+
+def test_a_blocked_forward_move_slides_along_the_wall_or_stops_at_contact():
+    nav = np.ones((40, 40), bool)  # 2 m x 2 m of 0.05 m cells, a wall from y = 1.5 m
+    nav[30:] = False
+    pose, blocked = move(nav, 0.05, np.array([1.0, 1.0, 0.0]), "forward", RULES)
+    np.testing.assert_allclose(pose, [1.25, 1.0, 0.0]) and blocked is None
+    # head-on from y = 1.41: samples every 0.025 m, y = 1.485 the last free one; nothing to slide
+    pose, blocked = move(nav, 0.05, np.array([1.0, 1.41, math.pi / 2]), "forward", RULES)
+    np.testing.assert_allclose(pose, [1.0, 1.485, math.pi / 2], atol=1e-9)
+    assert blocked == pytest.approx(0.1)
+    # at 45 degrees: straight to s = 0.125 m (y = 1.4984), then the 0.125 m left slides its x part along the wall
+    pose, blocked = move(nav, 0.05, np.array([1.0, 1.41, math.pi / 4]), "forward", RULES)
+    h = 0.125 * math.sqrt(0.5)
+    np.testing.assert_allclose(pose, [1.0 + 2 * h, 1.41 + h, math.pi / 4], atol=1e-9)
+    assert blocked == pytest.approx(0.15)
+
+
+def test_refused_headings_are_forgotten_once_every_heading_is_refused():
+    pose = np.array([1.0, 2.0, math.radians(8)])
+    every = {(8 + 30 * k) % 360 for k in range(12)}
+    refused = {position_key(pose): set(every - {98})}
+    assert refused_at(refused, pose, RULES) == every - {98}
+    assert steer(pose, (1.0, -5.0), RULES, refused_at(refused, pose, RULES)) == "left"  # only 98 degrees is left
+    refused[position_key(pose)].add(98)
+    assert refused_at(refused, pose, RULES) == frozenset() and position_key(pose) not in refused
+    assert steer(pose, (1.0, -5.0), RULES, refused_at(refused, pose, RULES)) == "right"
+
+
+def test_a_predicted_goal_is_dropped_after_decisions_without_progress():
+    config = MapConfig(canvas_size=40)  # 4 m of 0.1 m cells around origin (2, 2)
+    origin, agent = np.array([2.0, 2.0, 0.0]), (20, 20)
+    rr, cc = np.ogrid[:40, :40]
+    seen = np.hypot(rr - agent[0], cc - agent[1]) <= 5
+    score = np.full((40, 40), -np.inf)
+    score[20, 38] = 0.9  # an unseen predicted target 1.8 m away
+    belief = (np.ones((40, 40)), np.zeros((40, 40)), seen, np.ones((40, 40), bool), score)
+    settings, suppressed, memory, kinds = {**AGENT, "give_up_after": 3}, np.zeros((40, 40), bool), {}, {}
+    for _ in range(5):  # standing still: no progress
+        decide(np.array([2.0, 2.0, 0.0]), 0, belief, np.zeros((40, 40), bool), suppressed, frozenset(), memory,
+               origin, settings, RULES, config, kinds)
+    assert kinds == {"predicted": 4, "frontier": 1} and suppressed[20, 38]
+    memory = {}  # getting a canvas cell nearer every decision keeps it
+    assert not any(stalled(memory, Goal("predicted", (0, 0), (20, 38)), 1.8 - 0.15 * i, 3, 0.1) for i in range(8))
+    assert [stalled(memory, Goal("predicted", (0, 0), (20, 38)), 0.7, 3, 0.1) for _ in range(3)] == [0, 0, 1]
 
 
 def room_with_a_chair():

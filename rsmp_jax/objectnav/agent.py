@@ -7,11 +7,14 @@ predictor on the egocentric map every `predict_every` steps and pastes the predi
 the row's belief (BELIEFS, by the row's kind) gives the goal (rsmp_jax.objectnav.goals); Dijkstra from
 the agent over the free cells (rsmp_jax.objectnav.geodesic) gives the path, and the agent turns towards
 the path's point `lookahead_m` ahead (`steer`: when another heading it can turn to points nearer
-to it) or moves forward. A forward move that would leave the navigable cells of the scene does not happen (a bump);
-the first blocked position ahead (or the next cell, when that is the agent's own) is then
-marked as an obstacle, and
-from that position the agent does not try that heading again (it turns to the next best one). Where no goal can be reached
-through the inflated obstacles (the agent boxed in beside a wall), the plan is made again without inflation. The episode ends at "stop" or after rules["max_steps"]
+to it) or moves forward. A forward move that would leave the navigable cells of the scene (a bump) goes
+up to the contact and slides the rest along the wall (`move`, Habitat's sliding); the first blocked
+position ahead (or the next cell, when that is the agent's own) is then marked as an obstacle, and
+from the position it started at the agent does not try that heading again (it turns to the next best
+one; once every heading there is refused they are tried again: `refused_at`). Where no goal can be
+reached through the inflated obstacles (the agent boxed in beside a wall), the plan is made again
+without inflation. A predicted goal followed `give_up_after` decisions without getting nearer is
+dropped (`stalled`). The episode ends at "stop" or after rules["max_steps"]
 actions. First `look_around` left turns (a look around the start, counted as actions).
 
 Row (plain data + functions): kind "partial" (no prediction: frontier exploration on the accumulated
@@ -51,26 +54,41 @@ class Row:
     uncertainty_weight: float = 0.0
 
 
-def blocked_at(nav: np.ndarray, res: float, pose, length: float):
-    """Metres along the heading of the first point of a straight move of `length` from pose that leaves
-    the navigable scene cells (sampled every half cell), or None if the whole move is free."""
-    count = int(np.ceil(length / (0.5 * res)))
+def free_along(nav: np.ndarray, res: float, xy, yaw: float, length: float) -> tuple:
+    """A straight move of `length` metres from xy along yaw, sampled every half scene cell up to its end ->
+    (metres travelled before the first sample off the navigable cells, metres of that sample or None)."""
+    count = max(1, int(np.ceil(length / (0.5 * res) - 1e-9)))
     s = np.arange(1, count + 1) * (length / count)
-    r = np.floor((pose[1] + s * np.sin(pose[2])) / res).astype(int)
-    c = np.floor((pose[0] + s * np.cos(pose[2])) / res).astype(int)
+    r = np.floor((xy[1] + s * np.sin(yaw)) / res).astype(int)
+    c = np.floor((xy[0] + s * np.cos(yaw)) / res).astype(int)
     ok = (r >= 0) & (r < nav.shape[0]) & (c >= 0) & (c < nav.shape[1])
     ok[ok] = nav[r[ok], c[ok]]
-    return None if ok.all() else float(s[np.argmin(ok)])
+    if ok.all():
+        return length, None
+    first = int(np.argmin(ok))
+    return (float(s[first - 1]) if first else 0.0), float(s[first])
 
 
 def move(nav, res, pose, action: str, rules: dict) -> tuple:
-    """-> (new pose, None or the metres ahead where a forward move was blocked)."""
+    """-> (new pose, None or the metres ahead where a forward move met the edge of the navigable cells).
+    A blocked forward move goes straight up to the contact, then slides what is left of it along the
+    x or the y axis, whichever goes farther (Habitat's sliding along its navmesh, on the grid; scene
+    walls are axis-aligned); it stops at the contact when neither slides."""
     x, y, yaw = pose
     if action == "forward":
-        blocked = blocked_at(nav, res, pose, rules["forward_m"])
+        free, blocked = free_along(nav, res, pose[:2], yaw, rules["forward_m"])
+        contact = np.array([x + free * math.cos(yaw), y + free * math.sin(yaw)])
         if blocked is not None:
-            return pose, blocked
-        return np.array([x + rules["forward_m"] * math.cos(yaw), y + rules["forward_m"] * math.sin(yaw), yaw]), None
+            left, best = rules["forward_m"] - free, contact
+            for axis, part in ((0.0, math.cos(yaw)), (math.pi / 2, math.sin(yaw))):
+                if abs(part) * left > 1e-9:
+                    angle = axis if part > 0 else axis + math.pi
+                    slid, _ = free_along(nav, res, contact, angle, abs(part) * left)
+                    end = contact + slid * np.array([math.cos(angle), math.sin(angle)])
+                    if np.hypot(*(end - contact)) > np.hypot(*(best - contact)):
+                        best = end
+            contact = best
+        return np.array([contact[0], contact[1], yaw]), blocked
     turn = math.radians(rules["turn_deg"]) * (1 if action == "left" else -1)
     return np.array([x, y, (yaw + turn + math.pi) % (2 * math.pi) - math.pi]), None
 
@@ -83,13 +101,19 @@ def heading_key(yaw: float) -> int:
     return int(round(math.degrees(yaw))) % 360
 
 
+def turns(rules: dict) -> range:
+    """The whole turns k (heading = yaw + k * turn_deg) steering weighs, from about -180 to 180 degrees."""
+    half = int(math.pi // math.radians(rules["turn_deg"]))
+    return range(-half, half + 1)
+
+
 def steer(pose, waypoint, rules: dict, refused=frozenset()) -> str:
     """Forward if the reachable heading (the current one plus whole turns) nearest the waypoint (x, y)
     is the current one, else a turn towards it; headings in `refused` (heading_key) are skipped."""
     bearing = math.atan2(waypoint[1] - pose[1], waypoint[0] - pose[0])
     turn = math.radians(rules["turn_deg"])
     best = None
-    for k in range(-int(math.pi // turn), int(math.pi // turn) + 1):
+    for k in turns(rules):
         if heading_key(pose[2] + k * turn) in refused:
             continue
         off = abs((bearing - pose[2] - k * turn + math.pi) % (2 * math.pi) - math.pi)
@@ -98,6 +122,18 @@ def steer(pose, waypoint, rules: dict, refused=frozenset()) -> str:
     if best is None:
         return "left"
     return "forward" if best[1] == 0 else ("left" if best[1] > 0 else "right")
+
+
+def refused_at(refused: dict, pose, rules: dict) -> frozenset:
+    """The headings (heading_key) refused at pose's position, {position_key: set}; once every heading
+    steering weighs there is refused they are all forgotten (removed from `refused`), so the agent tries
+    them again on its grown map instead of turning on the spot for the rest of the episode."""
+    key = position_key(pose)
+    here = refused.get(key, set())
+    if here >= {heading_key(pose[2] + k * math.radians(rules["turn_deg"])) for k in turns(rules)}:
+        refused.pop(key, None)
+        return frozenset()
+    return frozenset(here)
 
 
 # Beliefs: (free, target, observed, pred (S, S, 3) pasted predictions of free / target / target std, cover,
@@ -161,25 +197,25 @@ def run_episode(scene, episode: dict, row: Row, settings: dict, rules: dict, map
         seconds["predict"] += time.perf_counter() - tic
         tic = time.perf_counter()
         belief = BELIEFS[row.kind](free, seen_target, observed, pred, cover, row, oracle)
-        action = decide(pose, t, belief, bumps, suppressed, refused.get(position_key(pose), frozenset()), memory,
+        action = decide(pose, t, belief, bumps, suppressed, refused_at(refused, pose, rules), memory,
                         origin, settings, rules, map_config, kinds)
         seconds["plan"] += time.perf_counter() - tic
         if action == "stop":
             stopped = True
             break
+        before = pose
         pose, blocked = move(nav, res, pose, action, rules)
-        if action == "forward" and blocked is None:
-            moved_m += rules["forward_m"]
-        elif blocked is not None:  # the first blocked position ahead, at least one cell away, is an obstacle
+        moved_m += float(np.hypot(*(pose[:2] - before[:2])))
+        if blocked is not None:  # the first blocked position ahead, at least one cell away, is an obstacle
             bumped += 1
-            heading = np.array([math.cos(pose[2]), math.sin(pose[2])])
-            here = canvas.to_cell(origin, pose[:2], map_config)
+            heading = np.array([math.cos(before[2]), math.sin(before[2])])
+            here = canvas.to_cell(origin, before[:2], map_config)
             for ahead in (blocked, blocked + cell_m, blocked + 2 * cell_m):
-                r, c = canvas.to_cell(origin, pose[:2] + ahead * heading, map_config)
+                r, c = canvas.to_cell(origin, before[:2] + ahead * heading, map_config)
                 if (r, c) != here and 0 <= r < shape[0] and 0 <= c < shape[1]:
                     bumps[r, c] = True
                     break
-            refused.setdefault(position_key(pose), set()).add(heading_key(pose[2]))
+            refused.setdefault(position_key(before), set()).add(heading_key(before[2]))
         poses.append(pose)
     final_m = float(target_distance(scene, episode["target"])[scene_cell(scene, pose[:2])])
     success = bool(stopped and final_m <= rules["success_m"])
@@ -191,7 +227,8 @@ def run_episode(scene, episode: dict, row: Row, settings: dict, rules: dict, map
 
 
 def decide(pose, t, belief, bumps, suppressed, refused, memory, origin, settings, rules, map_config, kinds) -> str:
-    """The next action from a row's belief; updates `suppressed` (predicted goals reached in vain),
+    """The next action from a row's belief; updates `suppressed` (predicted goals reached in vain, or
+    followed `give_up_after` decisions without getting nearer: dropped from the next decision on),
     memory["goal"] (the goal of the last step), memory["visited"] (cells within visited_m of where the
     agent has been, explored for the frontiers) and counts goal kinds."""
     if t < settings["look_around"]:
@@ -216,6 +253,8 @@ def decide(pose, t, belief, bumps, suppressed, refused, memory, origin, settings
             break
     kinds[goal.kind] = kinds.get(goal.kind, 0) + 1
     memory["goal"] = goal
+    if goal.kind == "predicted" and stalled(memory, goal, reach[goal.cell], settings["give_up_after"], cell_m):
+        suppressed |= (np.hypot(rr - goal.aim[0], cc - goal.aim[1]) * cell_m <= settings["suppress_m"]) & ~seen
     if goal.kind == "stop":
         return "stop"
     if goal.kind == "none" or goal.cell == agent:
@@ -224,3 +263,14 @@ def decide(pose, t, belief, bumps, suppressed, refused, memory, origin, settings
     world = canvas.to_world(origin, path, map_config)
     far = np.flatnonzero(np.hypot(*(world - pose[:2]).T) >= settings["lookahead_m"])
     return steer(pose, world[far[0]] if far.size else world[-1], rules, refused)
+
+
+def stalled(memory: dict, goal, distance: float, patience: int, cell_m: float) -> bool:
+    """Whether a predicted goal has had `patience` decisions in a row in which its path distance did not
+    fall a canvas cell below its best; memory["progress"] = (aim, best metres, decisions since the best)."""
+    aim, best, since = memory.get("progress", (None, np.inf, 0))
+    if aim != goal.aim or distance <= best - cell_m:
+        memory["progress"] = (goal.aim, distance, 0)
+        return False
+    memory["progress"] = (aim, best, since + 1)
+    return since + 1 >= patience
