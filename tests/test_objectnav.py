@@ -11,7 +11,7 @@ import pytest
 from rsmp_jax.classes import ID
 from rsmp_jax.errors import UserError
 from rsmp_jax.mapping.config import MapConfig
-from rsmp_jax.objectnav.agent import Row, decide, move, position_key, refused_at, run_episode, stalled, steer
+from rsmp_jax.objectnav.agent import Row, decide, lookahead, move, position_key, refused_at, run_episode, stalled, steer
 from rsmp_jax.objectnav.episodes import read_episodes
 from rsmp_jax.objectnav.goals import Goal
 from rsmp_jax.objectnav.geodesic import distance_field, path_from
@@ -22,8 +22,8 @@ from rsmp_jax.sim.scene import Scene
 
 RULES = dict(success_m=1.0, min_start_m=3.0, max_steps=40, agent_radius_m=0.18, forward_m=0.25, turn_deg=30)
 AGENT = dict(predict_every=10, look_around=0, confirm_p=0.5, stop_m=0.8, goal_p=0.2, distance_weight=0.05,
-             uncertainty_weight=1.0, suppress_m=1.0, give_up_after=20, occupied_observed=0.5, occupied_predicted=0.7, inflate_m=0.2,
-             frontier_min_m=1.0, visited_m=1.0, lookahead_m=0.5)
+             uncertainty_weight=1.0, suppress_m=1.0, give_up_after=20, occupied_observed=0.5, occupied_predicted=0.7,
+             inflate_m=0.2, frontier_min_m=1.0, visited_m=1.0, lookahead_m=0.5)
 
 
 def test_spl_by_hand():
@@ -93,6 +93,12 @@ def test_a_blocked_forward_move_slides_along_the_wall_or_stops_at_contact():
     h = 0.125 * math.sqrt(0.5)
     np.testing.assert_allclose(pose, [1.0 + 2 * h, 1.41 + h, math.pi / 4], atol=1e-9)
     assert blocked == pytest.approx(0.15)
+
+
+def test_the_steering_point_is_measured_along_the_path():
+    corner = np.array([[0, 0], [0.1, 0], [0.2, 0], [0.3, 0], [0.3, 0.1], [0.3, 0.2], [0.3, 0.3], [0.3, 0.4]])
+    np.testing.assert_allclose(lookahead(corner, 0.5), [0.3, 0.2])  # as the crow flies it would be [0.3, 0.4]
+    np.testing.assert_allclose(lookahead(corner, 2.0), [0.3, 0.4])
 
 
 def test_refused_headings_are_forgotten_once_every_heading_is_refused():

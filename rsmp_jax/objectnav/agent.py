@@ -6,8 +6,8 @@ every step the camera (rsmp_jax.sim.render, depth + semantics, the true pose) fe
 predictor on the egocentric map every `predict_every` steps and pastes the prediction into the canvas;
 the row's belief (BELIEFS, by the row's kind) gives the goal (rsmp_jax.objectnav.goals); Dijkstra from
 the agent over the free cells (rsmp_jax.objectnav.geodesic) gives the path, and the agent turns towards
-the path's point `lookahead_m` ahead (`steer`: when another heading it can turn to points nearer
-to it) or moves forward. A forward move that would leave the navigable cells of the scene (a bump) goes
+the path's point `lookahead_m` along it (`lookahead`, `steer`: when another heading it can turn
+to points nearer to it) or moves forward. A forward move that would leave the navigable cells of the scene (a bump) goes
 up to the contact and slides the rest along the wall (`move`, Habitat's sliding); the first blocked
 position ahead (or the next cell, when that is the agent's own) is then marked as an obstacle, and
 from the position it started at the agent does not try that heading again (it turns to the next best
@@ -260,9 +260,16 @@ def decide(pose, t, belief, bumps, suppressed, refused, memory, origin, settings
     if goal.kind == "none" or goal.cell == agent:
         return "left"
     path = np.array(path_from(predecessors, goal.cell))
-    world = canvas.to_world(origin, path, map_config)
-    far = np.flatnonzero(np.hypot(*(world - pose[:2]).T) >= settings["lookahead_m"])
-    return steer(pose, world[far[0]] if far.size else world[-1], rules, refused)
+    return steer(pose, lookahead(canvas.to_world(origin, path, map_config), settings["lookahead_m"]), rules, refused)
+
+
+def lookahead(path, metres: float) -> np.ndarray:
+    """The first point of a path (N, 2) world metres at least `metres` along it from its start (its end if
+    it is shorter): measured along the path, not as the crow flies, which cuts the corners (and a
+    blocked move then slides away from the path)."""
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    far = np.flatnonzero(along >= metres - 1e-9)
+    return path[far[0]] if far.size else path[-1]
 
 
 def stalled(memory: dict, goal, distance: float, patience: int, cell_m: float) -> bool:
