@@ -112,6 +112,19 @@ def test_refused_headings_are_forgotten_once_every_heading_is_refused():
     assert steer(pose, (1.0, -5.0), RULES, refused_at(refused, pose, RULES)) == "right"
 
 
+def test_bump_marks_that_wall_the_agent_in_are_ignored_for_a_plan():
+    config = MapConfig(canvas_size=40)
+    rr, cc = np.ogrid[:40, :40]
+    ring = np.abs(np.hypot(rr - 20, cc - 20) - 3) < 0.75  # bump marks all round the agent's cell (20, 20)
+    target = np.zeros((40, 40))
+    target[20, 35] = 1.0
+    belief = (np.ones((40, 40)), target, np.ones((40, 40), bool), np.ones((40, 40), bool), None)
+    kinds = {}
+    action = decide(np.array([2.0, 2.0, -math.pi / 2]), 0, belief, ring, np.zeros((40, 40), bool), frozenset(), {},
+                    np.array([2.0, 2.0, 0.0]), AGENT, RULES, config, kinds)
+    assert ring.sum() > 8 and kinds == {"target": 1} and action == "forward"  # the target lies towards -y
+
+
 def test_a_predicted_goal_is_dropped_after_decisions_without_progress():
     config = MapConfig(canvas_size=40)  # 4 m of 0.1 m cells around origin (2, 2)
     origin, agent = np.array([2.0, 2.0, 0.0]), (20, 20)

@@ -13,7 +13,8 @@ position ahead (or the next cell, when that is the agent's own) is then marked a
 from the position it started at the agent does not try that heading again (it turns to the next best
 one; once every heading there is refused they are tried again: `refused_at`). Where no goal can be
 reached through the inflated obstacles (the agent boxed in beside a wall), the plan is made again
-without inflation. A predicted goal followed `give_up_after` decisions without getting nearer is
+without inflation, and then without the bump marks (a slide can take the agent past them into a
+passage they close). A predicted goal followed `give_up_after` decisions without getting nearer is
 dropped (`stalled`). The episode ends at "stop" or after rules["max_steps"]
 actions. First `look_around` left turns (a look around the start, counted as actions).
 
@@ -242,8 +243,9 @@ def decide(pose, t, belief, bumps, suppressed, refused, memory, origin, settings
     visited |= around <= settings["visited_m"]
     if score is not None:  # a predicted goal the agent stands by without seeing the target is dropped
         suppressed |= (around <= settings["suppress_m"]) & ~seen
-    for inflate_m in (settings["inflate_m"], 0.0):  # boxed in by the inflated obstacles: try without
-        free = free_space(free_p, seen, known, bumps, agent, {**settings, "inflate_m": inflate_m}, cell_m)
+    relaxed = ((settings["inflate_m"], bumps), (0.0, bumps), (0.0, np.zeros_like(bumps)))
+    for inflate_m, marks in relaxed:  # boxed in: plan again without the inflation, then without the bump marks
+        free = free_space(free_p, seen, known, marks, agent, {**settings, "inflate_m": inflate_m}, cell_m)
         source = np.zeros_like(free)
         source[agent] = True
         reach, predecessors = distance_field(free, source, cell_m, with_predecessors=True)
