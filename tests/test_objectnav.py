@@ -83,7 +83,8 @@ def test_a_blocked_forward_move_slides_along_the_wall_or_stops_at_contact():
     nav = np.ones((40, 40), bool)  # 2 m x 2 m of 0.05 m cells, a wall from y = 1.5 m
     nav[30:] = False
     pose, blocked = move(nav, 0.05, np.array([1.0, 1.0, 0.0]), "forward", RULES)
-    np.testing.assert_allclose(pose, [1.25, 1.0, 0.0]) and blocked is None
+    np.testing.assert_allclose(pose, [1.25, 1.0, 0.0])
+    assert blocked is None
     # head-on from y = 1.41: samples every 0.025 m, y = 1.485 the last free one; nothing to slide
     pose, blocked = move(nav, 0.05, np.array([1.0, 1.41, math.pi / 2]), "forward", RULES)
     np.testing.assert_allclose(pose, [1.0, 1.485, math.pi / 2], atol=1e-9)
