@@ -9,7 +9,8 @@ their control `m0_heads`, `m5_affinity` (SeGRM over a feature affinity, Context 
 control `m0_affinity` (issue 31, docs/models.md), `sscnav`,
 `sscnav_zero_init` (SSCNav with every residual block's last BN starting at scale 0, our deviation),
 `sscnav_recipe` (SSCNav with its released code's input encoding, optimiser and batch size:
-VARIANT_OPTIMISERS), `sscnav_recipe_zero_init` (the same, zero-initialised residual BNs) and
+VARIANT_OPTIMISERS), `sscnav_recipe_zero_init` (the same, zero-initialised residual BNs),
+`sscnav_recipe_zero_init_void` (the same with void counted in its loss, our deviation) and
 `no_prediction` (Table 3). TABLES says which variant fills which row and holds the paper's own
 numbers, which `rsmp tables` prints beside ours (ours always come from run directories).
 
@@ -112,6 +113,10 @@ VARIANTS = {
     "sscnav_recipe": {"name": "sscnav", "input_encoding": "one_hot_unknown"},
     # the same with our zero-initialised residual BNs (the remedy docs/models.md measures)
     "sscnav_recipe_zero_init": {"name": "sscnav", "input_encoding": "one_hot_unknown", "residual_bn_init": "zero"},
+    # and with void counted in its loss (our deviation, issue 32): SSCNav's metric never scores its
+    # "unknown" (our void), the paper's does (experiments/results/sscnav/README.md)
+    "sscnav_recipe_zero_init_void": {"name": "sscnav", "input_encoding": "one_hot_unknown", "residual_bn_init": "zero",
+                                     "loss_void": "counted"},
 }
 
 # SSCNav's optimiser (real-stanford/SSCNav train_cmplt.py and configs/config.json): Adam lr 1e-3 with
@@ -121,7 +126,8 @@ VARIANTS = {
 SSCNAV_OPTIMISER = {"batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}
 
 # variant -> its own optimiser settings (the others take the protocol's)
-VARIANT_OPTIMISERS = {"sscnav_recipe": SSCNAV_OPTIMISER, "sscnav_recipe_zero_init": SSCNAV_OPTIMISER}
+VARIANT_OPTIMISERS = {variant: SSCNAV_OPTIMISER
+                      for variant in ("sscnav_recipe", "sscnav_recipe_zero_init", "sscnav_recipe_zero_init_void")}
 
 
 def make_config(protocol: str, variant: str) -> dict:
@@ -192,6 +198,9 @@ TABLES = {
             # no paper figures: SSCNav with its own input encoding, optimiser and batch (its train_cmplt.py)
             ("SSCNav, its recipe", "sscnav_recipe", "the same net, SSCNav's one-hot input, Adam 1e-3 + wd, poly, batch 4", None),
             ("SSCNav, its recipe, zero-init", "sscnav_recipe_zero_init", "SSCNav's recipe, each block's last BN at 0 (ours)", None),
+            # no paper figures: the same with void counted in the loss (the paper's metric scores void)
+            ("SSCNav, its recipe, zero-init, void in loss", "sscnav_recipe_zero_init_void",
+             "the same, void counted in its cross-entropy (ours)", None),
             ("L2M", "m0", "UNet-ResNet18", (24.87, 0.3845, 33.18)),
             ("Ours (M5)", "m5", "RSMPNet", (26.33, 0.4048, 35.21)),
         ],
@@ -202,7 +211,10 @@ TABLES = {
                       ("the same with SSCNav's recipe",
                        [("m5", "m0"), ("m0", "sscnav_recipe"), ("sscnav_recipe", "no_prediction")]),
                       ("the same with SSCNav's recipe, zero-init",
-                       [("m5", "m0"), ("m0", "sscnav_recipe_zero_init"), ("sscnav_recipe_zero_init", "no_prediction")])],
+                       [("m5", "m0"), ("m0", "sscnav_recipe_zero_init"), ("sscnav_recipe_zero_init", "no_prediction")]),
+                      ("the same with SSCNav's recipe, zero-init, void in loss",
+                       [("m5", "m0"), ("m0", "sscnav_recipe_zero_init_void"),
+                        ("sscnav_recipe_zero_init_void", "no_prediction")])],
         "deterministic": ("no_prediction",),
     },
     # beyond the paper (issue 31, docs/models.md): relationship reasoning whose rows reach the unobserved

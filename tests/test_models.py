@@ -50,6 +50,8 @@ def test_registry_names_and_defaults():
     ({"name": "sscnav", "residual_bn_init": "half"}, "one of one, zero"),
     ({"name": "m0", "input_encoding": "one_hot_unknown"}, "applies only to sscnav, not m0"),
     ({"name": "sscnav", "input_encoding": "one_hot"}, "one of probabilities, one_hot_unknown"),
+    ({"name": "m0", "loss_void": "counted"}, "applies only to sscnav, not m0"),
+    ({"name": "sscnav", "loss_void": "kept"}, "one of ignored, counted"),
     ({"name": "m0", "body": "released"}, "applies only to m1, m2, m3, m4, m5, not m0"),
     ({"name": "m5", "body": "theirs"}, "one of paper, released"),
     ({"name": "m5", "m_p": "belief"}, "one of input, belief_hard"),
@@ -337,6 +339,8 @@ def test_sscnav_loss_is_cross_entropy_ignoring_void():
     np.testing.assert_allclose(ignore_label_cross_entropy(logits, labels, VOID), -picked[labels != VOID].mean(),
                                rtol=1e-5)
     assert float(ignore_label_cross_entropy(logits, np.full_like(labels, VOID), VOID)) == 0.0
+    # loss_void "counted" (sscnav_recipe_zero_init_void) passes None: every cell, void included
+    np.testing.assert_allclose(ignore_label_cross_entropy(logits, labels, None), -picked.mean(), rtol=1e-5)
 
 
 def test_one_hot_unknown_is_sscnavs_input_encoding_cell_by_cell():

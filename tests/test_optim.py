@@ -99,7 +99,8 @@ def test_paper_protocol_has_the_released_optimiser_and_the_others_do_not():
 
 
 @pytest.mark.parametrize("protocol,variant,base", [("cpu", "sscnav_recipe", "sscnav"), ("paper", "sscnav_recipe", "sscnav"),
-                                                   ("cpu", "sscnav_recipe_zero_init", "sscnav_zero_init")])
+                                                   ("cpu", "sscnav_recipe_zero_init", "sscnav_zero_init"),
+                                                   ("cpu", "sscnav_recipe_zero_init_void", "sscnav_zero_init")])
 def test_sscnav_recipe_has_sscnavs_optimiser_and_the_protocols_epochs(protocol, variant, base):
     """SSCNav's train_cmplt.py / config.json: Adam lr 1e-3, weight decay 1e-6, poly 0.9, batch 4; none
     of the protocol's own optimiser keys (the paper protocol's beta1 0.5 and per-epoch decay)."""
@@ -109,7 +110,8 @@ def test_sscnav_recipe_has_sscnavs_optimiser_and_the_protocols_epochs(protocol, 
         "batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6, "poly_power": 0.9}
     assert not {"beta1", "lr_decay_per_epoch"} & set(recipe["train"])
     assert recipe["train"]["epochs"] == base["train"]["epochs"]
-    assert recipe["model"] == {**base["model"], "input_encoding": "one_hot_unknown"}
+    void = {"loss_void": "counted"} if variant.endswith("_void") else {}
+    assert recipe["model"] == {**base["model"], "input_encoding": "one_hot_unknown", **void}
 
 
 def test_poly_decay_and_pytorch_weight_decay_match_numpy_reference():

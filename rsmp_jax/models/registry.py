@@ -41,10 +41,10 @@ VARIANTS = {
 
 DEFAULTS = {"width": 1.0, "lambda": 0.3, "num_classes": NUM_CLASSES, "pooling": "majority",
             "temperature": 1.0, "block": None, "body": "paper", "residual_bn_init": "one",
-            "input_encoding": "probabilities", "m_p": "input", "head_weight": 1.0, "relation": "class"}
+            "input_encoding": "probabilities", "loss_void": "ignored", "m_p": "input", "head_weight": 1.0, "relation": "class"}
 
 # keys that only some variants read: any other variant must leave them at their default
-ONLY_FOR = {"residual_bn_init": ("sscnav",), "input_encoding": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5"),
+ONLY_FOR = {"residual_bn_init": ("sscnav",), "input_encoding": ("sscnav",), "loss_void": ("sscnav",), "body": ("m1", "m2", "m3", "m4", "m5"),
             "m_p": ("m1", "m3", "m4", "m5"), "relation": ("m1", "m3", "m4", "m5"),
             "head_weight": ("m0_heads", "m1", "m3", "m4", "m5")}
 
@@ -59,6 +59,7 @@ _CHECKS = {
     "body": (lambda v: v in BODIES, f"one of {', '.join(BODIES)}"),
     "residual_bn_init": (lambda v: v in sscnav.RESIDUAL_BN_INITS, f"one of {', '.join(sscnav.RESIDUAL_BN_INITS)}"),
     "input_encoding": (lambda v: v in sscnav.INPUT_ENCODINGS, f"one of {', '.join(sscnav.INPUT_ENCODINGS)}"),
+    "loss_void": (lambda v: v in sscnav.LOSS_VOID, f"one of {', '.join(sscnav.LOSS_VOID)}"),
     "m_p": (lambda v: v in SOURCES, f"one of {', '.join(SOURCES)}"),
     "relation": (lambda v: v in RELATIONS, f"one of {', '.join(RELATIONS)}"),
     "head_weight": (lambda v: isinstance(v, (int, float)) and v >= 0, "a number >= 0"),

@@ -46,8 +46,10 @@ void's one-hot, any other cell the one-hot of its argmax. "probabilities" (defau
 
 The loss is SSCNav's: per-cell cross-entropy over the cells whose truth is not `ignore_label`
 (train_cmplt.py: CrossEntropyLoss(ignore_index=num_channels - 1), its "unknown" channel; ours is
-void, id 0). params/state: {"stem", "down1".."down4", "up1".."up5", "top", "head"}, each stage
-{"first"|"last": block, "rest": stacked blocks}.
+void, id 0); `loss_void` "counted" (our deviation, variant `sscnav_recipe_zero_init_void`) counts the
+void cells too, as every other row's loss does, so the network can learn to predict void, which the
+paper's metric scores and SSCNav's own never does. params/state: {"stem", "down1".."down4",
+"up1".."up5", "top", "head"}, each stage {"first"|"last": block, "rest": stacked blocks}.
 """
 
 import jax
@@ -73,6 +75,7 @@ DOWNSAMPLING = 8
 LEAKY_SLOPE = 0.01
 RESIDUAL_BN_INITS = {"one": 1.0, "zero": 0.0}  # residual_bn_init -> each block's last BN starting scale
 INPUT_ENCODINGS = ("probabilities", "one_hot_unknown")
+LOSS_VOID = ("ignored", "counted")  # loss_void: SSCNav's (void left out of the loss) or every cell counted
 
 
 def conv_transpose2d(features: int, kernel: int, stride: int = 1, padding: int = 0, output_padding: int = 0) -> Layer:
@@ -256,11 +259,12 @@ def one_hot_unknown(maps, unknown: int):
     return jax.nn.one_hot(label, maps.shape[-1], dtype=maps.dtype)
 
 
-def ignore_label_cross_entropy(logits, labels, ignore: int):
-    """Mean over the cells whose label is not `ignore` of -log softmax(logits)[label] (0 if none)."""
+def ignore_label_cross_entropy(logits, labels, ignore: int | None):
+    """Mean over the cells whose label is not `ignore` (every cell if None) of -log softmax(logits)[label]
+    (0 if none)."""
     log_probs = jax.nn.log_softmax(logits.astype(jnp.float32), -1)
     picked = jnp.take_along_axis(log_probs, labels[..., None].astype(jnp.int32), -1)[..., 0]
-    keep = labels != ignore
+    keep = labels != ignore if ignore is not None else jnp.ones(labels.shape, bool)
     return -jnp.sum(jnp.where(keep, picked, 0.0)) / jnp.maximum(jnp.sum(keep), 1)
 
 
@@ -269,6 +273,7 @@ def build(config: dict, *, ignore_label: int) -> Model:
     stages = sscnav_network(classes, config["width"], RESIDUAL_BN_INITS[config["residual_bn_init"]])
     encode = (lambda maps: one_hot_unknown(maps, ignore_label)) if config["input_encoding"] == "one_hot_unknown" \
         else (lambda maps: maps)
+    loss_ignores = ignore_label if config["loss_void"] == "ignored" else None
 
     def init(key, input_shape):
         shape = check_input_shape(name, input_shape, classes, DOWNSAMPLING)
@@ -290,7 +295,7 @@ def build(config: dict, *, ignore_label: int) -> Model:
 
     def loss(params, state, batch, *, train: bool):
         logits, new_state, _ = apply(params, state, batch["map"], train=train)
-        ce = ignore_label_cross_entropy(logits, batch["labels"], ignore_label)
+        ce = ignore_label_cross_entropy(logits, batch["labels"], loss_ignores)
         return ce, (new_state, {"ce": ce, "loss": ce})
 
     return Model(name, config, True, init, apply, loss)
