@@ -228,6 +228,8 @@ TABLES = {
         "orderings": [("belief M_p > M0 and > its control", [("m5_belief_hard", "m0"), ("m5_belief_hard", "m0_heads")]),
                       ("feature affinity > M0 and > its control", [("m5_affinity", "m0"), ("m5_affinity", "m0_affinity")])],
         "class_gaps": [("m5_belief_hard", "m0"), ("m5_affinity", "m0")],
+        # issue 31 item 5: the variant taken to cpu_wide is the best of these on val
+        "choose_on_val": ("m5_belief_hard", "m5_affinity"),
     },
 }
 

@@ -258,3 +258,20 @@ def test_per_class_error_bars_stop_at_zero(tmp_path, monkeypatch):
     (lower, upper), = drawn
     np.testing.assert_allclose(lower, [1.0] + [10.0] * 26)  # the first bar's 1 % - 5 % would go below 0
     np.testing.assert_allclose(upper, [5.0] + [10.0] * 26)
+
+
+def test_tables_choose_on_the_last_val_curve_point_not_on_test(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    for seed, (val_a, val_b) in enumerate([(0.30, 0.20), (0.32, 0.26)]):
+        for variant, val, test in (("a", val_a, 0.1), ("b", val_b, 0.9)):  # b is better on test only
+            fake_run(runs, f"cpu-{variant}-s{seed}", "cpu", variant, test, seed)
+            points = [{"step": 5, "all_mIoU": 0.0, "unobserved_mIoU": 0.0},
+                      {"step": 12, "all_mIoU": val, "unobserved_mIoU": val / 2}]
+            (runs / f"cpu-{variant}-s{seed}" / "curve-val.jsonl").write_text(
+                "".join(json.dumps(p) + "\n" for p in points[::-1]))  # read in step order
+    tables = {"t": {"title": "T", "rows": [("A", "a", "", None), ("B", "b", "", None), ("C", "c", "", None)],
+                    "choose_on_val": ("a", "b", "c")}}
+    text = write_tables(tables, runs, "cpu", tmp_path / "out")[0].read_text()
+    assert "| A | 2 | 31.00 ± 1.41 | 15.50 ± 0.71 |" in text and "| C | 0 | - | - |" in text
+    assert "- best on val among a, b, c: A (31.00) (c not run)" in text

@@ -5,8 +5,10 @@
 TABLES (experiments/map_prediction.py) maps a table name to {"title", "rows": [(label, variant,
 description, (paper mIoU %, paper mF1, paper mAcc %))], "orderings": [(claim, [(better, worse)
 variant pairs])], "deterministic": variants without seed noise, optionally "summary_label": how
-`rsmp summary` names its rows and "class_gaps": [(variant, other)] pairs whose per-class IoU
-differences are listed under the orderings (`class_gaps`)}. The run directories under
+`rsmp summary` names its rows, "class_gaps": [(variant, other)] pairs whose per-class IoU
+differences are listed under the orderings (`class_gaps`), and "choose_on_val": the variants among
+which the table names the best on val (`val_choice`: the last point of each run's val curve, since
+settings are chosen on val, never on test)}. The run directories under
 `runs_root` fill the row of their config's variant, one per seed (train.seed), when their
 config's protocol is `protocol` and they hold metrics-test.json; a row prints mean ± sample std
 and n, and each claimed ordering gets a verdict (`verdict`); a row without runs says "not run".
@@ -135,6 +137,37 @@ def class_gaps(runs: dict, variant: str, other: str, most: int = 5) -> str:
             f"{listed(gains) or 'none'}; their mean, {np.mean([g for g, _ in gaps]):+.2f}, is the mIoU gap")
 
 
+def final_val(seeds: list, key: str) -> list:
+    """The `key` ("all_mIoU", ...) of the last val-curve point of each run that has a curve."""
+    return [curve[-1][key] for curve in (read_curve(run_dir) for run_dir, _, _ in seeds) if curve]
+
+
+def val_choice(table: dict, runs: dict) -> list:
+    """Markdown lines: every row's final val mIoU (all, unobserved; mean ± std over seeds) and the
+    best on val (all cells, mean) among table["choose_on_val"]."""
+    def cell(values):
+        if not values:
+            return "-"
+        std = f" ± {100 * np.std(values, ddof=1):.2f}" if len(values) > 1 else ""
+        return f"{100 * np.mean(values):.2f}{std}"
+
+    lines = ["", "Chosen on val (settings are never chosen on test): each run's last val-curve point, mIoU in %, "
+             "mean ± std over seeds:", "", "| method | n | val mIoU all | val mIoU unobs. |", "|---|---|---|---|"]
+    means = {}
+    for label, variant, _, _ in table["rows"]:
+        seeds = runs.get(variant, [])
+        values = final_val(seeds, "all_mIoU")
+        if values:
+            means[variant] = (float(np.mean(values)), label)
+        lines.append(f"| {label} | {len(values)} | {cell(values)} | {cell(final_val(seeds, 'unobserved_mIoU'))} |")
+    candidates = [means[v] for v in table["choose_on_val"] if v in means]
+    missing = [v for v in table["choose_on_val"] if v not in means]
+    best = (f"{max(candidates)[1]} ({100 * max(candidates)[0]:.2f})" if candidates else "none run")
+    lines += ["", f"- best on val among {', '.join(table['choose_on_val'])}: {best}"
+              + (f" ({', '.join(missing)} not run)" if missing else "")]
+    return lines
+
+
 def table_markdown(table: dict, runs: dict, protocol: str, out_dir, figures=()) -> str:
     """The table's Markdown; figures = [(caption, path)] shown under it."""
     lines = [f"# {table['title']}: protocol `{protocol}`", "",
@@ -169,6 +202,8 @@ def table_markdown(table: dict, runs: dict, protocol: str, out_dir, figures=()) 
     if pairs:
         lines += ["", "Where the rows differ, class by class:", ""]
         lines += [f"- {class_gaps(runs, variant, other)}" for variant, other in pairs]
+    if table.get("choose_on_val"):
+        lines += val_choice(table, runs)
     for caption, path in figures:
         lines += ["", f"{caption}:", "", f"![{Path(path).name}]({os.path.relpath(path, out_dir)})"]
     return "\n".join(lines) + "\n"
