@@ -35,6 +35,8 @@ Protocols:
 """
 
 LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
+# issue 31: the class heads' cross-entropy weights tried on cpu val beside the design value 1 (belief M_p)
+HEAD_WEIGHTS = (0.1,)
 
 PROTOCOLS = {
     "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
@@ -104,6 +106,9 @@ VARIANTS = {
     **{f"m5_{m_p}": {"name": "m5", "lambda": 0.3, "pooling": "majority", "m_p": m_p}
        for m_p in ("belief_hard", "belief_soft", "belief_soft_stop")},
     "m0_heads": {"name": "m0_heads"},
+    # the class heads' cross-entropy weight (head_weight, 1 by design) chosen on cpu val: belief M_p at 0.1
+    **{f"m5_belief_hard_head{w}": {"name": "m5", "lambda": 0.3, "pooling": "majority", "m_p": "belief_hard",
+                                   "head_weight": w} for w in HEAD_WEIGHTS},
     # beyond the paper (issue 31): SeGRM over a feature affinity in Context Prior's form, its affinity loss as
     # L_A; and its control, M0 with the same codes and loss at the last block but no propagation
     "m5_affinity": {"name": "m5", "lambda": 0.3, "relation": "affinity"},
@@ -222,6 +227,8 @@ TABLES = {
             ("M5", "m5", "RSMPNet: M_p from the input map", (26.33, 0.4048, 35.21)),
             ("M0 + class heads", "m0_heads", "control: a class head and its CE on every block, no propagation", None),
             ("M5, belief M_p", "m5_belief_hard", "unobserved nodes take the argmax of their block's class head", None),
+            *((f"M5, belief M_p, head weight {w}", f"m5_belief_hard_head{w}",
+               f"the same, the heads' cross-entropy weighted {w} (not 1; chosen on val)", None) for w in HEAD_WEIGHTS),
             ("M0 + affinity loss", "m0_affinity", "control: Context Prior's codes and loss at up0, no propagation", None),
             ("M5, feature affinity", "m5_affinity", "SeGRM over softmax(q k^T) of feature codes (Context Prior)", None),
         ],
@@ -229,7 +236,7 @@ TABLES = {
                       ("feature affinity > M0 and > its control", [("m5_affinity", "m0"), ("m5_affinity", "m0_affinity")])],
         "class_gaps": [("m5_belief_hard", "m0"), ("m5_affinity", "m0")],
         # issue 31 item 5: the variant taken to cpu_wide is the best of these on val
-        "choose_on_val": ("m5_belief_hard", "m5_affinity"),
+        "choose_on_val": ("m5_belief_hard", *(f"m5_belief_hard_head{w}" for w in HEAD_WEIGHTS), "m5_affinity"),
     },
 }
 

@@ -66,6 +66,10 @@ def test_final_relation_bce_and_table(tmp_path):
     audit = {"data": "data/maps/x", "split": "train", "block": "full", "resolution": [64, 64], "pooling": "majority",
              "num_maps": 10, "observed_nodes": 0.2, "dependent_pairs": 0.04, "floor_per_map": 0.61,
              "floor_pooled": 0.62}
+    belief = tmp_path / "records" / "cpu-m5_belief_hard-s0"   # L_A over every pair: not this floor's loss
+    belief.mkdir()
+    (belief / "config.json").write_text('{"data": {"root": "data/maps/x"}, "model": {"name": "m5", "m_p": "belief_hard"}}')
+    (belief / "log.jsonl").write_text('{"step": 10, "relation_bce": 0.1}\n')
     text = audit_table([audit], tmp_path / "records")
     assert "| 0.6100 | 0.6200 | 0.6000-0.6000 (1 runs: cpu-m5 x1) |" in text
 

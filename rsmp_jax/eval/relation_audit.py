@@ -172,12 +172,13 @@ def final_relation_bce(run_dir, last_steps: int = LAST_STEPS):
 
 
 def _trained_runs(records_root):
-    """{(data root, pooling): [(run name, final L_A)]} of the records whose model trains L_A."""
+    """{(data root, pooling): [(run name, final L_A)]} of the records whose model trains L_A with M_p
+    from the input (the floor's premise; a belief M_p's L_A is another loss, over every pair)."""
     found = {}
     for config_path in sorted(Path(records_root).glob("*/config.json")):
         config = json.loads(config_path.read_text())
         final = final_relation_bce(config_path.parent)
-        if final is None:
+        if final is None or config["model"].get("m_p", "input") != "input":
             continue
         key = (config["data"]["root"], config["model"].get("pooling", "majority"))
         found.setdefault(key, []).append((config_path.parent.name, final))
