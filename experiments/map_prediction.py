@@ -98,6 +98,9 @@ VARIANTS = {
     # M5 with the relationship layers' body of the authors' released code (their AE module: 1x1
     # conv-BN-ReLU before and after the modules; docs/models.md, differences row 4)
     "m5_released": {"name": "m5", "lambda": 0.3, "body": "released"},
+    # beyond the paper (issue 31): M5 whose layers' module outputs are gated per channel from 0, so it starts
+    # as M0 (rsmp_jax.graph.reasoning, body "gated"); its control is M0 itself (the gates add 2 D per layer)
+    "m5_gated": {"name": "m5", "lambda": 0.3, "body": "gated"},
     # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
     "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
     # beyond the paper (issue 31, docs/models.md): M_p from the network's own class belief where a node is
@@ -229,6 +232,8 @@ TABLES = {
             ("M5, belief M_p", "m5_belief_hard", "unobserved nodes take the argmax of their block's class head", None),
             *((f"M5, belief M_p, head weight {w}", f"m5_belief_hard_head{w}",
                f"the same, the heads' cross-entropy weighted {w} (not 1; chosen on val)", None) for w in HEAD_WEIGHTS),
+            ("M5, gated layers", "m5_gated", "the paper's layers, each module's output gated per channel from 0 "
+             "(starts as M0)", None),
             ("M0 + affinity loss", "m0_affinity", "control: Context Prior's codes and loss at up0, no propagation", None),
             ("M5, feature affinity", "m5_affinity", "SeGRM over softmax(q k^T) of feature codes (Context Prior)", None),
         ],
@@ -236,7 +241,8 @@ TABLES = {
                       ("feature affinity > M0 and > its control", [("m5_affinity", "m0"), ("m5_affinity", "m0_affinity")])],
         "class_gaps": [("m5_belief_hard", "m0"), ("m5_affinity", "m0")],
         # issue 31 item 5: the variant taken to cpu_wide is the best of these on val
-        "choose_on_val": ("m5_belief_hard", *(f"m5_belief_hard_head{w}" for w in HEAD_WEIGHTS), "m5_affinity"),
+        "choose_on_val": ("m5_belief_hard", *(f"m5_belief_hard_head{w}" for w in HEAD_WEIGHTS), "m5_gated",
+                          "m5_affinity"),
     },
 }
 

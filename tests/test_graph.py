@@ -312,3 +312,20 @@ def test_knocked_out_module_leaves_the_other_branch_exactly():
     assert names == ["every module on", "SeGRM off at every block", "SpGRM off at every block",
                      "both off at every block", "SeGRM off at layer1", "SpGRM off at layer1",
                      "SeGRM off at up0", "SpGRM off at up0"]   # the network's order, not the dict's
+
+
+@pytest.mark.parametrize("aggregation", ["parallel", "sequential"])
+def test_gated_body_starts_as_the_identity_and_opens_to_the_paper_body(aggregation):
+    """Gates at 0: the layer returns X exactly (and the gates get a gradient); gates at 1: the paper body."""
+    h, w = 4, 4
+    maps, _, x, _ = inputs(h, w, seed=11)
+    maps = maps["soft"]
+    gated, paper = (relationship_layer(True, True, aggregation, body=body) for body in ("gated", "paper"))
+    params, state = gated.init(jax.random.key(1), (h, w, D), maps.shape[1:])
+    run = lambda layer, p: layer.apply(p, state, x, maps, train=True)[0]
+    np.testing.assert_array_equal(run(gated, params), x)
+    grads = jax.grad(lambda p: jnp.sum(run(gated, p) ** 2))(params)["gates"]
+    assert set(grads) == {"semantic", "spatial"} and all(float(jnp.abs(g).sum()) > 0 for g in grads.values())
+    opened = {**params, "gates": jax.tree.map(jnp.ones_like, params["gates"])}
+    body = {k: v for k, v in params.items() if k != "gates"}
+    np.testing.assert_allclose(run(gated, opened), run(paper, body), atol=1e-6)

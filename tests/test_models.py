@@ -53,7 +53,7 @@ def test_registry_names_and_defaults():
     ({"name": "m0", "loss_void": "counted"}, "applies only to sscnav, not m0"),
     ({"name": "sscnav", "loss_void": "kept"}, "one of ignored, counted"),
     ({"name": "m0", "body": "released"}, "applies only to m1, m2, m3, m4, m5, not m0"),
-    ({"name": "m5", "body": "theirs"}, "one of paper, released"),
+    ({"name": "m5", "body": "theirs"}, "one of paper, released, gated"),
     ({"name": "m5", "m_p": "belief"}, "one of input, belief_hard"),
     ({"name": "m2", "m_p": "belief_hard"}, "applies only to m1, m3, m4, m5, not m2"),
     ({"name": "m5", "m_p": "belief_soft", "pooling": "soft_max"}, "needs pooling='majority'"),

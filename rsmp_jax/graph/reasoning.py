@@ -19,6 +19,8 @@ normalisation of Guan et al.: Z = ReLU(softmax_rows(A) . LN(X) . Theta).
   1x1 convolutions keep D channels and have no bias (as theirs); their dropout (0.1, twice) is
   left out (our hooks take no random key; docs/models.md). Extra params {"trans", "back"} (conv
   {"w"}), {"trans_bn", "back_bn"} (BN {"scale", "bias"}); state: the two BNs' running statistics.
+  "gated" (beyond the paper) is "paper" with each module's output scaled per channel by a gate
+  that starts at 0: X + g_se * Z_se + g_sp * Z_sp; params["gates"] {"semantic", "spatial"} (D,).
 
 - SeGRM's adjacency (`relation`, beyond the paper): "class" (the paper's M_p A_obj M_p^T) or
   "affinity" (Context Prior's form, `rsmp_jax.graph.affinity`: softmax_rows(q k^T) with q, k =
@@ -33,13 +35,14 @@ present, {"m": M_p (B, h, w, C), "a_obj": A_obj (B, C, C)}: what the relationshi
 with a belief M_p "belief": the class head's logits (B, h, w, C). `class_head_hook()` is the class
 head alone (x unchanged, aux {"belief": logits}): the control that has the heads and their loss
 without any propagation.
-The "paper" body keeps no state ({}). M_p of a pooling mode with hard rows (HARD_ROWS: "majority",
+The "paper" and "gated" bodies keep no state ({}). M_p of a pooling mode with hard rows (HARD_ROWS: "majority",
 "majority_uniform") selects the exact class-pooled propagation; the others the dense / blocked one.
 """
 
 import math
 
 import jax
+import jax.numpy as jnp
 
 from rsmp_jax.graph.affinity import affinity_codes, affinity_init
 from rsmp_jax.graph.belief import SOURCES, belief_map, class_head, class_head_init, graph_rows
@@ -51,7 +54,10 @@ from rsmp_jax.nn.norm import batch_norm, layer_norm, layer_norm_apply
 
 AGGREGATIONS = ("parallel", "sequential")
 RELATIONS = ("class", "affinity")
-BODIES = ("paper", "released")
+# "gated" (beyond the paper, issue 31): the paper's body with a zero-initialised gate per channel on
+# each module's output, X + g_se * Z_se + g_sp * Z_sp (SkipInit / ReZero), so that the layer, and M5,
+# start as the identity, and M0, and each module enters only as far as training opens its gate
+BODIES = ("paper", "released", "gated")
 _theta_init = initializers.glorot_uniform()
 
 
@@ -141,6 +147,9 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
                 params["semantic"]["belief"] = class_head_init(k_head, feature_shape[-1], input_shape[-1])
         if spatial:
             params["spatial"] = spgrm_init(k_sp, feature_shape)
+        if body == "gated":
+            params["gates"] = {name: jnp.zeros(feature_shape[-1], jnp.float32)
+                               for name, on in (("semantic", semantic), ("spatial", spatial)) if on}
         if body == "released":
             for name, k in (("trans", k_trans), ("back", k_back)):
                 _, params[name] = _pointwise(feature_shape[-1]).init(k, feature_shape)
@@ -153,12 +162,15 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
                             train=train)
         return jax.nn.relu(y), stats
 
+    def gated(params, name, z):
+        return z * params["gates"][name].astype(z.dtype) if body == "gated" else z
+
     def modules(params, x, inputs):
         """The paper's layer on x -> (y, aux)."""
         aux, y = {}, x
         if semantic and relation == "affinity":
             z_se, aux = affinity_segrm(params["semantic"], x, block=block)
-            y = y + z_se
+            y = y + gated(params, "semantic", z_se)
         elif semantic:
             m = pool_map(inputs, x.shape[1:3], pooling)
             if belief:
@@ -167,14 +179,14 @@ def relationship_layer(semantic: bool = True, spatial: bool = True, aggregation:
                 aux["belief"] = logits
             z_se, a_obj = segrm(params["semantic"], x, m, block=block, hard=hard)
             aux.update(m=m, a_obj=a_obj)
-            y = y + z_se
+            y = y + gated(params, "semantic", z_se)
         if spatial:
             source = y if aggregation == "sequential" else x
-            y = y + spgrm(params["spatial"], source, temperature=temperature)
+            y = y + gated(params, "spatial", spgrm(params["spatial"], source, temperature=temperature))
         return y, aux
 
     def apply(params, state, x, inputs, *, train: bool):
-        if body == "paper":
+        if body != "released":
             y, aux = modules(params, x, inputs)
             return y, state, aux
         t, trans_stats = conv_bn_relu(params, state, "trans", x, train)

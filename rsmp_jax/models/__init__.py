@@ -25,7 +25,8 @@ Config keys (all but "name" optional; `DEFAULTS` holds the defaults):
     temperature  of the spatial adjacency -manhattan / T (1.0)
     block        key/row block of the blocked graph paths (None = automatic)
     body         the relationship layers' body: "paper" (X + Z_se + Z_sp, default) or "released" (the
-                 authors' AE: 1x1 conv-BN-ReLU before and after the modules); m1..m5 only
+                 authors' AE: 1x1 conv-BN-ReLU before and after the modules) or "gated" (the paper's with
+                 each module's output gated per channel from 0); m1..m5 only
     m_p          where SeGRM's M_p comes from: "input" (default, the paper's), or the network's own class
                  belief at unobserved nodes: "belief_hard", "belief_soft", "belief_soft_stop"
                  (rsmp_jax.graph.belief; `majority` pooling only); m1, m3, m4, m5
