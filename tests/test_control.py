@@ -134,6 +134,8 @@ def test_steps_to_threshold_and_the_control_table(references, tmp_path):
     assert control_curves(references, tmp_path, tmp_path / "curves.png") and (tmp_path / "curves.png").stat().st_size
     assert "| m0 | 7,000 | 1 | " in table and table.index("| m0 | 1,400 | 2 | ") < table.index("| m0 | 7,000 | 1 | ")
     row = next(line for line in table.splitlines() if line.startswith("| m0 | 1,400 | 2 | "))
-    assert row.endswith(" ± 0.00 | 100.00 ± 0.00 | 100, 100 | 100, never | 95.00, 50.00 |")  # rule-cell acc, steps
-    # to 0.5 and 0.9 x the oracle per seed, the last val point per seed
+    # rule-cell acc, steps to 0.5 and 0.9 x the oracle per seed, the last val point per seed (and the mean ± std
+    # of the last 10, here all 3: 20, 90, 95 and 20, 50, 50)
+    assert row.endswith(" ± 0.00 | 100.00 ± 0.00 | 100, 100 | 100, never | 95.00 (68.33 ± 41.93), "
+                        "50.00 (40.00 ± 17.32) |")
     assert f"| {100 * references['test']['oracle']['all']['mIoU']:.2f} ± 0.00 |" in row

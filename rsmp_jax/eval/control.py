@@ -39,6 +39,7 @@ PROTOCOLS = ("control", "control_5x")  # the control protocols (experiments/map_
 THRESHOLD = 0.9  # steps-to-threshold: the first step at which rule-cell accuracy >= THRESHOLD x the oracle's
 # the control table's columns of steps-to-threshold: 0.5 x the oracle is three times what guessing gives
 TABLE_THRESHOLDS = (0.5, THRESHOLD)
+LAST_POINTS = 10  # the table's steadier summary of a val curve: mean ± std of its last LAST_POINTS points
 CONFIDENT = 30.0  # the references' logits: CONFIDENT on the predicted class, 0 elsewhere
 
 
@@ -109,15 +110,21 @@ def _step(step) -> str:
     return "never" if step is None else str(step)
 
 
+def _last_points(curve: list) -> str:
+    values = [p[f"{RULE}_pixel_acc"] for p in curve[-LAST_POINTS:]]
+    return f"{fmt(values[-1], 'acc')} ({100 * np.mean(values):.2f} ± {100 * np.std(values, ddof=1):.2f})"
+
+
 def control_table(record: dict, runs_root, protocols=PROTOCOLS) -> str:
     """Markdown: test scores of the references (`reference_record`) and of every evaluated run of
     `protocols` under runs_root, one row per protocol and variant (mean ± std over seeds, n; steps:
     the training steps of the evaluated checkpoints), with each run's steps-to-threshold on its val
-    curve against the oracle's val rule-cell accuracy."""
+    curve against the oracle's val rule-cell accuracy, and its last val point beside the mean ± std of
+    its last LAST_POINTS points (a run whose accuracy swings from point to point shows it there)."""
     ceiling = record["val"]["oracle"][RULE]["pixel_acc"]
     steps = " | ".join(f"steps to {f:g} x oracle (val, per seed)" for f in TABLE_THRESHOLDS)
     lines = [f"| row | steps | n | mIoU all | mIoU unobs. | mIoU rule cells | rule-cell acc | {steps} | "
-             "rule-cell acc on val (runs: last curve point) |", "|---" * (9 + len(TABLE_THRESHOLDS) - 1) + "|"]
+             f"rule-cell acc on val (runs, per seed: last curve point (mean ± std of the last {LAST_POINTS})) |", "|---" * (9 + len(TABLE_THRESHOLDS) - 1) + "|"]
     for name, label in REFERENCES.items():
         scores = record["test"][name]
         lines.append(f"| {label} | - | - | " + " | ".join(fmt(scores[subset][key], key) for subset, key in COLUMNS)
@@ -128,7 +135,7 @@ def control_table(record: dict, runs_root, protocols=PROTOCOLS) -> str:
                       if curve and f"{RULE}_pixel_acc" in curve[-1]]
             reached = [", ".join(_step(steps_to_threshold(curve, ceiling, f)) for curve in curves) or "-"
                        for f in TABLE_THRESHOLDS]
-            last = ", ".join(fmt(curve[-1][f"{RULE}_pixel_acc"], "acc") for curve in curves) or "-"
+            last = ", ".join(_last_points(curve) for curve in curves) or "-"
             trained = ", ".join(dict.fromkeys(f"{r['step']:,}" if "step" in r else "-" for _, r, _ in runs))
             cells = [mean_std(runs, subset, key) if all(subset in r for _, r, _ in runs) else "-"
                      for subset, key in COLUMNS]
