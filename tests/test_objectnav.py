@@ -15,7 +15,7 @@ from rsmp_jax.objectnav.agent import Row, decide, lookahead, move, position_key,
 from rsmp_jax.objectnav.episodes import read_episodes
 from rsmp_jax.objectnav.goals import Goal
 from rsmp_jax.objectnav.geodesic import distance_field, path_from
-from rsmp_jax.objectnav.metrics import spl, summarise
+from rsmp_jax.objectnav.metrics import paired, spl, summarise
 from rsmp_jax.sim.materials import MATERIAL
 from rsmp_jax.sim.render import Camera
 from rsmp_jax.sim.scene import Scene
@@ -33,6 +33,18 @@ def test_spl_by_hand():
     s = summarise([{"success": True, "spl": 0.5, "final_m": 0.5, "steps": 10},
                    {"success": False, "spl": 0.0, "final_m": 3.5, "steps": 30}])
     assert s["success"]["mean"] == 0.5 and s["success"]["ci95"] == pytest.approx(1.96 * 0.5)
+
+
+def test_paired_differences_by_hand():
+    first = [{"id": e, "success": ok, "spl": v} for e, ok, v in (("a", True, 0.5), ("b", False, 0.0), ("c", True, 0.9))]
+    second = [{"id": e, "success": ok, "spl": v} for e, ok, v in (("a", True, 0.7), ("b", True, 0.4), ("c", False, 0.0))]
+    d = paired(first, second)
+    # success differences 0, +1, -1: mean 0, sample std 1; SPL differences 0.2, 0.4, -0.9: mean -0.1, std 0.7
+    assert d["success"]["mean"] == 0.0 and d["success"]["ci95"] == pytest.approx(1.96 / math.sqrt(3))
+    assert d["spl"]["mean"] == pytest.approx(-0.1) and d["spl"]["ci95"] == pytest.approx(1.96 * 0.7 / math.sqrt(3))
+    assert (d["only_first"], d["only_second"], d["episodes"]) == (1, 1, 3)
+    with pytest.raises(ValueError):
+        paired(first, second[::-1])
 
 
 def slow_dijkstra(free, source, cell_m):

@@ -3,7 +3,9 @@
 `write_report(out, results)`: reads OUT's records (rsmp_jax.objectnav.runner.read_records), keeps the
 episodes every row finished (so rows compare on the same episodes), and writes into `results`:
 - results.json: per row the summary (rsmp_jax.objectnav.metrics: success, SPL, final distance, steps,
-  mean and 95 % interval) overall and per target class, and the seconds per step of each phase;
+  mean and 95 % interval) overall and per target class, and the seconds per step of each phase; and
+  every pair of rows compared episode by episode (metrics.paired: later row - earlier row, in the
+  folder's row order);
 - results.md: the same as Markdown tables;
 - trajectories.png: one episode (the first common one, or `episode`) drawn top-down per row on the
   house's semantic map (start o, end x, target cells outlined);
@@ -17,7 +19,7 @@ import numpy as np
 from rsmp_jax.errors import UserError
 from rsmp_jax.files import make_folder, save_figure, write_json, write_text
 from rsmp_jax.objectnav.agent import PHASES
-from rsmp_jax.objectnav.metrics import by_target, summarise
+from rsmp_jax.objectnav.metrics import by_target, paired, summarise
 from rsmp_jax.objectnav.runner import read_records
 
 LENGTH_BINS = (0.0, 3.0, 5.0, 7.0, 9.0, np.inf)
@@ -33,7 +35,29 @@ def phase_seconds(records: list) -> dict:
     return {p: sum(r["seconds"][p] for r in records) / steps for p in PHASES}
 
 
-def summary_tables(config: dict, results: dict) -> str:
+def row_pairs(records: dict) -> dict:
+    """{"second - first": metrics.paired(first, second)} for every pair of rows, first before second."""
+    rows = list(records)
+    return {f"{b} - {a}": paired(records[a], records[b]) for i, a in enumerate(rows) for b in rows[i + 1:]}
+
+
+def decided(diff: dict) -> str:
+    return "yes" if abs(diff["mean"]) > diff["ci95"] else "no"
+
+
+def pair_table(pairs: dict) -> list:
+    lines = ["", "Paired by episode (later row - earlier row; mean +- 1.96 SE of the per-episode differences; "
+             "decided = 0 lies outside the interval):", "",
+             "| difference | success (points) | decided | SPL | decided | success only in the first / only in the second |",
+             "|---|---|---|---|---|---|"]
+    for name, d in pairs.items():
+        lines.append(f"| {name} | {100 * d['success']['mean']:+.1f} +- {100 * d['success']['ci95']:.1f} | "
+                     f"{decided(d['success'])} | {d['spl']['mean']:+.3f} +- {d['spl']['ci95']:.3f} | {decided(d['spl'])} | "
+                     f"{d['only_first']} / {d['only_second']} |")
+    return lines
+
+
+def summary_tables(config: dict, results: dict, pairs: dict) -> str:
     lines = [f"# Object-goal navigation: `{config['name']}`, {config['split']} episodes\n",
              f"{next(iter(results.values()))['overall']['episodes'] if results else 0} episodes common to every row; "
              "mean +- 95 % interval (1.96 SE). Success: stop within "
@@ -46,6 +70,7 @@ def summary_tables(config: dict, results: dict) -> str:
                      f"| {s['spl']['mean']:.3f} +- {s['spl']['ci95']:.3f} | {s['final_m']['mean']:.2f} +- "
                      f"{s['final_m']['ci95']:.2f} | {s['steps']['mean']:.0f} +- {s['steps']['ci95']:.0f} |")
     targets = sorted({t for res in results.values() for t in res["by_target"]})
+    lines += pair_table(pairs)
     lines += ["", "Success (%) / SPL per target class (episodes):", "",
               "| row | " + " | ".join(targets) + " |", "|---" * (len(targets) + 1) + "|"]
     for row, res in results.items():
@@ -124,8 +149,9 @@ def write_report(out, results_dir=None, episode_id=None) -> Path:
     make_folder(results_dir, "--results")
     results = {row: {"overall": summarise(rs), "by_target": by_target(rs), "seconds_per_step": phase_seconds(rs)}
                for row, rs in records.items()}
-    write_json(results_dir / "results.json", {"config": config, "rows": results})
-    write_text(results_dir / "results.md", summary_tables(config, results))
+    pairs = row_pairs(records)
+    write_json(results_dir / "results.json", {"config": config, "rows": results, "paired": pairs})
+    write_text(results_dir / "results.md", summary_tables(config, results, pairs))
     episodes = {e["id"]: e for e in read_episodes(episode_list_path(config, config["split"]))[0]}
     first = episode_id or next(iter(records.values()))[0]["id"]
     if first not in episodes or first not in {r["id"] for r in next(iter(records.values()))}:
