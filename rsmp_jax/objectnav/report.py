@@ -46,6 +46,8 @@ def decided(diff: dict) -> str:
 
 
 def pair_table(pairs: dict) -> list:
+    if not pairs:  # one row: nothing to pair
+        return []
     lines = ["", "Paired by episode (later row - earlier row; mean +- 1.96 SE of the per-episode differences; "
              "decided = 0 lies outside the interval):", "",
              "| difference | success (points) | decided | SPL | decided | success only in the first / only in the second |",
