@@ -37,6 +37,8 @@ Protocols:
 LAMBDAS = (0.1, 0.3, 0.5, 0.7, 0.9)
 # issue 31: the class heads' cross-entropy weights tried on cpu val beside the design value 1 (belief M_p)
 HEAD_WEIGHTS = (0.1,)
+# issue 31: learning rates tried on cpu val for M0 and M5 beside the protocol's (2e-3 was chosen for M0 alone)
+RATES = (1e-3,)
 
 PROTOCOLS = {
     "paper": {"width": 1.0, "data": "data/maps/paper", "epochs": 50, "batch_size": 8, "learning_rate": 2e-4,
@@ -101,6 +103,9 @@ VARIANTS = {
     # beyond the paper (issue 31): M5 whose layers' module outputs are gated per channel from 0, so it starts
     # as M0 (rsmp_jax.graph.reasoning, body "gated"); its control is M0 itself (the gates add 2 D per layer)
     "m5_gated": {"name": "m5", "lambda": 0.3, "body": "gated"},
+    # M0 and M5 at other learning rates (VARIANT_RATES), chosen on val
+    **{f"{base}_lr{rate:g}": {"name": "l2m_unet"} if base == "m0" else {"name": "m5", "lambda": 0.3}
+       for base in ("m0", "m5") for rate in RATES},
     # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
     "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
     # beyond the paper (issue 31, docs/models.md): M_p from the network's own class belief where a node is
@@ -136,6 +141,8 @@ SSCNAV_OPTIMISER = {"batch_size": 4, "learning_rate": 1e-3, "weight_decay": 1e-6
 # variant -> its own optimiser settings (the others take the protocol's)
 VARIANT_OPTIMISERS = {variant: SSCNAV_OPTIMISER
                       for variant in ("sscnav_recipe", "sscnav_recipe_zero_init", "sscnav_recipe_zero_init_void")}
+# variant -> its own learning rate in place of the protocol's, the rest of the protocol's optimiser kept
+VARIANT_RATES = {f"{base}_lr{rate:g}": rate for base in ("m0", "m5") for rate in RATES}
 
 
 def make_config(protocol: str, variant: str) -> dict:
@@ -146,6 +153,8 @@ def make_config(protocol: str, variant: str) -> dict:
     p = PROTOCOLS[protocol]
     optimiser = VARIANT_OPTIMISERS.get(variant) or {k: p[k] for k in ("batch_size", "learning_rate", *OPTIONAL_TRAIN_KEYS)
                                                     if k in p}
+    if variant in VARIANT_RATES:
+        optimiser = {**optimiser, "learning_rate": VARIANT_RATES[variant]}
     model = {**VARIANTS[variant], "num_classes": 27}
     if model["name"] != "no_prediction":
         model["width"] = p["width"]
@@ -232,6 +241,8 @@ TABLES = {
             ("M5, belief M_p", "m5_belief_hard", "unobserved nodes take the argmax of their block's class head", None),
             *((f"M5, belief M_p, head weight {w}", f"m5_belief_hard_head{w}",
                f"the same, the heads' cross-entropy weighted {w} (not 1; chosen on val)", None) for w in HEAD_WEIGHTS),
+            *((f"{label}, rate {rate:g}", f"{base}_lr{rate:g}", f"the same at learning rate {rate:g} (the protocol's: "
+               "chosen for M0 alone)", None) for label, base in (("M0", "m0"), ("M5", "m5")) for rate in RATES),
             ("M5, gated layers", "m5_gated", "the paper's layers, each module's output gated per channel from 0 "
              "(starts as M0)", None),
             ("M0 + affinity loss", "m0_affinity", "control: Context Prior's codes and loss at up0, no propagation", None),
