@@ -103,9 +103,6 @@ VARIANTS = {
     # beyond the paper (issue 31): M5 whose layers' module outputs are gated per channel from 0, so it starts
     # as M0 (rsmp_jax.graph.reasoning, body "gated"); its control is M0 itself (the gates add 2 D per layer)
     "m5_gated": {"name": "m5", "lambda": 0.3, "body": "gated"},
-    # M0 and M5 at other learning rates (VARIANT_RATES), chosen on val
-    **{f"{base}_lr{rate:g}": {"name": "l2m_unet"} if base == "m0" else {"name": "m5", "lambda": 0.3}
-       for base in ("m0", "m5") for rate in RATES},
     # our deviation (docs/models.md): every residual block's last BN starts at scale 0 (Goyal et al.)
     "sscnav_zero_init": {"name": "sscnav", "residual_bn_init": "zero"},
     # beyond the paper (issue 31, docs/models.md): M_p from the network's own class belief where a node is
@@ -114,9 +111,6 @@ VARIANTS = {
     **{f"m5_{m_p}": {"name": "m5", "lambda": 0.3, "pooling": "majority", "m_p": m_p}
        for m_p in ("belief_hard", "belief_soft", "belief_soft_stop")},
     "m0_heads": {"name": "m0_heads"},
-    # the class heads' cross-entropy weight (head_weight, 1 by design) chosen on cpu val: belief M_p at 0.1
-    **{f"m5_belief_hard_head{w}": {"name": "m5", "lambda": 0.3, "pooling": "majority", "m_p": "belief_hard",
-                                   "head_weight": w} for w in HEAD_WEIGHTS},
     # beyond the paper (issue 31): SeGRM over a feature affinity in Context Prior's form, its affinity loss as
     # L_A; and its control, M0 with the same codes and loss at the last block but no propagation
     "m5_affinity": {"name": "m5", "lambda": 0.3, "relation": "affinity"},
@@ -131,6 +125,11 @@ VARIANTS = {
     "sscnav_recipe_zero_init_void": {"name": "sscnav", "input_encoding": "one_hot_unknown", "residual_bn_init": "zero",
                                      "loss_void": "counted"},
 }
+
+# settings chosen on cpu val (issue 31): the class heads' cross-entropy weight of belief M_p (1 by design),
+# and M0's and M5's learning rate (VARIANT_RATES below)
+VARIANTS.update({f"m5_belief_hard_head{w}": {**VARIANTS["m5_belief_hard"], "head_weight": w} for w in HEAD_WEIGHTS})
+VARIANTS.update({f"{base}_lr{rate:g}": dict(VARIANTS[base]) for base in ("m0", "m5") for rate in RATES})
 
 # SSCNav's optimiser (real-stanford/SSCNav train_cmplt.py and configs/config.json): Adam lr 1e-3 with
 # PyTorch's weight decay 1e-6, the rate decayed as (1 - step / total) ** 0.9 over the run, batch 4.

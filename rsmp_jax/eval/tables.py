@@ -137,9 +137,9 @@ def class_gaps(runs: dict, variant: str, other: str, most: int = 5) -> str:
             f"{listed(gains) or 'none'}; their mean, {np.mean([g for g, _ in gaps]):+.2f}, is the mIoU gap")
 
 
-def final_val(seeds: list, key: str) -> list:
-    """The `key` ("all_mIoU", ...) of the last val-curve point of each run that has a curve."""
-    return [curve[-1][key] for curve in (read_curve(run_dir) for run_dir, _, _ in seeds) if curve]
+def final_val(seeds: list) -> list:
+    """The last val-curve point ({"all_mIoU", "unobserved_mIoU", ...}) of each run that has a curve."""
+    return [curve[-1] for curve in (read_curve(run_dir) for run_dir, _, _ in seeds) if curve]
 
 
 def val_choice(table: dict, runs: dict) -> list:
@@ -155,15 +155,16 @@ def val_choice(table: dict, runs: dict) -> list:
              "mean ± std over seeds:", "", "| method | n | val mIoU all | val mIoU unobs. |", "|---|---|---|---|"]
     means = {}
     for label, variant, _, _ in table["rows"]:
-        seeds = runs.get(variant, [])
-        values = final_val(seeds, "all_mIoU")
+        points = final_val(runs.get(variant, []))
+        values = [p["all_mIoU"] for p in points]
         if values:
             means[variant] = (float(np.mean(values)), label)
-        lines.append(f"| {label} | {len(values)} | {cell(values)} | {cell(final_val(seeds, 'unobserved_mIoU'))} |")
+        lines.append(f"| {label} | {len(values)} | {cell(values)} | {cell([p['unobserved_mIoU'] for p in points])} |")
     candidates = [means[v] for v in table["choose_on_val"] if v in means]
     missing = [v for v in table["choose_on_val"] if v not in means]
-    best = (f"{max(candidates)[1]} ({100 * max(candidates)[0]:.2f})" if candidates else "none run")
-    lines += ["", f"- best on val among {', '.join(table['choose_on_val'])}: {best}"
+    best = max(candidates) if candidates else None
+    lines += ["", f"- best on val among {', '.join(table['choose_on_val'])}: "
+              + (f"{best[1]} ({100 * best[0]:.2f})" if best else "none run")
               + (f" ({', '.join(missing)} not run)" if missing else "")]
     return lines
 
