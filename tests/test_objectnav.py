@@ -194,3 +194,21 @@ def test_a_bad_episode_list_is_one_user_error(tmp_path):
     path.write_text("{")
     with pytest.raises(UserError, match="not a readable JSON"):
         read_episodes(path)
+
+
+def test_a_folder_refuses_its_shipped_rows_once_another_model_is_installed(tmp_path, monkeypatch):
+    from rsmp_jax.objectnav.runner import claim
+    from rsmp_jax.train import checkpoint
+
+    settings = dict(name="t", split="val", episodes=1, rules=RULES, agent=AGENT, mapping={}, episode_lists={},
+                    rows={"oracle": "oracle", "m5": "shipped"})
+    monkeypatch.setattr(checkpoint, "read_meta", lambda path: {"run": "cpu-m5-s0"})
+    claim(tmp_path, settings)
+    assert json.loads((tmp_path / "run.json").read_text())["shipped"] == "cpu-m5-s0"
+    monkeypatch.setattr(checkpoint, "read_meta", lambda path: {"run": "cpu-m0-s5"})
+    for rows in ({"m5": "shipped"}, {"new": "shipped"}):
+        with pytest.raises(UserError, match="rows m5 ran with the shipped model of run cpu-m5-s0.*cpu-m0-s5's"):
+            claim(tmp_path, {**settings, "rows": rows})
+    claim(tmp_path, {**settings, "rows": {"oracle": "oracle", "m0": "run:runs/x"}})  # rows of other models: fine
+    recorded = json.loads((tmp_path / "run.json").read_text())
+    assert recorded["shipped"] == "cpu-m5-s0" and set(recorded["rows"]) == {"oracle", "m5", "m0"}

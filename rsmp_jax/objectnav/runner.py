@@ -5,7 +5,9 @@
 
 OUT/run.json holds the config (with the rows) of the folder; a later run with other rules, agent,
 mapping or episode lists, or another spec for a row already there, is refused (UserError naming the
-first difference); rows may be added (run.json then lists them all) and the episode count changed. Each finished episode is one record,
+first difference); rows may be added (run.json then lists them all) and the episode count changed. A
+folder with "shipped" rows records which run the shipped model was ("shipped": its run name) and refuses
+to run them once another model is installed (their records would mix two models). Each finished episode is one record,
 OUT/records/<row>/<episode id>.json, written atomically (rsmp_jax.files), so a kill loses at most the
 episodes in flight and a re-run skips the finished ones. Episodes go house by house (one scene
 generation a house), every row of an episode before the next episode, so a partial folder has the
@@ -53,7 +55,17 @@ def parse_row(name: str, spec: str, agent: dict):
 RECORD_KEYS = ("split", "rules", "agent", "mapping", "episode_lists")
 
 
+def shipped_run(rows: dict):
+    """-> {"shipped": the installed shipped model's run name} when a row uses it, else {}."""
+    if "shipped" not in rows.values():
+        return {}
+    from rsmp_jax.eval.shipped import MODEL, SHIPPED, is_shipped
+    from rsmp_jax.train.checkpoint import read_meta
+    return {"shipped": read_meta(SHIPPED / MODEL)["run"] if is_shipped(SHIPPED) else None}
+
+
 def claim(out: Path, settings: dict) -> None:
+    settings = {**settings, **shipped_run(settings["rows"])}
     path = out / SETTINGS
     if path.is_file():
         try:
@@ -66,7 +78,13 @@ def claim(out: Path, settings: dict) -> None:
         if there != here:
             raise UserError(f"{out}: started with other settings ({first_difference(there, here, ('there', 'now'))}); "
                             "use the same, `rsmp objectnav resume`, or another --out")
-        settings = {**settings, "rows": {**recorded["rows"], **settings["rows"]}}
+        ran_shipped = [k for k, v in recorded.get("rows", {}).items() if v == "shipped"]
+        if ran_shipped and "shipped" in settings and recorded.get("shipped") != settings["shipped"]:
+            raise UserError(f"{out}: its rows {', '.join(ran_shipped)} ran with the shipped model of run "
+                            f"{recorded.get('shipped')}, and the one installed now is {settings['shipped']}'s; "
+                            "reinstall that one (`rsmp ship`), give the new model as a run directory "
+                            "(--row NAME=run:DIR), or use another --out")
+        settings = {**recorded, **settings, "rows": {**recorded["rows"], **settings["rows"]}}
     write_json(path, settings)
 
 
