@@ -241,6 +241,10 @@ def test_figures_read_a_run_without_its_checkpoint_from_the_shipped_model_only_w
     (runs / "smoke-m5-s0").mkdir(parents=True)
     (runs / "smoke-m5-s0" / "checkpoint.npz").write_bytes(b"")
     assert _run_dir(runs, "smoke", "m5", 0) == runs / "smoke-m5-s0"  # the run's own checkpoint first
+    (runs / "smoke-m5-s1").mkdir()
+    save_checkpoint(runs / "smoke-m5-s1" / "model.npz", {"params": {"w": np.zeros(2)}},
+                    {"step": 6, "total_steps": 6, "run": "smoke-m5-s1"})
+    assert _run_dir(runs, "smoke", "m5", 1) == runs / "smoke-m5-s1"  # a model folder (`rsmp ship --out`)
 
 def test_a_shipped_run_predicts_as_its_run_directory(campaign, tmp_path, monkeypatch, capsys):
     """`rsmp ship` installs params + batch-norm state (no optimiser moments) with config, metrics and

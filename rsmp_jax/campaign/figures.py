@@ -4,11 +4,11 @@ episode step by step (Fig. 9).
     comparison_figure(runs_root, protocol, out)   # input | SSCNav (two inits) | M0 | ours | truth, on test houses
     episode_figure(runs_root, protocol, out)      # one test episode's samples, step by step, M5
 
-Runs are `runs_root/<protocol>-<variant>-s<seed>` as `rsmp ablation` names them (checkpoints
-needed, so these run where the runs are, not from the records; a run whose final checkpoint is the
-shipped model, rsmp_jax/pretrained/, is read from there when its folder holds none). Maps come from the test split of
-the runs' dataset, read in shard order: Fig. 8 takes the last sample of `count` different houses,
-Fig. 9 every sample of the first episode. Each figure's title names the protocol.
+Runs are `runs_root/<protocol>-<variant>-s<seed>` as `rsmp ablation` names them (checkpoints, or the
+model folder `rsmp ship --out` writes, are needed, so these run where the runs are, not from the records;
+a run whose final checkpoint is the shipped model, rsmp_jax/pretrained/, is read from there when its
+folder holds neither). Maps come from the test split of the runs' dataset, read in shard order: Fig. 8
+takes the last sample of `count` different houses, Fig. 9 every sample of the first episode. Each figure's title names the protocol.
 """
 
 from pathlib import Path
@@ -20,16 +20,17 @@ from rsmp_jax.data.shards import read_shard
 from rsmp_jax.errors import UserError
 from rsmp_jax.eval.figures import save_panels
 from rsmp_jax.eval.predict import load_predictor, normalised
-from rsmp_jax.eval.shipped import shipped_from
+from rsmp_jax.eval.shipped import is_shipped, shipped_from
 
 METHODS = (("SSCNav", "sscnav"), ("SSCNav, zero-init", "sscnav_zero_init"), ("M0", "m0"), ("Ours (M5)", "m5"))
 SPLIT = "test"
 
 
 def _run_dir(runs_root, protocol: str, variant: str, seed: int) -> Path:
-    """The run's folder (with its checkpoint), else the shipped model when that is the run's final checkpoint."""
+    """The run's folder (with its checkpoint, or its model as `rsmp ship --out` writes it), else the shipped
+    model when that is the run's final checkpoint."""
     run_dir = Path(runs_root) / f"{protocol}-{variant}-s{seed}"
-    if (run_dir / "checkpoint.npz").is_file():
+    if (run_dir / "checkpoint.npz").is_file() or is_shipped(run_dir):
         return run_dir
     shipped = shipped_from(run_dir.name)
     if shipped is not None:
