@@ -8,7 +8,8 @@ Runs are `runs_root/<protocol>-<variant>-s<seed>` as `rsmp ablation` names them 
 model folder `rsmp ship --out` writes, are needed, so these run where the runs are, not from the records;
 a run whose final checkpoint is the shipped model, rsmp_jax/pretrained/, is read from there when its
 folder holds neither). Maps come from the test split of the runs' dataset, read in shard order: Fig. 8
-takes the last sample of `count` different houses, Fig. 9 every sample of the first episode. Each figure's title names the protocol.
+takes the last sample of `count` different houses, Fig. 9 every sample of the first episode. Each
+figure's title names the protocol.
 """
 
 from pathlib import Path
