@@ -80,7 +80,7 @@ nav: setup
 	$(RSMP) nav all
 
 # Object-goal navigation with predicted maps (docs/objectnav.md) on a small default: 6 val episodes x
-# (no prediction, the shipped M5, the oracle), then its tables and figures in data/objectnav/small/report.
+# (no prediction, the shipped model, the oracle), then its tables and figures in data/objectnav/small/report.
 # Resumes where a killed run stopped. OBJECTNAV=val or test for the full splits (minutes -> hours).
 OBJECTNAV ?= small
 objectnav: setup

@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/bench_objectnav.py [EPISODES] [MAX_STEPS]
         # prints a table, writes experiments/results/bench/objectnav.md
 
-The first EPISODES (default 2) val episodes of the committed list, each row of
-experiments/objectnav.py (no prediction, the shipped M5 every k steps, the oracle) with at most
-MAX_STEPS (default 80) actions, after a warm-up episode that compiles everything (not timed). Per row:
+The first EPISODES (default 2) val episodes of the committed list, each row of experiments/objectnav.py's
+`small` config (no prediction, the shipped model every k steps, the oracle) with at most MAX_STEPS
+(default 80) actions, after a warm-up episode that compiles everything (not timed). Per row:
 episodes/s and steps/s of the whole loop (scene generation excluded), and milliseconds per step of
 each phase: render (the RGB-D-semantic camera, depth + semantics), accumulate (the accumulator step and
 reading the canvas), predict (the map predictor, amortised over k steps, and pasting into the canvas),
@@ -31,7 +31,7 @@ from rsmp_jax.sim.render import Camera  # noqa: E402
 
 
 def main(count: int = 2, max_steps: int = 80) -> str:
-    config = objectnav_config.get_config("val")
+    config = objectnav_config.get_config("small")
     rules = {**config["rules"], "max_steps": max_steps}
     episodes = read_episodes(episode_list_path(config, "val"))[0][:count]
     scenes = {e["scene_seed"]: generate_scene(e["scene_seed"]) for e in episodes}

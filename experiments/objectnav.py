@@ -5,7 +5,8 @@
     rsmp objectnav run --config experiments/objectnav.py:small --out data/objectnav/small   # `make objectnav`
     rsmp objectnav run --config experiments/objectnav.py:val --out data/objectnav/val       # settings chosen here
     rsmp objectnav run --config experiments/objectnav.py:test --out data/objectnav/test \
-        --row m0=run:runs/cpu-m0-s0 --row ensemble=ensemble:runs/cpu-m5-s0,runs/cpu-m5-s1,runs/cpu-m5-s2
+        --row m0=run:runs/cpu-m0-s0 --row m5=run:runs/cpu/cpu-m5-s0 \
+        --row ensemble=ensemble:runs/cpu-m5-s0,runs/cpu-m5-s1,runs/cpu-m5-s2
     rsmp objectnav resume --out data/objectnav/test                                         # after a kill
     rsmp objectnav report --out data/objectnav/test --results experiments/results/objectnav/test
 
@@ -42,12 +43,15 @@ AGENT = dict(
 MAPPING = dict(canvas_size=160)  # MapConfig defaults otherwise (64-cell egocentric maps of 0.1 m)
 EPISODE_LISTS = dict(seed=0, val=dict(houses=60, per_house=2), test=dict(houses=100, per_house=5),
                      folder="experiments/results/objectnav/episodes")
-ROWS = {"no_prediction": "partial", "shipped_m5": "shipped", "oracle": "oracle"}
+# The tables' model rows are given by run directory (--row NAME=run:DIR), never as "shipped": the shipped
+# model changes when a better one is installed (the val folders' "shipped_m5" rows are the cpu M5 seed 0,
+# shipped until 2026-12-24: their run.json says so).
+TABLE_ROWS = {"no_prediction": "partial", "oracle": "oracle"}
 
 CONFIGS = {
-    "small": dict(split="val", episodes=6, rows=ROWS),  # `make objectnav`: minutes
-    "val": dict(split="val", episodes=None, rows=ROWS),
-    "test": dict(split="test", episodes=None, rows=ROWS),
+    "small": dict(split="val", episodes=6, rows={**TABLE_ROWS, "shipped": "shipped"}),  # `make objectnav`: minutes
+    "val": dict(split="val", episodes=None, rows=TABLE_ROWS),
+    "test": dict(split="test", episodes=None, rows=TABLE_ROWS),
     "smoke": dict(split="val", episodes=1, rows={"oracle": "oracle"}),
 }
 
