@@ -16,6 +16,7 @@ from rsmp_jax.objectnav.episodes import read_episodes
 from rsmp_jax.objectnav.goals import Goal
 from rsmp_jax.objectnav.geodesic import distance_field, path_from
 from rsmp_jax.objectnav.metrics import paired, spl, summarise
+from rsmp_jax.objectnav.report import decided
 from rsmp_jax.sim.materials import MATERIAL
 from rsmp_jax.sim.render import Camera
 from rsmp_jax.sim.scene import Scene
@@ -43,6 +44,9 @@ def test_paired_differences_by_hand():
     assert d["success"]["mean"] == 0.0 and d["success"]["ci95"] == pytest.approx(1.96 / math.sqrt(3))
     assert d["spl"]["mean"] == pytest.approx(-0.1) and d["spl"]["ci95"] == pytest.approx(1.96 * 0.7 / math.sqrt(3))
     assert (d["only_first"], d["only_second"], d["episodes"]) == (1, 1, 3)
+    assert decided(d["spl"], 3) == "no" and decided({"mean": 0.5, "ci95": 0.1}, 3) == "yes"
+    one = paired(first[:1], second[:1])  # one episode: ci95 0, yet nothing is decided
+    assert one["spl"]["ci95"] == 0.0 and decided(one["spl"], one["episodes"]) == "no"
     with pytest.raises(ValueError):
         paired(first, second[::-1])
 

@@ -41,8 +41,9 @@ def row_pairs(records: dict) -> dict:
     return {f"{b} - {a}": paired(records[a], records[b]) for i, a in enumerate(rows) for b in rows[i + 1:]}
 
 
-def decided(diff: dict) -> str:
-    return "yes" if abs(diff["mean"]) > diff["ci95"] else "no"
+def decided(diff: dict, episodes: int) -> str:
+    """'yes' when 0 lies outside the interval; one episode has no spread to build one from: never decided."""
+    return "yes" if episodes > 1 and abs(diff["mean"]) > diff["ci95"] else "no"
 
 
 def pair_table(pairs: dict) -> list:
@@ -54,7 +55,8 @@ def pair_table(pairs: dict) -> list:
              "|---|---|---|---|---|---|"]
     for name, d in pairs.items():
         lines.append(f"| {name} | {100 * d['success']['mean']:+.1f} +- {100 * d['success']['ci95']:.1f} | "
-                     f"{decided(d['success'])} | {d['spl']['mean']:+.3f} +- {d['spl']['ci95']:.3f} | {decided(d['spl'])} | "
+                     f"{decided(d['success'], d['episodes'])} | {d['spl']['mean']:+.3f} +- {d['spl']['ci95']:.3f} | "
+                     f"{decided(d['spl'], d['episodes'])} | "
                      f"{d['only_first']} / {d['only_second']} |")
     return lines
 
