@@ -201,15 +201,15 @@ def test_a_bad_episode_list_is_one_user_error(tmp_path):
 
 
 def test_a_folder_refuses_its_shipped_rows_once_another_model_is_installed(tmp_path, monkeypatch):
+    from rsmp_jax.eval import shipped
     from rsmp_jax.objectnav.runner import claim
-    from rsmp_jax.train import checkpoint
 
     settings = dict(name="t", split="val", episodes=1, rules=RULES, agent=AGENT, mapping={}, episode_lists={},
                     rows={"oracle": "oracle", "m5": "shipped"})
-    monkeypatch.setattr(checkpoint, "read_meta", lambda path: {"run": "cpu-m5-s0"})
+    monkeypatch.setattr(shipped, "installed_run", lambda: "cpu-m5-s0")
     claim(tmp_path, settings)
     assert json.loads((tmp_path / "run.json").read_text())["shipped"] == "cpu-m5-s0"
-    monkeypatch.setattr(checkpoint, "read_meta", lambda path: {"run": "cpu-m0-s5"})
+    monkeypatch.setattr(shipped, "installed_run", lambda: "cpu-m0-s5")
     for rows in ({"m5": "shipped"}, {"new": "shipped"}):
         with pytest.raises(UserError, match="rows m5 ran with the shipped model of run cpu-m5-s0.*cpu-m0-s5's"):
             claim(tmp_path, {**settings, "rows": rows})

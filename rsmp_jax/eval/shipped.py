@@ -41,10 +41,15 @@ def is_shipped(folder) -> bool:
     return (Path(folder) / MODEL).is_file()
 
 
+def installed_run():
+    """-> the run folder name the shipped model came from (e.g. "cpu_4x-m0-s0", as `rsmp ship` recorded
+    it), or None when none is installed."""
+    return read_meta(SHIPPED / MODEL)["run"] if is_shipped(SHIPPED) else None
+
+
 def shipped_from(run_name: str):
-    """-> SHIPPED when the shipped model is the final checkpoint of the run folder named `run_name`
-    (e.g. "cpu-m5-s0", as `rsmp ship` recorded it), else None."""
-    return SHIPPED if is_shipped(SHIPPED) and read_meta(SHIPPED / MODEL)["run"] == run_name else None
+    """-> SHIPPED when the shipped model is the final checkpoint of the run folder named `run_name`, else None."""
+    return SHIPPED if installed_run() == run_name else None
 
 
 def load_model(source=None) -> tuple:

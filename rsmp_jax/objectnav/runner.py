@@ -7,9 +7,9 @@ OUT/run.json holds the config (with the rows) of the folder; a later run with ot
 mapping or episode lists, or another spec for a row already there, is refused (UserError naming the
 first difference); rows may be added (run.json then lists them all) and the episode count changed. A
 folder with "shipped" rows records which run the shipped model was ("shipped": its run name) and refuses
-to run them once another model is installed (their records would mix two models). Each finished episode is one record,
-OUT/records/<row>/<episode id>.json, written atomically (rsmp_jax.files), so a kill loses at most the
-episodes in flight and a re-run skips the finished ones. Episodes go house by house (one scene
+to run them once another model is installed (their records would mix two models). Each finished
+episode is one record, OUT/records/<row>/<episode id>.json, written atomically (rsmp_jax.files), so a
+kill loses at most the episodes in flight and a re-run skips the finished ones. Episodes go house by house (one scene
 generation a house), every row of an episode before the next episode, so a partial folder has the
 same episodes for every row. The folder's lock (rsmp_jax.locks) keeps a second writer out.
 Row specs (plain strings): "partial", "oracle", "shipped", "run:DIR", "ensemble:DIR,DIR,...".
@@ -59,9 +59,8 @@ def shipped_run(rows: dict):
     """-> {"shipped": the installed shipped model's run name} when a row uses it, else {}."""
     if "shipped" not in rows.values():
         return {}
-    from rsmp_jax.eval.shipped import MODEL, SHIPPED, is_shipped
-    from rsmp_jax.train.checkpoint import read_meta
-    return {"shipped": read_meta(SHIPPED / MODEL)["run"] if is_shipped(SHIPPED) else None}
+    from rsmp_jax.eval.shipped import installed_run
+    return {"shipped": installed_run()}
 
 
 def claim(out: Path, settings: dict) -> None:
