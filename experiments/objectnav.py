@@ -6,7 +6,7 @@
     rsmp objectnav run --config experiments/objectnav.py:val --out data/objectnav/val       # settings chosen here
     rsmp objectnav run --config experiments/objectnav.py:test --out data/objectnav/test \
         --row m0=run:runs/cpu-m0-s0 --row m5=run:runs/cpu/cpu-m5-s0 \
-        --row ensemble=ensemble:runs/cpu-m5-s0,runs/cpu-m5-s1,runs/cpu-m5-s2
+        --row ensemble=ensemble:runs/cpu-m0-s0,runs/ens/cpu-m0-s1,runs/ens/cpu-m0-s2
     rsmp objectnav resume --out data/objectnav/test                                         # after a kill
     rsmp objectnav report --out data/objectnav/test --results experiments/results/objectnav/test
 
@@ -14,7 +14,7 @@ A config: `split` and `episodes` (the first N of the split's committed list, nul
 ({row name: spec}: "partial" = no prediction, frontier exploration; "oracle" = the true map;
 "shipped" = the model in rsmp_jax/pretrained; "run:DIR" = a run directory's model;
 "ensemble:DIR,DIR,..." = several, vmapped, uncertainty-driven goals), `rules` (the episode rules),
-`agent` (the agent's settings, chosen on val episodes only), `mapping` (MapConfig fields),
+`agent` (the agent's settings, chosen on val episodes only; a config may give its own), `mapping` (MapConfig fields),
 `episode_lists` (how the committed lists are sampled).
 """
 
@@ -53,11 +53,14 @@ CONFIGS = {
     "val": dict(split="val", episodes=None, rows=TABLE_ROWS),
     "test": dict(split="test", episodes=None, rows=TABLE_ROWS),
     "smoke": dict(split="val", episodes=1, rows={"oracle": "oracle"}),
+    # choosing the ensemble's uncertainty_weight on val: its rows at 0 (the members' mean alone) go here, beside
+    # the `val` folder's rows at AGENT's 1.0 (the agent settings are a folder's, so one folder per value)
+    "val_uncertainty0": dict(split="val", episodes=None, rows={}, agent={**AGENT, "uncertainty_weight": 0.0}),
 }
 
 
 def get_config(name):
     if name not in CONFIGS:
         raise KeyError(f"unknown objectnav config {name!r} (known: {', '.join(CONFIGS)})")
-    return {"name": name, **CONFIGS[name], "rules": RULES, "agent": AGENT, "mapping": MAPPING,
-            "episode_lists": EPISODE_LISTS}
+    return {"name": name, "rules": RULES, "agent": AGENT, "mapping": MAPPING, "episode_lists": EPISODE_LISTS,
+            **CONFIGS[name]}

@@ -216,3 +216,16 @@ def test_a_folder_refuses_its_shipped_rows_once_another_model_is_installed(tmp_p
     claim(tmp_path, {**settings, "rows": {"oracle": "oracle", "m0": "run:runs/x"}})  # rows of other models: fine
     recorded = json.loads((tmp_path / "run.json").read_text())
     assert recorded["shipped"] == "cpu-m5-s0" and set(recorded["rows"]) == {"oracle", "m5", "m0"}
+
+
+def test_a_config_gives_its_own_agent_settings_and_refuses_to_run_without_rows(tmp_path):
+    from rsmp_jax.configs import load_config
+    from rsmp_jax.objectnav.runner import run_folder
+
+    val, chooser = (load_config(f"experiments/objectnav.py:{name}") for name in ("val", "val_uncertainty0"))
+    assert val["agent"]["uncertainty_weight"] == 1.0 and chooser["agent"]["uncertainty_weight"] == 0.0
+    assert {k: v for k, v in chooser["agent"].items() if k != "uncertainty_weight"} == \
+        {k: v for k, v in val["agent"].items() if k != "uncertainty_weight"}
+    with pytest.raises(UserError, match="has no rows: give them with --row"):
+        run_folder(chooser, tmp_path / "out", progress=False)
+    assert not (tmp_path / "out").exists()

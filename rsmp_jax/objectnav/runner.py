@@ -100,6 +100,9 @@ def run_folder(config: dict, out, progress: bool = True) -> int:
     from rsmp_jax.sim.render import Camera
 
     out = Path(out)
+    if not config["rows"]:
+        raise UserError(f"objectnav config {config['name']!r} has no rows: give them with --row NAME=SPEC "
+                        "(e.g. --row ensemble=ensemble:DIR,DIR,...)")
     check_writable(out, "--out", folder=True)
     episodes, _ = read_episodes(episode_list_path(config, config["split"]))
     episodes = [e for e in episodes if e["split"] == config["split"]][:config["episodes"]]
