@@ -79,3 +79,55 @@ def test_budget_gap_cell_verdicts():
     assert gap_cell([0.20, 0.21], [0.22, 0.23]).endswith("reversed")
     assert gap_cell([0.20, 0.24], [0.22, 0.21]).endswith("not resolved")
     assert gap_cell([0.2], [0.1]) == "+10.00 (n < 2)" and gap_cell([], [0.1]) == "-"
+
+
+def test_probe_counts_match_loops():
+    from rsmp_jax.eval.relation_probe import map_counts
+
+    rng = np.random.default_rng(1)
+    maps, labels, observed = rng.random((2, 4, 5, C)), rng.integers(0, C, (2, 4, 5)), rng.random((2, 4, 5)) < 0.5
+    seen, hidden = map_counts(maps, labels, observed)
+    for b in range(2):
+        for k in range(C):
+            assert seen[b, k] == sum(observed[b, i, j] and maps[b, i, j].argmax() == k for i in range(4) for j in range(5))
+            assert hidden[b, k] == sum(not observed[b, i, j] and labels[b, i, j] == k for i in range(4) for j in range(5))
+
+
+def test_probe_cross_entropy_by_hand():
+    from rsmp_jax.eval.relation_probe import cross_entropy
+
+    h = np.array([[3, 1, 0], [0, 2, 2]])
+    q = np.array([0.5, 0.25, 0.25])
+    assert cross_entropy(q, h) == pytest.approx(-(3 * np.log(0.5) + np.log(0.25) + 4 * np.log(0.25)) / 8)
+    assert cross_entropy(h / h.sum(1, keepdims=True), h) == pytest.approx(
+        -(3 * np.log(0.75) + np.log(0.25) + 4 * np.log(0.5)) / 8)   # the ceiling: each map's own entropy
+    assert cross_entropy(np.array([[1.0, 0.0, 0.0]]), np.array([[2, 0, 0]])) == 0.0   # 0 log 0 = 0, no -0.0
+
+
+def _rule_counts(rng, maps: int, decided: bool):
+    """Per map one key class among 3 observed (with noise in classes 3-5); every hidden cell holds class
+    3 + key (decided) or one class drawn apart from the key (not decided)."""
+    key = rng.integers(0, 3, maps)
+    seen = rng.integers(0, 4, (maps, 6)) * (rng.random((maps, 6)) < 0.5)   # noise in classes 3-5, never a key
+    seen[:, 3:] += 2
+    seen[np.arange(maps), key] += rng.integers(5, 20, maps)
+    answer = 3 + (key if decided else rng.integers(0, 3, maps))
+    hidden = np.zeros((maps, 6), int)
+    hidden[np.arange(maps), answer] = rng.integers(10, 40, maps)
+    return seen, hidden
+
+
+@pytest.mark.parametrize("decided", [True, False])
+def test_the_probe_finds_a_rule_and_nothing_where_there_is_none(decided):
+    import jax
+
+    from rsmp_jax.eval.relation_probe import probe_counts
+
+    rng = np.random.default_rng(2)
+    splits = [_rule_counts(rng, n, decided) for n in (400, 200, 200)]
+    r = probe_counts(*splits, jax.random.PRNGKey(0), weight_decays=(0.0,))
+    assert r["ceiling"] <= r["probe"] + 1e-6 and r["possible"] > 0.5
+    if decided:
+        assert r["share"] > 0.95            # the key decides the hidden class: the probe recovers it
+    else:
+        assert abs(r["share"]) < 0.05       # nothing to find: the probe does no better than the prior

@@ -59,9 +59,17 @@ def register(subparsers) -> None:
     q.add_argument("--pooling", default="majority", help="majority or majority_uniform (the modes with hard rows)")
     q.add_argument("--out", required=True, help="JSON path (e.g. experiments/results/relation/audit/NAME.json)")
     q.set_defaults(run=run_relation_audit)
-    q = audit.add_parser("table", help="the Markdown table of every audit JSON in --audits, with the final L_A "
-                                       "of the run records in --records (also into --docs between its markers)")
+    q = audit.add_parser("probe", help="how much the classes observed anywhere in a map tell about its "
+                                       "unobserved cells (an MLP fitted on train, chosen on val, scored on test) -> JSON")
+    q.add_argument("--data", default="data/maps/cpu", help="a map dataset folder (rsmp build-dataset)")
+    q.add_argument("--targets", default="objects", help="all (every class) or objects (the object classes only)")
+    q.add_argument("--out", required=True, help="JSON path (e.g. experiments/results/relation/probe/NAME.json)")
+    q.set_defaults(run=run_relation_probe)
+    q = audit.add_parser("table", help="the Markdown tables of every audit JSON in --audits and probe JSON in "
+                                       "--probes, with the final L_A of the run records in --records (also into "
+                                       "--docs between their markers)")
     q.add_argument("--audits", default="experiments/results/relation/audit")
+    q.add_argument("--probes", default="experiments/results/relation/probe")
     q.add_argument("--records", default="experiments/results/runs")
     q.add_argument("--out", default="experiments/results/relation/audit.md")
     q.add_argument("--docs", default=None, help="a Markdown file whose audit block is rewritten (docs/models.md)")
@@ -226,21 +234,40 @@ def run_relation_audit(args) -> None:
           f"wrote {args.out}")
 
 
+def run_relation_probe(args) -> None:
+    from rsmp_jax.eval.relation_probe import probe_split
+    from rsmp_jax.files import check_writable, write_json
+
+    check_writable(args.out, "--out", folder=False)
+    r = probe_split(args.data, args.targets)
+    write_json(args.out, r)
+    print(f"{args.data} {args.targets}: prior {r['prior']:.3f}, probe {r['probe']:.3f}, ceiling {r['ceiling']:.3f} "
+          f"nats a hidden cell (test); information {r['information']:.3f} of {r['possible']:.3f} "
+          f"({100 * r['share']:.0f} %); wrote {args.out}")
+
+
 def run_relation_audit_table(args) -> None:
     import json
     from pathlib import Path
 
     from rsmp_jax.errors import UserError
     from rsmp_jax.eval.relation_audit import AUDIT_BEGIN, AUDIT_END, audit_table
+    from rsmp_jax.eval.relation_probe import PROBE_BEGIN, PROBE_END, probe_table
     from rsmp_jax.eval.summary import replace_block
     from rsmp_jax.files import write_text
 
-    files = sorted(Path(args.audits).glob("*.json"))
-    if not files:
-        raise UserError(f"{args.audits}: no audit JSON (make them with `rsmp relation-audit run`)")
-    text = audit_table([json.loads(f.read_text()) for f in files], args.records)
+    def read(folder, command):
+        files = sorted(Path(folder).glob("*.json"))
+        if not files:
+            raise UserError(f"{folder}: no JSON (make them with `rsmp relation-audit {command}`)")
+        return [json.loads(f.read_text()) for f in files]
+
+    text = audit_table(read(args.audits, "run"), args.records)
+    probes = probe_table(read(args.probes, "probe"))
     write_text(args.out, "# The L_A audit\n\nWritten by `make tables` (`rsmp relation-audit table`) from "
-               f"{args.audits}/*.json (`rsmp relation-audit run`) and the run records in {args.records}.\n\n" + text)
+               f"{args.audits}/*.json (`rsmp relation-audit run`) and the run records in {args.records}.\n\n" + text
+               + f"\n## The relation probe\n\nFrom {args.probes}/*.json (`rsmp relation-audit probe`).\n\n" + probes)
     if args.docs is not None:
-        write_text(args.docs, replace_block(Path(args.docs).read_text(), text, AUDIT_BEGIN, AUDIT_END))
-    print(f"wrote {args.out}" + (f" and the audit block of {args.docs}" if args.docs else ""))
+        docs = replace_block(Path(args.docs).read_text(), text, AUDIT_BEGIN, AUDIT_END)
+        write_text(args.docs, replace_block(docs, probes, PROBE_BEGIN, PROBE_END))
+    print(f"wrote {args.out}" + (f" and the audit and probe blocks of {args.docs}" if args.docs else ""))
