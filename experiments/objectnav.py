@@ -28,7 +28,8 @@ AGENT = dict(
     stop_m=0.8,              # stop when a seen target cell is this close (the rule's success_m is 1.0)
     goal_p=0.2,              # a predicted (unobserved) cell is a goal candidate from this score
     distance_weight=0.05,    # score lost per metre of path to a candidate
-    uncertainty_weight=1.0,  # ensemble rows: score = mean + this * std of the target's probability
+    uncertainty_weight=1.0,  # ensemble rows: score = mean + this * std of the target's probability (0.0 chosen
+                             # on val: the *_uncertainty0 configs below; the test ensemble row uses it)
     suppress_m=1.0,          # predicted candidates this close to where the agent stood unseen are dropped
     give_up_after=20,        # decisions on a predicted goal without getting a canvas cell nearer: it is dropped
     occupied_observed=0.5,   # occupancy 1 - p(free) from which an observed cell is an obstacle
@@ -53,9 +54,10 @@ CONFIGS = {
     "val": dict(split="val", episodes=None, rows=TABLE_ROWS),
     "test": dict(split="test", episodes=None, rows=TABLE_ROWS),
     "smoke": dict(split="val", episodes=1, rows={"oracle": "oracle"}),
-    # choosing the ensemble's uncertainty_weight on val: its rows at 0 (the members' mean alone) go here, beside
-    # the `val` folder's rows at AGENT's 1.0 (the agent settings are a folder's, so one folder per value)
-    "val_uncertainty0": dict(split="val", episodes=None, rows={}, agent={**AGENT, "uncertainty_weight": 0.0}),
+    # the ensemble's uncertainty_weight at 0 (the members' mean alone), chosen on val over AGENT's 1.0: its rows
+    # go in folders of their own (the agent settings are a folder's), compared by `rsmp objectnav report --with`
+    **{f"{split}_uncertainty0": dict(split=split, episodes=None, rows={}, agent={**AGENT, "uncertainty_weight": 0.0})
+       for split in ("val", "test")},
 }
 
 

@@ -229,3 +229,34 @@ def test_a_config_gives_its_own_agent_settings_and_refuses_to_run_without_rows(t
     with pytest.raises(UserError, match="has no rows: give them with --row"):
         run_folder(chooser, tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
+
+
+def _folder(path, agent, rows, rules=RULES):
+    """An objectnav output folder with run.json and one record per (row, episode), success = row index parity."""
+    (path / "records").mkdir(parents=True)
+    (path / "run.json").write_text(json.dumps(dict(name="t", split="val", episodes=2, rules=rules, agent=agent,
+                                                   mapping={}, episode_lists={}, rows=rows)))
+    for i, row in enumerate(rows):
+        (path / "records" / row).mkdir()
+        for e in ("val-1-0", "val-1-1"):
+            (path / "records" / row / f"{e}.json").write_text(json.dumps(
+                dict(id=e, row=row, target="chair", success=bool(i % 2), spl=0.5 * (i % 2), steps=10, final_m=1.0,
+                     path_m=2.5, shortest_m=2.0)))
+
+
+def test_report_with_another_folder_joins_its_rows_and_names_their_agent(tmp_path):
+    from rsmp_jax.objectnav.agent import PHASES
+    from rsmp_jax.objectnav.report import joined_records, summary_tables
+
+    _folder(tmp_path / "a", AGENT, {"oracle": "oracle", "ensemble": "ensemble:x,y"})
+    _folder(tmp_path / "b", {**AGENT, "uncertainty_weight": 0.0}, {"ensemble": "ensemble:x,y"})
+    config, records = joined_records(tmp_path / "a", [tmp_path / "b"])
+    assert list(records) == ["oracle", "ensemble", "ensemble@b"] and config["joined"] == [str(tmp_path / "b")]
+    assert config["rows"]["ensemble@b"] == "ensemble:x,y (agent: uncertainty_weight 0.0)"
+    summary = {row: {"overall": {"episodes": 2, **{m: {"mean": 0.0, "ci95": 0.0} for m in ("success", "spl",
+                                                                                          "final_m", "steps")}},
+                     "by_target": {}, "seconds_per_step": dict.fromkeys(PHASES, 0.0)} for row in records}
+    assert "| ensemble@b | `ensemble:x,y` (agent: uncertainty_weight 0.0) |" in summary_tables(config, summary, {})
+    _folder(tmp_path / "c", AGENT, {"partial": "partial"}, rules={**RULES, "max_steps": 100})
+    with pytest.raises(UserError, match="--with .*c: its rules differs"):
+        joined_records(tmp_path / "a", [tmp_path / "c"])

@@ -3,7 +3,7 @@
     rsmp objectnav episodes --config experiments/objectnav.py:val          # the split's committed episode list
     rsmp objectnav run --config experiments/objectnav.py:small --out data/objectnav/small [--row NAME=SPEC ...]
     rsmp objectnav resume --out data/objectnav/small                        # continue a killed run
-    rsmp objectnav report --out data/objectnav/small [--results DIR]        # tables and figures
+    rsmp objectnav report --out data/objectnav/small [--results DIR] [--with FOLDER]   # tables and figures
 """
 
 DEFAULT_CONFIG = "experiments/objectnav.py:small"
@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     report.add_argument("--out", required=True)
     report.add_argument("--results", help="where to write them (default OUT/report)")
     report.add_argument("--episode", help="the episode id drawn in trajectories.png (default: the first)")
+    report.add_argument("--with", dest="others", action="append", default=[], metavar="FOLDER",
+                        help="add the rows of another folder of the same episodes, rules and mapping (another "
+                             "agent setting); repeatable")
     for p in (run, resume):
         p.add_argument("--no-progress", dest="progress", action="store_false")
     parser.set_defaults(run=_run)
@@ -79,5 +82,5 @@ def _run(args) -> int:
     else:
         from rsmp_jax.objectnav.report import write_report
 
-        print(f"report -> {write_report(args.out, args.results, args.episode)}")
+        print(f"report -> {write_report(args.out, args.results, args.episode, args.others)}")
     return 0

@@ -1,7 +1,9 @@
 """Tables and figures of an objectnav output folder (`rsmp objectnav report`).
 
-`write_report(out, results)`: reads OUT's records (rsmp_jax.objectnav.runner.read_records), keeps the
-episodes every row finished (so rows compare on the same episodes), and writes into `results`:
+`write_report(out, results, others=())`: reads OUT's records (rsmp_jax.objectnav.runner.read_records), with
+the rows of the folders `others` beside them (`--with`: the same episodes, rules and mapping, another agent
+setting), keeps the episodes every row finished (so rows compare on the same episodes), and writes into
+`results`:
 - results.json: per row the summary (rsmp_jax.objectnav.metrics: success, SPL, final distance, steps,
   mean and 95 % interval) overall and per target class, and the seconds per step of each phase; and
   every pair of rows compared episode by episode (metrics.paired: later row - earlier row, in the
@@ -70,7 +72,8 @@ def summary_tables(config: dict, results: dict, pairs: dict) -> str:
              "| row | spec | success | SPL | distance at end (m) | steps |", "|---|---|---|---|---|---|"]
     for row, res in results.items():
         s = res["overall"]
-        lines.append(f"| {row} | `{config['rows'][row]}` | {100 * s['success']['mean']:.1f} +- {100 * s['success']['ci95']:.1f} % "
+        spec, _, note = config["rows"][row].partition(" (agent: ")
+        lines.append(f"| {row} | `{spec}`{' (agent: ' + note if note else ''} | {100 * s['success']['mean']:.1f} +- {100 * s['success']['ci95']:.1f} % "
                      f"| {s['spl']['mean']:.3f} +- {s['spl']['ci95']:.3f} | {s['final_m']['mean']:.2f} +- "
                      f"{s['final_m']['ci95']:.2f} | {s['steps']['mean']:.0f} +- {s['steps']['ci95']:.0f} |")
     targets = sorted({t for res in results.values() for t in res["by_target"]})
@@ -141,11 +144,36 @@ def plot_success_by_length(path, records: dict) -> None:
     plt.close(fig)
 
 
-def write_report(out, results_dir=None, episode_id=None) -> Path:
+# what rows of two folders must share to be compared episode by episode (the agent may differ: it is the point)
+SHARED_KEYS = ("split", "rules", "mapping", "episode_lists")
+
+
+def joined_records(out, others=()) -> tuple:
+    """-> (config, {row: records}) of `out` with the rows of each folder in `others` beside its own (a
+    folder holds one agent setting, so rows under other settings live in folders of their own). A joined
+    row whose name is taken is named ROW@FOLDER; its spec says the agent settings it differs in."""
+    config, records = read_records(out)
+    specs, joined = dict(config["rows"]), []
+    for other in others:
+        theirs_config, theirs = read_records(other)
+        for key in SHARED_KEYS:
+            if theirs_config.get(key) != config.get(key):
+                raise UserError(f"--with {other}: its {key} differs from {out}'s; rows compare only on the same "
+                                "episodes under the same rules and mapping")
+        differ = {k: v for k, v in theirs_config["agent"].items() if config["agent"].get(k) != v}
+        note = f" (agent: {', '.join(f'{k} {v}' for k, v in differ.items())})" if differ else ""
+        for row, rs in theirs.items():
+            name = row if row not in records else f"{row}@{Path(other).name}"
+            records[name], specs[name] = rs, theirs_config["rows"][row] + note
+        joined.append(str(other))
+    return {**config, "rows": specs, "joined": joined}, records
+
+
+def write_report(out, results_dir=None, episode_id=None, others=()) -> Path:
     from rsmp_jax.objectnav.episodes import read_episodes
     from rsmp_jax.objectnav.runner import episode_list_path
 
-    config, records = read_records(out)
+    config, records = joined_records(out, others)
     records = common_records(records)
     if not records or not next(iter(records.values())):
         raise UserError(f"{out}: no episode finished by every row yet; run or resume it first")
