@@ -25,8 +25,6 @@ near 0, that a relation over classes has nothing to pass on there.
     text = probe_table(results)                         # the Markdown table (rsmp relation-audit table)
 """
 
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -51,7 +49,8 @@ def map_counts(maps, labels, observed):
     c = maps.shape[-1]
     seen = np.where(observed, np.argmax(maps, -1), c).reshape(len(maps), -1)
     hidden = np.where(observed, c, labels).reshape(len(maps), -1)
-    count = lambda ids: np.stack([np.bincount(row, minlength=c + 1)[:c] for row in ids])
+    rows = np.arange(len(maps))[:, None] * (c + 1)          # one bincount for the batch: map b's ids offset by b (C + 1)
+    count = lambda ids: np.bincount((ids + rows).ravel(), minlength=len(maps) * (c + 1)).reshape(-1, c + 1)[:, :c]
     return count(seen), count(hidden)
 
 
