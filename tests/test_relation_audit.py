@@ -71,7 +71,7 @@ def test_final_relation_bce_and_table(tmp_path):
     (belief / "config.json").write_text('{"data": {"root": "data/maps/x"}, "model": {"name": "m5", "m_p": "belief_hard"}}')
     (belief / "log.jsonl").write_text('{"step": 10, "relation_bce": 0.1}\n')
     text = audit_table([audit], tmp_path / "records")
-    assert "| 0.6100 | 0.6200 | 0.6000-0.6000 (1 runs: cpu-m5 x1) |" in text
+    assert "| 0.6100 | 0.6200 | 0.6000 (1 run: cpu-m5 x1) |" in text
 
 
 def test_budget_gap_cell_verdicts():

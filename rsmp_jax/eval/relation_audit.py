@@ -192,7 +192,8 @@ def _runs_cell(runs) -> str:
     groups = {}
     for name, _ in runs:
         groups.setdefault(name.rsplit("-s", 1)[0], []).append(name)
-    return (f"{min(finals):.4f}-{max(finals):.4f} ({len(finals)} runs: "
+    span = f"{finals[0]:.4f}" if len(finals) == 1 else f"{min(finals):.4f}-{max(finals):.4f}"
+    return (f"{span} ({len(finals)} run{'s' if len(finals) > 1 else ''}: "
             + ", ".join(f"{g} x{len(v)}" for g, v in groups.items()) + ")")
 
 
