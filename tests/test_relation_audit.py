@@ -1,14 +1,17 @@
 """The L_A audit's closed-form floors against brute force: every A_obj logit optimised numerically."""
 
+import json
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.scipy.optimize import minimize
 
 from rsmp_jax.eval.budget import gap_cell
-from rsmp_jax.eval.relation_audit import audit_table, final_relation_bce, floors, type_label_counts
+from rsmp_jax.eval.relation_audit import audit_table, floors, type_label_counts
 from rsmp_jax.graph.dense import relation_bce_dense
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels, pool_map
+from rsmp_jax.train.rundir import final_mean
 
 B, H, W, C = 3, 8, 8, 5
 
@@ -56,13 +59,14 @@ def test_dependent_pairs_and_observed_share(small_maps):
     assert floors(type_label_counts(maps, labels, (8, 8), "majority_uniform"), "uniform")["dependent_pairs"] == 1.0
 
 
-def test_final_relation_bce_and_table(tmp_path):
+def test_final_mean_and_audit_table(tmp_path):
     run = tmp_path / "records" / "cpu-m5-s0"
     run.mkdir(parents=True)
     (run / "config.json").write_text('{"data": {"root": "data/maps/x"}, "model": {"name": "m5"}}')
     lines = [f'{{"step": {s}, "relation_bce": {0.7 if s <= 200 else 0.6}}}' for s in range(10, 510, 10)]
     (run / "log.jsonl").write_text("\n".join(lines) + "\n")
-    assert final_relation_bce(run) == pytest.approx(0.6)          # steps 210-500: the last 300
+    assert final_mean(run, "relation_bce") == pytest.approx(0.6)          # steps 210-500: the last 300
+    assert final_mean(run, "ce") is None
     audit = {"data": "data/maps/x", "split": "train", "block": "full", "resolution": [64, 64], "pooling": "majority",
              "num_maps": 10, "observed_nodes": 0.2, "dependent_pairs": 0.04, "floor_per_map": 0.61,
              "floor_pooled": 0.62}
@@ -79,6 +83,27 @@ def test_budget_gap_cell_verdicts():
     assert gap_cell([0.20, 0.21], [0.22, 0.23]).endswith("reversed")
     assert gap_cell([0.20, 0.24], [0.22, 0.21]).endswith("not resolved")
     assert gap_cell([0.2], [0.1]) == "+10.00 (n < 2)" and gap_cell([], [0.1]) == "-"
+
+
+def test_budget_table_from_records(tmp_path):
+    from rsmp_jax.eval.budget import budget_table
+
+    for variant, val, ce in (("m0", (0.20, 0.22), (0.9, 0.8)), ("m5", (0.18, 0.19), (1.0, 1.1))):
+        for seed in (0, 1):
+            run = tmp_path / f"cpu_2x-{variant}-s{seed}"
+            run.mkdir()
+            (run / "config.json").write_text(json.dumps({"protocol": "cpu_2x", "variant": variant, "train": {"seed": seed}}))
+            (run / "metrics-test.json").write_text(json.dumps({"step": 700, "all": {"mIoU": val[seed] + 0.02}}))
+            (run / "curve-val.jsonl").write_text(json.dumps({"step": 700, "all_mIoU": val[seed]}) + "\n")
+            # the last 300 steps (410-700) log ce[seed], the steps before them 5.0
+            (run / "log.jsonl").write_text("".join(json.dumps({"step": s, "ce": ce[seed] if s > 400 else 5.0}) + "\n"
+                                                   for s in range(10, 710, 10)))
+    text, figure = budget_table(tmp_path, tmp_path)
+    row = next(line for line in text.splitlines() if line.startswith("| 2x |"))
+    assert row == ("| 2x | cpu_2x | 700 | 21.00 ± 1.41 (2) | 18.50 ± 0.71 (2) | -2.50 (2 SE 2.24): reversed | "
+                   "23.00 ± 1.41 (2) | 20.50 ± 0.71 (2) | -2.50 (2 SE 2.24): reversed | 0.850 ± 0.071 (2) | "
+                   "1.050 ± 0.071 (2) |")
+    assert "| 1x | cpu | - | not run |" in text and figure.is_file()
 
 
 def test_probe_counts_match_loops():

@@ -35,6 +35,7 @@ from rsmp_jax.classes import NUM_CLASSES
 from rsmp_jax.errors import UserError
 from rsmp_jax.graph.pooling import HARD_ROWS, pool_labels, pool_map
 from rsmp_jax.nn.unet import DECODER_BLOCKS, DOWNSAMPLING, ENCODER_BLOCKS
+from rsmp_jax.train.rundir import final_mean
 
 # block -> stride of its features against the 64 x 64 map (rsmp_jax.nn.unet's table)
 STRIDES = {"layer0": 2, "layer1": 4, "layer2": 8, "layer3": 16, "layer4": 32,
@@ -160,24 +161,13 @@ def audit_split(root, split: str, block: str = "full", pooling: str = "majority"
             "num_maps": data.num_maps, "log2": math.log(2.0), **result}
 
 
-def final_relation_bce(run_dir, last_steps: int = LAST_STEPS):
-    """Mean logged relation_bce of a run over its last `last_steps` steps, or None without one."""
-    log = Path(run_dir) / "log.jsonl"
-    lines = log.read_text().splitlines() if log.is_file() else []
-    records = [r for r in map(json.loads, filter(str.strip, lines)) if "relation_bce" in r]
-    if not records:
-        return None
-    last = records[-1]["step"]
-    return float(np.mean([r["relation_bce"] for r in records if r["step"] > last - last_steps]))
-
-
 def _trained_runs(records_root):
     """{(data root, pooling): [(run name, final L_A)]} of the records whose model trains L_A with M_p
     from the input (the floor's premise; a belief M_p's L_A is another loss, over every pair)."""
     found = {}
     for config_path in sorted(Path(records_root).glob("*/config.json")):
         config = json.loads(config_path.read_text())
-        final = final_relation_bce(config_path.parent)
+        final = final_mean(config_path.parent, "relation_bce", LAST_STEPS)
         if final is None or config["model"].get("m_p", "input") != "input":
             continue
         key = (config["data"]["root"], config["model"].get("pooling", "majority"))

@@ -102,6 +102,16 @@ def read_log(run_dir) -> list:
     return _read_log(Path(run_dir) / LOG)[0]
 
 
+def final_mean(run_dir, key: str, last_steps: int = 300):
+    """Mean of the logged `key` over a run's last `last_steps` steps (the records after its last
+    logged step minus `last_steps`), or None when no record has the key."""
+    records = [r for r in read_log(run_dir) if key in r]
+    if not records:
+        return None
+    tail = [r[key] for r in records if r["step"] > records[-1]["step"] - last_steps]
+    return float(sum(tail) / len(tail))
+
+
 def truncate_log(run_dir, step: int) -> None:
     """Keep the log records up to `step` (a resumed run re-logs what came after its checkpoint) and
     drop a half-written last line, so that the resumed run appends after whole records only."""
