@@ -12,3 +12,15 @@ class OutOfSpace(UserError):
     same command run again, once there is room, resumes."""
 
     exit_code = 1
+
+
+SIGNAL_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # the shell's codes for a run stopped by a signal
+
+
+class Stopped(UserError):
+    """A run stopped by a signal or its time cap before its last step (its checkpoint saved, so the same
+    command resumes): exit code the shell's for the signal (130 SIGINT, 143 SIGTERM), 0 for a time cap."""
+
+    def __init__(self, message: str, reason: str):
+        super().__init__(message)
+        self.exit_code = SIGNAL_EXIT_CODES.get(reason, 0)

@@ -198,6 +198,24 @@ def test_ablation_status_says_where_each_run_stands(campaign):
     shutil.rmtree(run)  # the campaign's other tests see it as it was
 
 
+def test_a_stopped_run_ends_the_ablation_untested_and_unrecorded(campaign, monkeypatch, capsys):
+    """SIGTERM during `rsmp ablation`: the shell's exit code, one line saying how to resume, and no test
+    evaluation, record or tables from the unfinished run (a record would enter the committed tables)."""
+    import rsmp_jax.campaign.ablation as ablation
+    from rsmp_jax.cli import main
+
+    paths, _ = campaign
+    monkeypatch.setattr(ablation, "train", lambda config, run_dir, **_: {"step": 2, "total_steps": 6, "stopped": "SIGTERM"})
+    monkeypatch.setattr(ablation, "evaluate_run", lambda *a, **k: pytest.fail("an unfinished run was tested"))
+    monkeypatch.setattr(ablation, "write_tables", lambda *a, **k: pytest.fail("tables written after a stop"))
+    argv = ["ablation", "--protocol", "smoke", "--runs", str(paths["runs"]), "--experiments", str(paths["experiments"]),
+            "--records", str(paths["records"]), "--out", str(paths["results"]), "--seeds", "3", "--variants", "m0",
+            "--no-progress"]
+    assert main(argv) == 143
+    assert "smoke-m0-s3: stopped (SIGTERM) at step 2 of 6, checkpoint saved; nothing tested or recorded" in capsys.readouterr().err
+    assert not (paths["records"] / "smoke-m0-s3").exists()
+
+
 def test_figures_8_and_9_come_from_the_run_directories_and_the_tables_link_them(campaign, capsys):
     """`rsmp figures` draws from run directories with checkpoints (here only L2M = m0 is trained, so the
     methods are narrowed to it); the comparison table then shows both figures, and none before."""

@@ -5,7 +5,9 @@
 
 Restartable at any point and runnable in parts: a finished run is skipped (its checkpoint is at the
 last step), an unfinished one resumes from its checkpoint, and a run is (re-)evaluated on the test
-split only when its metrics-test.json is missing or older than its checkpoint. Along each run the
+split only when its metrics-test.json is missing or older than its checkpoint. A run stopped by SIGINT
+or SIGTERM ends the campaign there (rsmp_jax.errors.Stopped, exit code 130 / 143): it is neither tested
+nor recorded, and the same command resumes it. Along each run the
 val split is scored about CURVE_POINTS times (a protocol's "curve_points" in
 map_prediction.PROTOCOLS, where it gives one) (curve-val.jsonl, the training curves). Each finished
 run's record (config.json, log.jsonl, curve-val.jsonl, metrics-test.json/.md; no checkpoint) is
@@ -20,7 +22,7 @@ import json
 from pathlib import Path
 
 from rsmp_jax.configs import load_attribute
-from rsmp_jax.errors import UserError
+from rsmp_jax.errors import Stopped, UserError
 from rsmp_jax.eval.evaluator import RULE, SUBSETS, Evaluator
 from rsmp_jax.eval.run import evaluate_run, metrics_path
 from rsmp_jax.eval.tables import CURVE, SPLIT, read_curve, write_tables
@@ -99,6 +101,10 @@ def run_ablation(protocol: str, runs_root, *, experiments="experiments", out_dir
         print(f"[{number}/{len(runs)}] {config['name']} seed {seed} -> {run_dir}", flush=True)
         on_checkpoint = val_curve(config, run_dir, points) if build_model(config).trainable else None
         summary = train(config, run_dir, progress=progress, on_checkpoint=on_checkpoint)
+        if summary.get("stopped"):  # an unfinished run is neither tested nor recorded, and the campaign ends here
+            raise Stopped(f"{run_dir}: stopped ({summary['stopped']}) at step {summary['step']} of "
+                          f"{summary['total_steps']}, checkpoint saved; nothing tested or recorded, no tables "
+                          "written; the same command resumes", summary["stopped"])
         metrics = metrics_path(run_dir, SPLIT)
         if not metrics.is_file() or json.loads(metrics.read_text())["step"] != summary["step"]:
             result = evaluate_run(run_dir, SPLIT, progress=progress)

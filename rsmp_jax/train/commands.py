@@ -17,7 +17,7 @@ def register(subparsers) -> None:
 
 
 def run_train(args):
-    from rsmp_jax.errors import UserError
+    from rsmp_jax.errors import SIGNAL_EXIT_CODES, UserError
     from rsmp_jax.files import check_writable
     from rsmp_jax.train.config import load_config
     from rsmp_jax.train.loop import train
@@ -37,10 +37,7 @@ def run_train(args):
     if summary.get("stopped"):
         print(f"{args.run_dir}: stopped ({summary['stopped']}) at step {summary['step']} of {summary['total_steps']}, "
               "checkpoint saved; the same command resumes")
-        return EXIT_CODES.get(summary["stopped"], 0)
-
-
-EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # the shell's codes for a run stopped by a signal; a time cap exits 0
+        return SIGNAL_EXIT_CODES.get(summary["stopped"], 0)  # a time cap exits 0
 
 
 def check_multi_host(coordinator, num_processes, process_id) -> None:
