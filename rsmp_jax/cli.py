@@ -24,7 +24,7 @@ import argparse
 import importlib
 import sys
 
-from rsmp_jax.errors import Stopped, UserError
+from rsmp_jax.errors import UserError
 from rsmp_jax.files import write_error
 
 # One module a stage, each exposing `register(subparsers)`: it adds its parsers with
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
         print(f"rsmp: error: {write_error(err, err.filename)}", file=sys.stderr)
         return write_error(err, err.filename).exit_code
     except UserError as err:
-        print(f"rsmp: {'' if isinstance(err, Stopped) else 'error: '}{err}", file=sys.stderr)
+        print(f"rsmp: {err.label}{err}", file=sys.stderr)
         return err.exit_code
     return 0 if code is None else int(code)
 

@@ -5,6 +5,7 @@ class UserError(Exception):
     """A problem with the user's input (file, config, argument); the message names it."""
 
     exit_code = 2
+    label = "error: "  # what the CLI prints between "rsmp: " and the message
 
 
 class OutOfSpace(UserError):
@@ -20,6 +21,8 @@ SIGNAL_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # the shell's codes for a r
 class Stopped(UserError):
     """A run stopped by a signal or its time cap before its last step (its checkpoint saved, so the same
     command resumes): exit code the shell's for the signal (130 SIGINT, 143 SIGTERM), 0 for a time cap."""
+
+    label = ""  # not an error: the message says how to resume
 
     def __init__(self, message: str, reason: str):
         super().__init__(message)
